@@ -1,0 +1,1 @@
+"""One module per CLI sub-command besides ``info``; each defines ``run(args) -> int``."""

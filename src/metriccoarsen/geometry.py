@@ -1,0 +1,167 @@
+"""Signed volumes and quality measures, vectorised per cell block.
+
+Conventions are those of :mod:`metriccoarsen.cells`. For a 2D mesh, "signed
+area" is the z component of the corner cross products, and "inverted" means a
+sign opposite to the mesh's orientation (the sign of the total area of the
+input, or the ``orientation`` given), as the contract says ("oriented as the
+input"). Surface meshes (2D cells in 3D) have no sign: a cell counts as
+inverted when a corner normal points against the cell's mean normal (a folded
+quad) or its area is zero.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import cells as C
+
+
+def corner_dets(points: np.ndarray, cell_type: str, conn: np.ndarray) -> np.ndarray:
+    """Corner Jacobian determinants.
+
+    points : (N, d) float64; conn : (n, k) int64.
+    Returns (n, c) float64: one value per corner (``CORNERS[cell_type]``);
+    positive for a valid cell. 2D cells in 2D give the z cross product; 2D cells
+    in 3D give the dot of the corner normal with the cell's mean normal (>= 0).
+    """
+    cn = C.CORNERS[cell_type]
+    p = points[conn]  # (n, k, d)
+    k = p[:, cn[:, 0]]
+    a = p[:, cn[:, 1]] - k
+    b = p[:, cn[:, 2]] - k
+    if C.CELL_DIM[cell_type] == 2:
+        if points.shape[1] == 2:
+            return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+        nrm = np.cross(a, b)  # (n, c, 3)
+        mean = nrm.sum(axis=1, keepdims=True)
+        return (nrm * mean).sum(-1) / np.maximum(np.linalg.norm(mean, axis=-1), 1e-300)
+    c = p[:, cn[:, 3]] - k
+    return np.einsum("nci,nci->nc", np.cross(a, b), c)
+
+
+def signed_measure(points: np.ndarray, cell_type: str, conn: np.ndarray) -> np.ndarray:
+    """Signed area (2D) or volume (3D) of each cell, (n,) float64.
+
+    2D polygons: shoelace formula. 3D cells: divergence theorem over the
+    outward faces, each face split into triangles around its centroid (exact for
+    planar faces, consistent for warped ones). Surfaces: unsigned area.
+    """
+    p = points[conn]
+    if C.CELL_DIM[cell_type] == 2:
+        q = np.roll(p, -1, axis=1)
+        if points.shape[1] == 2:
+            return 0.5 * (p[..., 0] * q[..., 1] - p[..., 1] * q[..., 0]).sum(axis=1)
+        c = p.mean(axis=1, keepdims=True)
+        return 0.5 * np.linalg.norm(np.cross(p - c, q - c).sum(axis=1), axis=-1)
+    vol = np.zeros(len(conn))
+    for face in C.FACES[cell_type]:
+        f = p[:, list(face)]  # (n, m, 3)
+        m = f.mean(axis=1, keepdims=True)
+        g = np.roll(f, -1, axis=1)
+        # tet (origin-free form): sum over fan triangles (m, f_i, f_i+1) of m . (f_i x f_i+1) / 6
+        vol += np.einsum("nmi,nmi->n", np.broadcast_to(m, f.shape), np.cross(f, g)) / 6.0
+    return vol
+
+
+def sub_tet_volumes(points: np.ndarray, cell_type: str, conn: np.ndarray) -> np.ndarray:
+    """Signed volumes of the tets (cell centroid, face centroid, edge) of a 3D cell.
+
+    (n, t) float64; all positive for a valid cell (the "any negative sub-tet"
+    rule). Together with the corner Jacobians this catches folded faces that a
+    total volume hides.
+    """
+    p = points[conn]
+    cc = p.mean(axis=1)
+    out = []
+    for face in C.FACES[cell_type]:
+        f = p[:, list(face)]
+        m = f.mean(axis=1)
+        g = np.roll(f, -1, axis=1)
+        # tet (cc, m, f_i, f_i+1) with outward (m, f_i, f_i+1): volume = det(f_i - m, f_i+1 - m, cc - m)/6 < 0
+        a = f - m[:, None]
+        b = g - m[:, None]
+        c = (cc - m)[:, None]
+        out.append(-np.einsum("nmi,nmi->nm", np.cross(a, b), np.broadcast_to(c, a.shape)) / 6.0)
+    return np.concatenate(out, axis=1)
+
+
+def edge_lengths(points: np.ndarray, cell_type: str, conn: np.ndarray) -> np.ndarray:
+    """(n, e) float64 lengths of the local edges."""
+    e = C.EDGES[cell_type]
+    p = points[conn]
+    return np.linalg.norm(p[:, e[:, 1]] - p[:, e[:, 0]], axis=-1)
+
+
+def scaled_jacobian(points: np.ndarray, cell_type: str, conn: np.ndarray) -> np.ndarray:
+    """Minimum over corners of det / product of the corner's edge lengths, (n,).
+
+    1 for right-angled corners, 0 for degenerate, negative for inverted; for
+    triangles and tets the value is normalised so that the equilateral cell
+    gives 1.
+    """
+    cn = C.CORNERS[cell_type]
+    p = points[conn]
+    k = p[:, cn[:, 0]]
+    lens = [np.linalg.norm(p[:, cn[:, j]] - k, axis=-1) for j in range(1, cn.shape[1])]
+    denom = np.prod(lens, axis=0)
+    sj = corner_dets(points, cell_type, conn) / np.maximum(denom, 1e-300)
+    if cell_type == "triangle":
+        sj = sj * (2.0 / np.sqrt(3.0))
+    elif cell_type == "tetra":
+        sj = sj * np.sqrt(2.0)
+    return sj.min(axis=1)
+
+
+def aspect_ratio(points: np.ndarray, cell_type: str, conn: np.ndarray) -> np.ndarray:
+    """Longest over shortest edge, (n,)."""
+    L = edge_lengths(points, cell_type, conn)
+    return L.max(axis=1) / np.maximum(L.min(axis=1), 1e-300)
+
+
+def min_angle_deg(points: np.ndarray, cell_type: str, conn: np.ndarray) -> np.ndarray:
+    """Smallest corner angle of 2D cells (triangles, quads), degrees, (n,)."""
+    cn = C.CORNERS[cell_type]
+    p = points[conn]
+    k = p[:, cn[:, 0]]
+    a = p[:, cn[:, 1]] - k
+    b = p[:, cn[:, 2]] - k
+    cos = (a * b).sum(-1) / np.maximum(np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1), 1e-300)
+    return np.degrees(np.arccos(np.clip(cos, -1, 1))).min(axis=1)
+
+
+def mesh_orientation(mesh) -> float:
+    """+1 or -1: the sign of the total signed area of a planar 2D mesh (1 in 3D)."""
+    if mesh.dim == 3 or mesh.gdim == 3:
+        return 1.0
+    tot = sum(float(signed_measure(mesh.points, b.type, b.data).sum()) for b in mesh.cells if len(b))
+    return 1.0 if tot >= 0 else -1.0
+
+
+def inverted_mask(points: np.ndarray, cell_type: str, conn: np.ndarray, orientation: float = 1.0) -> np.ndarray:
+    """(n,) bool: cells with a non-positive corner Jacobian (times ``orientation``),
+    or, for 3D cells, any non-positive sub-tet."""
+    d = corner_dets(points, cell_type, conn) * orientation
+    bad = (d <= 0).any(axis=1)
+    if C.CELL_DIM[cell_type] == 3 and cell_type != "tetra":
+        bad |= (sub_tet_volumes(points, cell_type, conn) <= 0).any(axis=1)
+    return bad
+
+
+def quality_summary(mesh, orientation: float | None = None) -> dict:
+    """``inverted_cells``, ``min_scaled_jacobian``, ``max_aspect_ratio`` of a mesh
+    (2D: inverted relative to ``orientation``, default the mesh's own)."""
+    if orientation is None:
+        orientation = mesh_orientation(mesh)
+    inv = 0
+    msj = np.inf
+    mar = 0.0
+    for b in mesh.cells:
+        if not len(b):
+            continue
+        inv += int(inverted_mask(mesh.points, b.type, b.data, orientation).sum())
+        sj = scaled_jacobian(mesh.points, b.type, b.data)
+        if mesh.gdim == 2:
+            sj = sj * orientation
+        msj = min(msj, float(sj.min()))
+        mar = max(mar, float(aspect_ratio(mesh.points, b.type, b.data).max()))
+    return {"inverted_cells": inv, "min_scaled_jacobian": msj, "max_aspect_ratio": mar}
