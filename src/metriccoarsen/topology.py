@@ -1,0 +1,247 @@
+"""Derived topology of a HybridMesh: edges, faces, incidence, boundary.
+
+Everything is computed vectorised over all cells at once and cached on the
+mesh (``mesh.cache``), which is safe because mesh arrays are read-only.
+
+Global cell index = position in the concatenation of ``mesh.cells`` blocks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from . import cells as C
+
+
+def _cached(mesh, key, fn):
+    c = mesh.cache
+    if key not in c:
+        c[key] = fn()
+    return c[key]
+
+
+def unique_rows(a: np.ndarray):
+    """Unique rows of an (m, k) int array, order-independent of the row's entries
+    only if the caller sorted them.
+
+    Returns (uniq (u, k), inverse (m,), counts (u,)). Two columns are packed into
+    one int64 key (15x faster than ``np.unique(axis=0)``); more columns use a
+    lexsort.
+    """
+    a = np.asarray(a, dtype=np.int64)
+    m, k = a.shape
+    if m == 0:
+        return a.reshape(0, k), np.zeros(0, np.int64), np.zeros(0, np.int64)
+    if k == 1:
+        u, inv, cnt = np.unique(a[:, 0], return_inverse=True, return_counts=True)
+        return u[:, None], inv.ravel(), cnt
+    hi = int(a.max()) + 1
+    if k == 2 or (k == 3 and hi < 2_000_000):
+        key = a[:, 0]
+        for j in range(1, k):
+            key = key * hi + a[:, j]
+        u, first, inv, cnt = np.unique(key, return_index=True, return_inverse=True, return_counts=True)
+        return a[first], inv.ravel(), cnt
+    order = np.lexsort(a.T[::-1])
+    s = a[order]
+    new = np.ones(m, bool)
+    new[1:] = (s[1:] != s[:-1]).any(axis=1)
+    gid = np.cumsum(new) - 1
+    inv = np.empty(m, np.int64)
+    inv[order] = gid
+    cnt = np.bincount(gid)
+    return s[new], inv, cnt
+
+
+@dataclass(frozen=True)
+class EdgeIndex:
+    """Unique edges and the edges of every cell.
+
+    edges : (E, 2) int64, sorted node pairs (edges[:, 0] < edges[:, 1]).
+    cell_edges : tuple of (n_b, e_t) int64 per cell block: edge id of each local edge.
+    """
+
+    edges: np.ndarray
+    cell_edges: tuple
+
+
+def edge_index(mesh) -> EdgeIndex:
+    """Unique edges of the volume cells (cached)."""
+
+    def build():
+        parts, sizes = [], []
+        for b in mesh.cells:
+            e = C.EDGES[b.type]
+            pe = b.data[:, e].reshape(-1, 2)
+            parts.append(pe)
+            sizes.append((len(b), len(e)))
+        allp = np.sort(np.concatenate(parts), axis=1)
+        uniq, inv, _ = unique_rows(allp)
+        ce, o = [], 0
+        for n, ne in sizes:
+            ce.append(inv[o : o + n * ne].reshape(n, ne))
+            o += n * ne
+        return EdgeIndex(uniq, tuple(ce))
+
+    return _cached(mesh, "edge_index", build)
+
+
+def edges(mesh) -> np.ndarray:
+    """(E, 2) int64 unique sorted edges."""
+    return edge_index(mesh).edges
+
+
+def cell_offsets(mesh) -> np.ndarray:
+    """(n_blocks + 1,) start of each block in the global cell index."""
+    return np.concatenate([[0], np.cumsum([len(b) for b in mesh.cells])]).astype(np.int64)
+
+
+def point_cells(mesh) -> sp.csr_matrix:
+    """(N, n_cells) CSR incidence: entry (i, c) = 1 when point i is a node of cell c."""
+
+    def build():
+        rows, cols = [], []
+        off = cell_offsets(mesh)
+        for bi, b in enumerate(mesh.cells):
+            k = b.data.shape[1]
+            rows.append(b.data.ravel())
+            cols.append(np.repeat(np.arange(off[bi], off[bi + 1]), k))
+        r = np.concatenate(rows)
+        c = np.concatenate(cols)
+        return sp.csr_matrix((np.ones(len(r), np.int8), (r, c)), shape=(mesh.n_points, int(off[-1])))
+
+    return _cached(mesh, "point_cells", build)
+
+
+def point_adjacency(mesh) -> sp.csr_matrix:
+    """(N, N) symmetric CSR adjacency of points through cell edges."""
+
+    def build():
+        e = edges(mesh)
+        n = mesh.n_points
+        A = sp.coo_matrix((np.ones(2 * len(e), np.int8), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])), shape=(n, n))
+        return A.tocsr()
+
+    return _cached(mesh, "point_adjacency", build)
+
+
+@dataclass(frozen=True)
+class FaceIndex:
+    """Unique faces (cell facets: edges in 2D, triangles/quads in 3D).
+
+    faces : dict face-size -> (F_k, k) int64 node lists in the orientation of
+        their first cell (outward for that cell).
+    sorted_faces : dict face-size -> (F_k, k) int64 sorted node lists (keys).
+    count : dict face-size -> (F_k,) number of cells sharing the face (1 = boundary).
+    owner : dict face-size -> (F_k,) global index of the first cell having the face.
+    """
+
+    faces: dict
+    sorted_faces: dict
+    count: dict
+    owner: dict
+
+
+def face_index(mesh) -> FaceIndex:
+    """Unique faces of the volume cells with their cell counts (cached)."""
+
+    def build():
+        by_size: dict[int, list] = {}
+        own: dict[int, list] = {}
+        off = cell_offsets(mesh)
+        for bi, b in enumerate(mesh.cells):
+            gid = np.arange(off[bi], off[bi + 1])
+            for f in C.FACES[b.type]:
+                by_size.setdefault(len(f), []).append(b.data[:, list(f)])
+                own.setdefault(len(f), []).append(gid)
+        faces, sfaces, count, owner = {}, {}, {}, {}
+        for k, parts in by_size.items():
+            a = np.concatenate(parts)
+            o = np.concatenate(own[k])
+            s = np.sort(a, axis=1)
+            u, inv, cnt = unique_rows(s)
+            first = np.full(len(u), len(a), np.int64)
+            np.minimum.at(first, inv, np.arange(len(a)))
+            faces[k] = a[first]
+            sfaces[k] = u
+            count[k] = cnt
+            owner[k] = o[first]
+        return FaceIndex(faces, sfaces, count, owner)
+
+    return _cached(mesh, "face_index", build)
+
+
+def boundary_faces(mesh) -> dict:
+    """dict face-size -> (F_k, k) outward boundary faces (faces of exactly one cell)."""
+    fi = face_index(mesh)
+    return {k: fi.faces[k][fi.count[k] == 1] for k in fi.faces}
+
+
+def boundary_points(mesh) -> np.ndarray:
+    """(N,) bool: points on a boundary face of the volume cells."""
+
+    def build():
+        m = np.zeros(mesh.n_points, bool)
+        for f in boundary_faces(mesh).values():
+            m[f.ravel()] = True
+        return m
+
+    return _cached(mesh, "boundary_points", build)
+
+
+def nonconforming_faces(mesh) -> int:
+    """Number of faces shared by more than two cells, plus (3D) boundary
+    triangles lying inside a boundary quad (a hanging hybrid interface)."""
+    fi = face_index(mesh)
+    bad = sum(int((c > 2).sum()) for c in fi.count.values())
+    if mesh.dim == 3 and 3 in fi.faces and 4 in fi.faces:
+        bt = fi.sorted_faces[3][fi.count[3] == 1]
+        bq = fi.sorted_faces[4][fi.count[4] == 1]
+        if len(bt) and len(bq):
+            # a triangle is inside a quad when its 3 nodes are 3 of the quad's 4
+            trip = np.concatenate([bq[:, [0, 1, 2]], bq[:, [0, 1, 3]], bq[:, [0, 2, 3]], bq[:, [1, 2, 3]]])
+            u, inv, cnt = unique_rows(np.concatenate([bt, trip]))
+            hit = cnt[inv[: len(bt)]] > 1
+            bad += int(hit.sum())
+    return bad
+
+
+def facet_keys(mesh):
+    """Sorted node lists of the tagged boundary facets, per facet size:
+    dict k -> ((F_k, k) sorted nodes, (F_k,) zone id)."""
+    out: dict[int, tuple[list, list]] = {}
+    for b, z in zip(mesh.facets, mesh.facet_zone):
+        k = b.data.shape[1]
+        out.setdefault(k, ([], []))
+        out[k][0].append(np.sort(b.data, axis=1))
+        out[k][1].append(z)
+    return {k: (np.concatenate(v[0]), np.concatenate(v[1])) for k, v in out.items()}
+
+
+def point_zones(mesh) -> sp.csr_matrix:
+    """(N, n_zone_ids) CSR: entry (i, j) = 1 when point i lies on a facet of
+    boundary zone ``mesh.zones``-index j (the column is the position of the zone
+    in ``mesh.zones``)."""
+
+    def build():
+        pos = {z.id: j for j, z in enumerate(mesh.zones)}
+        rows, cols = [], []
+        for b, z in zip(mesh.facets, mesh.facet_zone):
+            if not len(b):
+                continue
+            zp = np.vectorize(pos.get, otypes=[np.int64])(z) if len(z) else z
+            rows.append(b.data.ravel())
+            cols.append(np.repeat(zp, b.data.shape[1]))
+        n = mesh.n_points
+        if not rows:
+            return sp.csr_matrix((n, len(mesh.zones)), dtype=np.int8)
+        r = np.concatenate(rows)
+        c = np.concatenate(cols)
+        M = sp.csr_matrix((np.ones(len(r), np.int8), (r, c)), shape=(n, len(mesh.zones)))
+        M.data[:] = 1
+        return M
+
+    return _cached(mesh, "point_zones", build)
