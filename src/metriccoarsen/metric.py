@@ -1,0 +1,372 @@
+"""Metric fields of a mesh: cell metric, point metric, eigenvalue correction,
+H-shock (gradation) correction and metric coarsening.
+
+The paper's "Metric Fields" section (PDF text garbled; corrected forms here).
+A metric ``M`` is a symmetric positive definite (d, d) tensor; its eigenvectors
+are the principal directions and its eigenvalues ``lambda_k`` give the sizes
+``h_k = lambda_k ** -1/2`` (length units) in those directions.
+
+``d`` is 2 for planar 2D meshes (points (N, 2), or (N, 3) with constant z: the
+z column is ignored) and 3 for volume meshes and for surface meshes (2D cells
+embedded in 3D).
+
+1. Cell metric (length distribution tensor)::
+
+       M_T = C_T * (sum_{edges e of T} x_e x_e^T)^-1,   C_T = n_edges(T) / d
+
+   (3/2 triangle, 2 quad, 2 tet, 4 hex, 3 wedge, 8/3 pyramid) so that a regular
+   cell of edge h gets exactly I / h^2. Surface cells: the tensor is built in
+   the cell's tangent plane (2D coordinates in an orthonormal tangent basis) and
+   the normal direction gets the cell's *largest* tangent size, eigenvalue
+   1 / h_max^2, so the 3x3 tensor is SPD and a surface cell looks isotropic
+   across the surface at its coarse size.
+2. Point metric: ``M_i = (mean_T M_T^-1/2)^-2`` over the cells T of point i
+   (log-free "size" interpolation), then the eigenvalue correction: keep the
+   eigenvectors of M_i, replace its sizes (paired by rank, ascending) by the
+   ascending sizes of its cells averaged rank by rank. This keeps the thinnest
+   size (the boundary-layer thickness) through the averaging at corners and
+   fans where the cells' directions disagree.
+3. H-shock correction (gradation), see :func:`hshock`.
+4. Metric coarsening with the factor ``C_cf``, see :func:`coarsen_sizes`.
+
+Means over cells use the sparse point/cell incidence
+(:func:`metriccoarsen.topology.point_cells`); eigen-decompositions are batched
+(closed form for 2x2, ``np.linalg.eigh`` for 3x3).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from . import cells as C
+from . import topology as T
+from .errors import ParameterError
+
+#: relative floor of a squared size (guards degenerate, zero-area cells)
+_TINY = 1e-300
+
+#: default H-shock bound beta_shock (None = off). 2.0 allows a size ratio of 2
+#: per unit metric length between neighbouring points.
+DEFAULT_HSHOCK = 2.0
+
+
+# ---------------------------------------------------------------- eigen tools
+def sym_eigh(M: np.ndarray):
+    """Eigen-decomposition of a batch of symmetric matrices.
+
+    Parameters
+    ----------
+    M : (n, d, d) float64, symmetric, d = 2 or 3.
+
+    Returns
+    -------
+    w : (n, d) float64 eigenvalues, ascending.
+    V : (n, d, d) float64, ``V[:, :, k]`` the unit eigenvector of ``w[:, k]``.
+
+    2x2 uses a closed form (3x faster than ``np.linalg.eigh`` here).
+    """
+    M = np.asarray(M, dtype=np.float64)
+    if M.shape[-1] != 2:
+        return np.linalg.eigh(M)
+    a = M[:, 0, 0]
+    b = 0.5 * (M[:, 0, 1] + M[:, 1, 0])
+    c = M[:, 1, 1]
+    m = 0.5 * (a + c)
+    r = np.hypot(0.5 * (a - c), b)
+    w = np.stack([m - r, m + r], axis=1)
+    th = 0.5 * np.arctan2(2.0 * b, a - c)  # direction of the largest eigenvalue
+    cs, sn = np.cos(th), np.sin(th)
+    V = np.empty(M.shape)
+    V[:, 0, 0] = -sn
+    V[:, 1, 0] = cs
+    V[:, 0, 1] = cs
+    V[:, 1, 1] = sn
+    return w, V
+
+
+def compose(w: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """``V diag(w) V^T`` for a batch: w (n, d), V (n, d, d) -> (n, d, d)."""
+    n, d = w.shape
+    out = np.empty((n, d, d))
+    Vw = V * w[:, None, :]
+    for i in range(d):  # component loops (d <= 3): faster than batched matmul
+        for j in range(i, d):
+            m = Vw[:, i, 0] * V[:, j, 0]
+            for k in range(1, d):
+                m += Vw[:, i, k] * V[:, j, k]
+            out[:, i, j] = m
+            out[:, j, i] = m
+    return out
+
+
+def sizes_directions(metric: np.ndarray):
+    """Sizes and directions of a batch of metrics.
+
+    Parameters
+    ----------
+    metric : (n, d, d) SPD.
+
+    Returns
+    -------
+    h : (n, d) float64 sizes ascending (h_1 <= ... <= h_d).
+    V : (n, d, d) float64 unit directions as columns, ``V[:, :, k]`` for ``h[:, k]``.
+    """
+    w, V = sym_eigh(metric)
+    w = np.maximum(w, _TINY)
+    # ascending eigenvalues = descending sizes: reverse
+    return w[:, ::-1] ** -0.5, V[:, :, ::-1]
+
+
+def from_sizes(h: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """Metric with sizes h (n, d) along the columns of V (n, d, d)."""
+    return compose(np.asarray(h, float) ** -2.0, V)
+
+
+# ---------------------------------------------------------------- geometry
+def metric_dim(mesh) -> int:
+    """2 for planar 2D meshes, 3 for volume and surface meshes."""
+    return 2 if (mesh.dim == 2 and not mesh.is_surface) else 3
+
+
+def _coords(mesh) -> np.ndarray:
+    d = metric_dim(mesh)
+    return np.ascontiguousarray(mesh.points[:, :d])
+
+
+def _edge_count_const(cell_type: str, d: int) -> float:
+    return len(C.EDGES[cell_type]) / d
+
+
+def _cell_size_tensors(mesh) -> np.ndarray:
+    """G_T = M_T^-1 = (sum x_e x_e^T) / C_T per cell: (n_cells, d, d) float64."""
+    d = metric_dim(mesh)
+    pts = _coords(mesh)
+    out = []
+    for b in mesh.cells:
+        if not len(b):
+            out.append(np.zeros((0, d, d)))
+            continue
+        e = C.EDGES[b.type]
+        x = pts[b.data[:, e[:, 1]]] - pts[b.data[:, e[:, 0]]]  # (n, ne, gd)
+        if d == 3 and b.dim == 2:
+            out.append(_surface_size_tensor(b, pts, x))
+            continue
+        S = _outer_sum(x)
+        out.append(S / (len(e) / b.dim))  # C_T = n_edges / d
+    return np.concatenate(out) if len(out) > 1 else out[0]
+
+
+def _outer_sum(x: np.ndarray) -> np.ndarray:
+    """sum_e x_e x_e^T for x (n, ne, d) -> (n, d, d)."""
+    n, ne, d = x.shape
+    S = np.empty((n, d, d))
+    for i in range(d):
+        for j in range(i, d):
+            m = np.einsum("ne,ne->n", x[:, :, i], x[:, :, j])
+            S[:, i, j] = m
+            S[:, j, i] = m
+    return S
+
+
+def _surface_size_tensor(b, pts, x) -> np.ndarray:
+    """Size tensor of surface cells: tangent-plane tensor plus the normal
+    direction at the cell's largest tangent size (eigenvalue 1 / h_max^2)."""
+    p = pts[b.data]
+    if b.type == "triangle":
+        n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    else:  # quad: cross of the diagonals (non-planar quads included)
+        n = np.cross(p[:, 2] - p[:, 0], p[:, 3] - p[:, 1])
+    nn = np.linalg.norm(n, axis=1, keepdims=True)
+    n = n / np.where(nn > 0, nn, 1.0)
+    t1 = x[:, 0] - np.sum(x[:, 0] * n, axis=1, keepdims=True) * n
+    t1 /= np.maximum(np.linalg.norm(t1, axis=1, keepdims=True), 1e-300)
+    t2 = np.cross(n, t1)
+    Tb = np.stack([t1, t2], axis=2)  # (n, 3, 2) tangent basis as columns
+    x2 = np.einsum("nei,nik->nek", x, Tb)  # edges in tangent coordinates
+    G2 = np.einsum("nei,nej->nij", x2, x2) / (x.shape[1] / 2.0)
+    w2, _ = sym_eigh(G2)
+    G = np.einsum("nik,nkl,njl->nij", Tb, G2, Tb) + w2[:, 1, None, None] * n[:, :, None] * n[:, None, :]
+    return G
+
+
+def cell_metric(mesh) -> np.ndarray:
+    """Cell metric ``M_T`` of every volume cell (global cell order).
+
+    Returns
+    -------
+    (n_cells, d, d) float64 SPD; a regular cell of edge h gives ``I / h^2``.
+    """
+    G = _cell_size_tensors(mesh)
+    w, V = sym_eigh(G)
+    return compose(1.0 / np.maximum(w, _TINY), V)
+
+
+def _mean_matrix(mesh) -> sp.csr_matrix:
+    """(N, n_cells) CSR row-normalised incidence: (A @ X)[i] = mean of X over the cells of i."""
+    key = "metric_mean_matrix"
+    if key not in mesh.cache:
+        P = T.point_cells(mesh).astype(np.float64)
+        deg = np.asarray(P.sum(axis=1)).ravel()
+        inv = np.divide(1.0, deg, out=np.zeros_like(deg), where=deg > 0)
+        mesh.cache[key] = (sp.diags(inv) @ P).tocsr()
+    return mesh.cache[key]
+
+
+def point_metric(mesh, *, correct: bool = True, return_cell_metric: bool = False):
+    """Point metric ``M_i = (mean_T M_T^-1/2)^-2`` with the eigenvalue correction.
+
+    Parameters
+    ----------
+    mesh : HybridMesh
+    correct : apply the eigenvalue correction (sizes replaced by the rank-wise
+        means of the cells' sorted sizes, eigenvectors kept).
+    return_cell_metric : also return the (n_cells, d, d) cell metric.
+
+    Returns
+    -------
+    metric : (N, d, d) float64 SPD (points in no cell get the identity).
+    """
+    G = _cell_size_tensors(mesh)
+    n, d = G.shape[0], G.shape[1]
+    w, V = sym_eigh(G)
+    w = np.maximum(w, _TINY)
+    s = np.sqrt(w)  # cell sizes, ascending (eigenvalues of G ascending)
+    half = compose(s, V)  # M_T^-1/2 = G^1/2
+    A = _mean_matrix(mesh)
+    Hm = (A @ half.reshape(n, d * d)).reshape(-1, d, d)
+    a, U = sym_eigh(Hm)  # ascending sizes of the averaged tensor
+    orphan = ~(np.asarray(A.sum(axis=1)).ravel() > 0)
+    if correct:
+        hbar = A @ s  # rank-wise mean of the cells' ascending sizes
+        h = hbar
+    else:
+        h = a
+    h = np.where(orphan[:, None], 1.0, np.maximum(h, np.sqrt(_TINY)))
+    if orphan.any():
+        U[orphan] = np.eye(d)
+    M = compose(h ** -2.0, U)
+    if return_cell_metric:
+        return M, compose(1.0 / w, V)
+    return M
+
+
+# ---------------------------------------------------------------- H-shock
+def hshock(mesh, metric: np.ndarray, *, beta: float | None = DEFAULT_HSHOCK, max_sweeps: int = 100):
+    """H-shock (gradation) correction of a point metric.
+
+    Along each edge PQ with unit direction v, ``h(P) = (v^T M_P v)^-1/2`` is the
+    size of P along the edge and ``l = (|PQ|/h(P) + |PQ|/h(Q)) / 2`` the edge's
+    metric length; the shock is ``c = max(h(P)/h(Q), h(Q)/h(P)) ** (1/l)``.
+    Where ``c > beta`` the point with the larger size is refined: its *whole*
+    tensor is scaled by ``eta^-2``, ``eta = (beta / c) ** l``, i.e. all its sizes
+    shrink by eta. Scaling the whole tensor keeps it SPD and keeps its
+    eigenvectors and its stretching ratio h_max/h_min, so boundary-layer and
+    wake anisotropy survive the correction. Each sweep treats every edge at
+    once and applies per point the strongest correction (``np.minimum.at``);
+    sweeps repeat until no edge exceeds beta (relative tolerance 1e-9) or
+    ``max_sweeps``.
+
+    Parameters
+    ----------
+    mesh : HybridMesh (its unique edges are used)
+    metric : (N, d, d) SPD point metric (not modified)
+    beta : bound beta_shock > 1, or None for no correction.
+
+    Returns
+    -------
+    metric : (N, d, d) corrected copy.
+    changed : (N,) bool, points whose metric changed.
+    """
+    M = np.array(metric, dtype=np.float64, copy=True)
+    changed = np.zeros(len(M), bool)
+    if beta is None:
+        return M, changed
+    beta = float(beta)
+    if not beta > 1.0:
+        raise ParameterError(f"hshock: beta_shock must be > 1 (or None for off), got {beta}")
+    E = T.edges(mesh)
+    pts = _coords(mesh)
+    x = pts[E[:, 1]] - pts[E[:, 0]]
+    L = np.linalg.norm(x, axis=1)
+    ok = L > 0
+    E, x, L = E[ok], x[ok], L[ok]
+    v = x / L[:, None]
+    P, Q = E[:, 0], E[:, 1]
+    logb = np.log(beta)
+    scale = np.ones(len(M))
+    # v^T M v changes only by the per-point scale: compute once, update by scale
+    vv = (v[:, :, None] * v[:, None, :]).reshape(len(v), -1)
+    Mf = M.reshape(len(M), -1)
+    qP0 = np.sum(Mf[P] * vv, axis=1)
+    qQ0 = np.sum(Mf[Q] * vv, axis=1)
+    for _ in range(int(max_sweeps)):
+        qP = qP0 * scale[P]
+        qQ = qQ0 * scale[Q]
+        # sizes h = q^-1/2; log ratio and metric length
+        lr = 0.5 * (np.log(qP) - np.log(qQ))  # log(h_Q / h_P)
+        l = 0.5 * L * (np.sqrt(qP) + np.sqrt(qQ))
+        logc = np.abs(lr) / l
+        bad = logc > logb * (1 + 1e-9)
+        if not bad.any():
+            break
+        # log eta = l (log beta - log c) = l log beta - |lr|  (< 0)
+        leta = l[bad] * logb - np.abs(lr[bad])
+        big = np.where(lr[bad] > 0, Q[bad], P[bad])  # the point with the larger size
+        le = np.zeros(len(M))
+        np.minimum.at(le, big, leta)
+        hit = le < 0
+        scale[hit] *= np.exp(-2.0 * le[hit])
+        changed |= hit
+    M *= scale[:, None, None]
+    return M, changed
+
+
+# ---------------------------------------------------------------- coarsening
+def coarsen_sizes(h: np.ndarray, cf: float) -> np.ndarray:
+    """Metric coarsening of ascending sizes (paper: "metric field coarsening").
+
+    ``h_0 = cf * h_1``; for k = 1..d: ``h_k <- max(h_k, min(cf * h_k, h_{k-1}))``
+    with the updated ``h_{k-1}``. An isotropic point grows by cf in every
+    direction; a stretched point only in its small directions (semi-coarsening).
+    Exact condition (d = 2): h_2 is unchanged iff ``h_2 >= cf * h_1``; in
+    general h_k is unchanged iff ``h_k >= h'_{k-1}`` (the updated previous size).
+    The result is ascending and never smaller than the input.
+
+    Parameters
+    ----------
+    h : (n, d) float64, ascending sizes.
+    cf : coarsening factor > 0 (1 = unchanged).
+
+    Returns
+    -------
+    (n, d) float64 coarsened sizes, ascending.
+    """
+    h = np.asarray(h, dtype=np.float64)
+    out = np.empty_like(h)
+    prev = cf * h[:, 0]
+    for k in range(h.shape[1]):
+        hk = np.maximum(h[:, k], np.minimum(cf * h[:, k], prev))
+        out[:, k] = hk
+        prev = hk
+    return out
+
+
+def coarsen_metric(metric: np.ndarray, *, cf: float = 2.0) -> np.ndarray:
+    """Coarsened metric: :func:`coarsen_sizes` on the sizes, same eigenvectors.
+
+    metric : (n, d, d) SPD -> (n, d, d) SPD.
+    """
+    cf = _check_cf(cf)
+    h, V = sizes_directions(metric)
+    return from_sizes(coarsen_sizes(h, cf), V)
+
+
+def _check_cf(cf) -> float:
+    try:
+        cf = float(cf)
+    except (TypeError, ValueError):
+        raise ParameterError(f"cf must be a number > 0, got {cf!r}") from None
+    if not np.isfinite(cf) or cf <= 0:
+        raise ParameterError(f"cf (metric coarsening factor C_cf) must be > 0, got {cf}")
+    return cf
