@@ -1,0 +1,91 @@
+"""``metriccoarsen coarsen INPUT OUTPUT [--levels N] [--report R] [--plot P] ...``"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+
+def level_paths(output: str, levels: int) -> list[str]:
+    """OUTPUT for one level; STEM_L1.EXT ... STEM_LN.EXT beside OUTPUT for more."""
+    if levels == 1:
+        return [output]
+    p = Path(output)
+    return [str(p.with_name(f"{p.stem}_L{i}{p.suffix}")) for i in range(1, levels + 1)]
+
+
+def write_json_atomic(obj, path):
+    d = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=".mc-", suffix=".json", dir=d)
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(obj, f, indent=2)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def progress_bar(total_levels: int, quiet: bool):
+    """A tqdm bar on an interactive stderr, else None."""
+    if quiet or not sys.stderr.isatty():
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total_levels, desc="coarsening", unit="level", file=sys.stderr)
+
+
+def run(args) -> int:
+    import metriccoarsen as mc
+    from metriccoarsen import io
+    from metriccoarsen.errors import ParameterError, UnsupportedFormatError
+
+    io.format_of(args.output, for_writing=True)  # unknown output format: fail before any work
+    for name in ("report", "plot"):
+        v = getattr(args, name)
+        if v is not None and not os.path.isdir(os.path.dirname(os.path.abspath(v))):
+            raise ParameterError(f"--{name} {v}: folder does not exist")
+    if args.plot is not None and not args.plot.lower().endswith(".png"):
+        raise UnsupportedFormatError(f"--plot {args.plot}: must be a .png file")
+    if not os.path.isdir(os.path.dirname(os.path.abspath(args.output))):
+        raise ParameterError(f"output {args.output}: folder does not exist")
+    if os.path.abspath(args.output) == os.path.abspath(args.input):
+        raise ParameterError(f"output {args.output} is the input file: the input is never overwritten")
+    mesh = mc.read(args.input)
+    bar = progress_bar(args.levels, args.quiet)
+    last = [0.0]
+
+    def prog(frac):
+        if bar is not None:
+            bar.update(round(frac * args.levels) - bar.n)
+        last[0] = frac
+
+    try:
+        result = mc.coarsen(mesh, levels=args.levels, cf=args.cf, beta=args.beta,
+                            aniso_threshold=args.aniso_threshold, smooth=args.smooth,
+                            hshock=args.hshock, target_ratio=args.target_ratio, progress=prog)
+    finally:
+        if bar is not None:
+            bar.close()
+    paths = level_paths(args.output, args.levels)
+    for m, p in zip(result.meshes, paths):
+        io.write(m, p)
+    rep = result.report()
+    rep["input"]["format"] = io.format_of(args.input)
+    for lv, p in zip(rep["levels"], paths):
+        lv["format"] = io.format_of(p, for_writing=True)
+        lv["file"] = p
+    if args.report:
+        write_json_atomic(rep, args.report)
+    if args.plot:
+        from metriccoarsen.plotting import plot_overlay
+
+        plot_overlay(mesh, result.meshes[-1], args.plot)
+    if not args.quiet:
+        for i, (lv, p) in enumerate(zip(rep["levels"], paths), 1):
+            print(f"level {i}: {sum(lv['cells'].values())} cells, {lv['points']} points, "
+                  f"{lv['inverted_cells']} inverted -> {p}")
+    return 0

@@ -1,0 +1,335 @@
+"""The multigrid sequence of meshes: analysis + selection + contraction +
+smoothing per level, parent maps and reports (CONTRACT.md, ``mc.coarsen``).
+
+One level (paper, "The proposed algorithm, in brief"):
+
+1. analysis of the current mesh (:func:`metriccoarsen.analysis.analyse`):
+   point metric, H-shock, coarsened metric, anisotropy classes, layers;
+2. boundary-layer/wake chords (every other layer merged towards the wall),
+   as compound collapses;
+3. semi-coarsening of the anisotropic points outside the layers, along their
+   smallest size;
+4. full coarsening of the isotropic points (spacing criterion, maximal
+   independent set), with a second try towards the next-nearest kept point for
+   collapses the validity checks refused;
+5. smoothing of the free interior points.
+
+Each stage recomputes its candidates on the mesh the previous stage left, so a
+candidate never points at a vanished point.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import geometry as G
+from . import topology as T
+from .errors import ParameterError
+
+
+@dataclass(frozen=True)
+class CoarsenOptions:
+    """Validated options of :func:`coarsen` (see its docstring)."""
+
+    levels: int = 1
+    cf: float = 2.0
+    beta: float | None = None
+    aniso_threshold: float | None = None
+    smooth: int = 1
+    hshock: float | None = None
+    target_ratio: float | None = None
+    isotropic: bool = False
+    min_quality: float = 0.05
+    min_removed_fraction: float = 0.05
+    seed: int = 0
+    turning_angle: float = 30.0
+    feature_angle: float = 45.0
+
+    def __post_init__(self):
+        def bad(name, value, why):
+            raise ParameterError(f"{name}={value!r}: {why}")
+
+        if not isinstance(self.levels, (int, np.integer)) or isinstance(self.levels, bool) or self.levels < 1:
+            bad("levels", self.levels, "must be an integer >= 1")
+        if not (isinstance(self.cf, (int, float)) and math.isfinite(self.cf) and self.cf > 1.0):
+            bad("cf", self.cf, "the coarsening factor must be a finite number > 1")
+        if self.beta is not None and not (math.isfinite(self.beta) and self.beta > 0):
+            bad("beta", self.beta, "must be a finite number > 0")
+        if self.aniso_threshold is not None and not (math.isfinite(self.aniso_threshold) and self.aniso_threshold > 1):
+            bad("aniso_threshold", self.aniso_threshold, "must be a finite number > 1")
+        if not isinstance(self.smooth, (int, np.integer)) or self.smooth < 0:
+            bad("smooth", self.smooth, "must be an integer >= 0")
+        if self.hshock is not None and not (math.isfinite(self.hshock) and self.hshock > 1):
+            bad("hshock", self.hshock, "must be a finite number > 1")
+        if self.target_ratio is not None and not (0 < self.target_ratio <= 1):
+            bad("target_ratio", self.target_ratio, "must be in (0, 1]")
+        if not (0 <= self.min_quality < 1):
+            bad("min_quality", self.min_quality, "must be in [0, 1)")
+
+
+@dataclass(frozen=True)
+class CoarsenResult:
+    """Result of :func:`coarsen`.
+
+    meshes : list of HybridMesh, finest-but-one to coarsest (level 1 .. n).
+    reports : list of dicts (CONTRACT.md ``coarsen --report`` level keys).
+    point_parent : per level, (n_coarse,) int64 index of each coarse point in the finer mesh.
+    fine_to_coarse : per level, (n_fine,) int64 coarse point each fine point merged into.
+    input_report : the ``info`` dict of the input.
+    """
+
+    meshes: list
+    reports: list
+    point_parent: list
+    fine_to_coarse: list
+    input_report: dict = field(default_factory=dict)
+
+    def report(self) -> dict:
+        """The whole ``--report`` JSON object."""
+        return {"input": self.input_report, "levels": self.reports}
+
+
+def coarsen(mesh, *, levels: int = 1, cf: float = 2.0, beta: float | None = None,
+            aniso_threshold: float | None = None, smooth: int = 1, hshock: float | None = None,
+            target_ratio: float | None = None, isotropic: bool = False, min_quality: float = 0.05,
+            seed: int = 0, progress=None, **extra) -> CoarsenResult:
+    """Coarsen ``mesh`` into ``levels`` successively coarser meshes.
+
+    Parameters (keyword-only)
+    -------------------------
+    levels : number of coarse levels (>= 1).
+    cf : metric coarsening factor C_cf (> 1; default 2).
+    beta : spacing factor of the isotropic criterion (default sqrt(2) in 2D, sqrt(3) in 3D).
+    aniso_threshold : h_max / h_min above which a point is anisotropic (analysis default).
+    smooth : smoothing passes per level (default 1).
+    hshock : H-shock gradation bound (analysis default).
+    target_ratio : surfaces: fraction of faces kept; volumes: the lowest
+        fraction of points a level may keep (caps the reduction).
+    isotropic : ignore anisotropy (plain isotropic coarsening; for comparison).
+    min_quality : floor of the new cells' scaled Jacobian relative to the old.
+    seed : seed of the deterministic tie-breaking hash.
+    progress : optional callable(fraction) or None; a tqdm bar is shown by the CLI.
+
+    The input is never modified. Returns a :class:`CoarsenResult`.
+    """
+    from .report import mesh_info
+
+    if mesh.is_surface:
+        from .surface import coarsen_surface_mesh  # surface mode (graphics)
+
+        return _coarsen_surface(mesh, levels=levels, target_ratio=target_ratio, smooth=smooth, extra=extra)
+    if extra:
+        raise ParameterError(f"unknown option(s): {', '.join(sorted(extra))}")
+    opts = CoarsenOptions(levels=levels, cf=cf, beta=beta, aniso_threshold=aniso_threshold, smooth=smooth,
+                          hshock=hshock, target_ratio=target_ratio, isotropic=isotropic,
+                          min_quality=min_quality, seed=seed)
+    orientation = G.mesh_orientation(mesh)
+    meshes, reports, parents, f2cs = [], [], [], []
+    cur = mesh
+    analysis = None
+    for lev in range(opts.levels):
+        t0 = time.perf_counter()
+        coarse, f2c, pp, rep, analysis = coarsen_level(cur, opts, orientation=orientation, analysis=analysis)
+        removed = cur.n_points - coarse.n_points
+        rep["time_s"] = round(time.perf_counter() - t0, 4)
+        meshes.append(coarse)
+        reports.append(rep)
+        parents.append(pp)
+        f2cs.append(f2c)
+        if progress is not None:
+            progress((lev + 1) / opts.levels)
+        if removed < opts.min_removed_fraction * cur.n_points:
+            warnings.warn(
+                f"level {lev + 1} removed only {removed} of {cur.n_points} points "
+                f"(< {opts.min_removed_fraction:.0%}); stopping after {lev + 1} level(s)",
+                stacklevel=2,
+            )
+            break
+        cur = coarse
+        analysis = None
+    return CoarsenResult(meshes, reports, parents, f2cs, mesh_info(mesh, orientation=orientation))
+
+
+def _coarsen_surface(mesh, *, levels, target_ratio, smooth, extra):
+    from .surface import coarsen_surface_mesh
+
+    meshes, reports, parents, f2cs = [], [], [], []
+    cur = mesh
+    from .report import mesh_info
+
+    for _ in range(levels):
+        out, rep, f2c, pp = coarsen_surface_mesh(cur, target_ratio=0.5 if target_ratio is None else target_ratio,
+                                                 smooth_iter=smooth, **extra)
+        meshes.append(out)
+        reports.append(rep)
+        parents.append(pp)
+        f2cs.append(f2c)
+        cur = out
+    return CoarsenResult(meshes, reports, parents, f2cs, mesh_info(mesh))
+
+
+def _compose(f2c_a, pp_a, f2c_b, pp_b):
+    """Compose two contractions a then b: returns (fine_to_coarse, point_parent)."""
+    return f2c_b[f2c_a], pp_a[pp_b]
+
+
+def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=None):
+    """One level; returns (coarse, fine_to_coarse, point_parent, report, analysis)."""
+    from .analysis import analyse
+    from .collapse import collapse
+    from . import selection as S
+    from .report import mesh_info
+    from .smoothing import smooth as smooth_mesh
+
+    t0 = time.perf_counter()
+    a = analysis if analysis is not None else analyse(
+        mesh, cf=opts.cf, hshock=opts.hshock, aniso_threshold=opts.aniso_threshold)
+    n0 = mesh.n_points
+    aniso = np.asarray(a.anisotropic, bool).copy()
+    layer = np.asarray(a.layer).copy()
+    if opts.isotropic:
+        aniso[:] = False
+        layer[:] = -1
+    protect0 = S.corner_points(mesh, turning_angle=opts.turning_angle, feature_angle=opts.feature_angle)
+    hdir0 = a.directions[:, :, 0]  # smallest-size direction (column 0: ascending sizes)
+    beta = opts.beta if opts.beta is not None else (math.sqrt(2.0) if mesh.dim == 2 else math.sqrt(3.0))
+
+    cur = mesh
+    f2c = np.arange(n0, dtype=np.int64)
+    pp = np.arange(n0, dtype=np.int64)
+    stage_counts = {}
+
+    def run(cands, name, protect):
+        nonlocal cur, f2c, pp
+        if len(cands) == 0:
+            stage_counts[name] = 0
+            return None
+        res = collapse(cur, cands.remove, cands.keep, group=cands.group, priority=cands.priority,
+                       protect=protect, min_quality=opts.min_quality, orientation=orientation)
+        stage_counts[name] = int(np.asarray(res.accepted).sum())
+        f2c, pp = _compose(f2c, pp, res.fine_to_coarse, res.point_parent)
+        cur = res.mesh
+        return res
+
+    # per-point arrays of the current mesh, through pp (index into the level's input)
+    def cur_arr(x):
+        return x[pp]
+
+    # 1. chords / sheets of the layered regions (boundary layer and wake)
+    if not opts.isotropic and (layer > 0).any():
+        for attempt in range(2):
+            c = S.chord_candidates(cur, cur_arr(layer), cur_arr(hdir0))
+            if attempt == 1:
+                # second try: split the refused chords into single collapses
+                c = type(c)(c.remove, c.keep, np.arange(len(c), dtype=np.int64), c.priority, c.kind)
+            res = run(c, f"chords{attempt}", cur_arr(protect0))
+            if res is None or np.asarray(res.accepted).all():
+                break
+            # the accepted chords removed their layer: recompute layers of survivors
+            layer_c = cur_arr(layer)
+            if not ((layer_c > 0) & (layer_c % 2 == 0)).any():
+                break
+
+    # 2. anisotropic points outside the layers: along their smallest size
+    if not opts.isotropic:
+        act = cur_arr(aniso) & (cur_arr(layer) <= 0)
+        if act.any():
+            e = T.edges(cur)
+            Mc = cur_arr(a.coarse_metric)
+            conf, L = S.spacing_conflicts(cur, Mc, beta=beta, e=e)
+            conf &= S.aligned_conflicts(cur, cur_arr(hdir0), e=e)
+            pr = S.hash_priority(cur.n_points, opts.seed)
+            c = S.mis_candidates(cur, conflict=conf, length=L, active=act, protect=cur_arr(protect0),
+                                 priority=pr, kind=1, e=e)
+            run(c, "anisotropic", cur_arr(protect0))
+
+    # 3. isotropic points: spacing criterion, maximal independent set
+    for rank in (0, 1):
+        act = ~cur_arr(aniso) & (cur_arr(layer) <= 0)
+        if not act.any():
+            break
+        e = T.edges(cur)
+        Mc = cur_arr(a.coarse_metric)
+        conf, L = S.spacing_conflicts(cur, Mc, beta=beta, e=e)
+        prot = cur_arr(protect0)
+        pr = S.hash_priority(cur.n_points, opts.seed + rank) + 2.0 * prot + 1.0 * T.boundary_points(cur)
+        c = S.mis_candidates(cur, conflict=conf, length=L, active=act, protect=prot, priority=pr, kind=2,
+                             rank=0, e=e)
+        if opts.target_ratio is not None:
+            c = _cap(c, cur.n_points, int(math.ceil(opts.target_ratio * n0)))
+        if len(c) == 0:
+            break
+        run(c, f"isotropic{rank}", prot)
+
+    # 4. smoothing of free interior points
+    if opts.smooth > 0:
+        free = ~cur_arr(aniso) & (cur_arr(layer) <= 0) & ~cur_arr(protect0)
+        cur, _ = smooth_mesh(cur, free=free, passes=opts.smooth, metric=None, orientation=orientation)
+
+    rep = mesh_info(cur, orientation=orientation)
+    rep.update(level_report(mesh, cur, a, f2c, pp, orientation=orientation, protect=protect0))
+    rep["stages"] = stage_counts
+    rep["analysis_s"] = round(time.perf_counter() - t0, 4)
+    return cur, f2c, pp, rep, None
+
+
+def _cap(c, n_points, min_points):
+    """Keep at most ``n_points - min_points`` candidates (highest priority first)."""
+    allow = max(n_points - min_points, 0)
+    if len(c) <= allow:
+        return c
+    order = np.argsort(-c.priority, kind="stable")[:allow]
+    order.sort()
+    return type(c)(c.remove[order], c.keep[order], c.group[order], c.priority[order], c.kind[order])
+
+
+def total_measure(mesh) -> float:
+    return float(sum(abs(G.signed_measure(mesh.points, b.type, b.data)).sum() for b in mesh.cells if len(b)))
+
+
+def level_report(fine, coarse, a, f2c, pp, *, orientation, protect) -> dict:
+    """The level keys of the report besides ``info``'s: anisotropic points,
+    layers, the classes table (paper Table 2), lost volume, boundary figures."""
+    n_fine = fine.n_points
+    removed = np.ones(n_fine, bool)
+    removed[pp] = False
+    cls = np.asarray(a.aniso_class)
+    ncls = int(cls.max()) if len(cls) else 0
+    # classes on the coarse mesh: by the coarse points' own stretching (re-analysed cheaply
+    # from the coarse mesh's metric)
+    try:
+        from .analysis import analyse
+
+        ac = analyse(coarse)
+        ccls = np.asarray(ac.aniso_class)
+    except Exception:  # pragma: no cover - report must not fail the run
+        ccls = cls[pp]
+    table = []
+    fine_n = [int((cls == k).sum()) for k in range(1, ncls + 1)]
+    rem_n = [int((removed & (cls == k)).sum()) for k in range(1, ncls + 1)]
+    coarse_n = [int((ccls == k).sum()) for k in range(1, ncls + 1)]
+    for k in range(1, ncls + 1):
+        i = k - 1
+        # survivors of class k plus survivors of higher classes that moved down to lower classes
+        inflow = sum(fine_n[j] - rem_n[j] - coarse_n[j] for j in range(i + 1, ncls))
+        table.append({"class": f"C{k}", "fine": fine_n[i], "removed": rem_n[i], "coarse": coarse_n[i],
+                      "max_allowed": fine_n[i] - rem_n[i] + max(inflow, 0)})
+    vf = total_measure(fine)
+    vc = total_measure(coarse)
+    bnd = np.asarray(T.point_zones(fine).sum(axis=1)).ravel() > 0
+    n_b = int(bnd.sum())
+    apex = int((protect & bnd).sum())
+    return {
+        "anisotropic_points": int(np.asarray(a.anisotropic).sum()),
+        "layers": int(a.n_layers),
+        "classes": table,
+        "lost_volume": abs(vf - vc) / vf if vf > 0 else 0.0,
+        "boundary_points_removed": int((removed & bnd).sum()),
+        "max_boundary_points_removable": max((n_b - apex) // 2, 0),
+        "points_removed": int(removed.sum()),
+    }

@@ -1,0 +1,367 @@
+"""Removable-edge selection: *what* to collapse (the policy).
+
+Paper, "Identify removable edges and edge contraction" and "The proposed
+algorithm, in brief". Three kinds of candidates, processed in layer order:
+
+1. **Boundary-layer and wake chords** (layered points): every other layer is
+   merged into its neighbour towards the wall. A point of an even layer ``2k``
+   collapses along its normal edge onto layer ``2k-1``; all the points of one
+   connected piece of that layer form one compound collapse (a *chord* in 2D,
+   a *sheet* in 3D), so quads stay quads and hexahedra stay hexahedra::
+
+        layer 3  o-----o-----o           o-----o-----o
+                 |     |     |           |     |     |
+        layer 2  x-----x-----x   --->    |     |     |     (x merged into the wall side)
+                 |     |     |           |     |     |
+        layer 1  o-----o-----o           o-----o-----o
+        ======== wall ==========         ==============
+
+2. **Anisotropic points outside the layers**: semi-coarsening, the edge to
+   the neighbour along the point's smallest-size direction.
+3. **Isotropic points**: the spacing criterion of Brune et al. (the paper's
+   function-based coarsening): an edge PQ *conflicts* when
+   ``dist_M(P, Q) < beta * (Sp(P) + Sp(Q))`` with ``Sp`` half the
+   nearest-neighbour distance, both measured in the coarsened metric. A maximal
+   independent set of the conflict graph (Luby rounds, deterministic
+   priorities: corners, then boundary points, then a seeded hash) is kept;
+   every other point collapses into its nearest kept conflict neighbour.
+   Boundary points only conflict along boundary edges of their own zone, so
+   they only ever merge along their boundary curve.
+
+All of it is array operations over edges; the only loops are over Luby
+rounds and layers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from . import topology as T
+
+
+@dataclass(frozen=True)
+class Candidates:
+    """Candidate collapses: ``remove[i]`` merges into ``keep[i]``.
+
+    remove, keep : (m,) int64; group : (m,) int64 compound-collapse id;
+    priority : (m,) float64 (higher goes first when candidates conflict);
+    kind : (m,) int8 (0 chord, 1 anisotropic, 2 isotropic).
+    """
+
+    remove: np.ndarray
+    keep: np.ndarray
+    group: np.ndarray
+    priority: np.ndarray
+    kind: np.ndarray
+
+    def __len__(self):
+        return len(self.remove)
+
+    @staticmethod
+    def empty():
+        z = np.zeros(0, np.int64)
+        return Candidates(z, z, z, np.zeros(0), np.zeros(0, np.int8))
+
+    @staticmethod
+    def concat(parts):
+        parts = [p for p in parts if len(p)]
+        if not parts:
+            return Candidates.empty()
+        off = 0
+        groups = []
+        for p in parts:
+            groups.append(p.group + off)
+            off += int(p.group.max()) + 1 if len(p.group) else 0
+        return Candidates(
+            np.concatenate([p.remove for p in parts]),
+            np.concatenate([p.keep for p in parts]),
+            np.concatenate(groups),
+            np.concatenate([p.priority for p in parts]),
+            np.concatenate([p.kind for p in parts]),
+        )
+
+
+def hash_priority(n: int, seed: int = 0) -> np.ndarray:
+    """(n,) float64 in [0, 1): a deterministic pseudo-random priority per index."""
+    # splitmix64 finaliser; unsigned overflow is the point, so silence numpy's warning
+    with np.errstate(over="ignore"):
+        off = np.uint64((int(seed) * 0x9E3779B97F4A7C15) & 0xFFFFFFFFFFFFFFFF)
+        x = (np.arange(n, dtype=np.uint64) + off) * np.uint64(0xBF58476D1CE4E5B9)
+        x ^= x >> np.uint64(31)
+        x *= np.uint64(0x94D049BB133111EB)
+        x ^= x >> np.uint64(29)
+    return (x >> np.uint64(11)).astype(np.float64) / float(1 << 53)
+
+
+def metric_edge_length(points: np.ndarray, M: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """Metric length of edges, (E,): mean of the lengths in the two end metrics.
+
+    points (N, g); M (N, d, d); e (E, 2). Surfaces (g = 3, d = 3) and planar
+    meshes (g = d) alike.
+    """
+    v = points[e[:, 1]] - points[e[:, 0]]
+    d = M.shape[1]
+    v = v[:, :d]
+    la = np.sqrt(np.einsum("ei,eij,ej->e", v, M[e[:, 0]], v))
+    lb = np.sqrt(np.einsum("ei,eij,ej->e", v, M[e[:, 1]], v))
+    return 0.5 * (la + lb)
+
+
+def luby_mis(n: int, edges: np.ndarray, priority: np.ndarray, *, active: np.ndarray, forced: np.ndarray) -> np.ndarray:
+    """Maximal independent set of the graph (n points, ``edges`` (E, 2)).
+
+    active : (n,) bool, points that take part; forced : (n,) bool, points that are
+    in the set from the start (their neighbours are out). Returns (n,) bool, the
+    set (inactive points are False unless forced). Luby rounds: an undecided point
+    joins when its priority beats every undecided neighbour's.
+    """
+    state = np.zeros(n, np.int8)  # 0 undecided, 1 in, -1 out
+    state[~active] = -1
+    state[forced] = 1
+    if len(edges) == 0:
+        state[state == 0] = 1
+        return state == 1
+    a, b = edges[:, 0], edges[:, 1]
+    A = sp.csr_matrix((np.ones(2 * len(a)), (np.r_[a, b], np.r_[b, a])), shape=(n, n))
+    pr = priority + 1e-12 * np.arange(n) / max(n, 1)  # strict ties broken by index
+    # neighbours of forced points are out
+    out = A @ forced.astype(np.float64) > 0
+    state[(state == 0) & out] = -1
+    for _ in range(200):
+        und = state == 0
+        if not und.any():
+            break
+        # max priority among undecided neighbours
+        pu = np.where(und, pr, -np.inf)
+        nb = np.full(n, -np.inf)
+        np.maximum.at(nb, a, pu[b])
+        np.maximum.at(nb, b, pu[a])
+        win = und & (pr > nb)
+        state[win] = 1
+        lose = (A @ win.astype(np.float64)) > 0
+        state[(state == 0) & lose] = -1
+    state[state == 0] = 1
+    return state == 1
+
+
+def nearest_target(remove_mask: np.ndarray, keep_mask: np.ndarray, edges: np.ndarray, length: np.ndarray, *, rank: int = 0):
+    """For every point in ``remove_mask``, its ``rank``-th nearest neighbour in
+    ``keep_mask`` through ``edges`` (by ``length``).
+
+    Returns (remove, keep) int64 arrays (points with no such neighbour are left out).
+    """
+    a = np.r_[edges[:, 0], edges[:, 1]]
+    b = np.r_[edges[:, 1], edges[:, 0]]
+    L = np.r_[length, length]
+    ok = remove_mask[a] & keep_mask[b]
+    a, b, L = a[ok], b[ok], L[ok]
+    if len(a) == 0:
+        z = np.zeros(0, np.int64)
+        return z, z
+    order = np.lexsort((b, L, a))
+    a, b = a[order], b[order]
+    start = np.r_[True, a[1:] != a[:-1]]
+    idx = np.flatnonzero(start)
+    pos = np.arange(len(a)) - np.repeat(idx, np.diff(np.r_[idx, len(a)]))
+    sel = pos == rank
+    return a[sel].astype(np.int64), b[sel].astype(np.int64)
+
+
+def boundary_edge_mask(mesh, e: np.ndarray) -> np.ndarray:
+    """(E,) bool: edges lying on a tagged boundary facet (2D: the facet itself;
+    3D: an edge of a boundary triangle/quad facet)."""
+    if mesh.n_facets == 0:
+        return np.zeros(len(e), bool)
+    parts = []
+    for b in mesh.facets:
+        if not len(b):
+            continue
+        k = b.data.shape[1]
+        if k == 2:
+            parts.append(b.data)
+        else:
+            loc = np.c_[np.arange(k), np.roll(np.arange(k), -1)]
+            parts.append(b.data[:, loc].reshape(-1, 2))
+    fe = np.sort(np.concatenate(parts), axis=1)
+    n = int(max(e.max(initial=0), fe.max(initial=0))) + 1
+    ek = e[:, 0] * n + e[:, 1]
+    fk = np.unique(fe[:, 0] * n + fe[:, 1])
+    return np.isin(ek, fk)
+
+
+def corner_points(mesh, *, turning_angle: float = 30.0, feature_angle: float = 45.0) -> np.ndarray:
+    """(N,) bool: points that must stay: junctions of two or more boundary zones,
+    boundary points with a turning angle above ``turning_angle`` degrees (2D),
+    and in 3D points on feature curves (dihedral above ``feature_angle``) where
+    the curve ends or branches, plus every feature-curve point (kept: they may
+    only move along their curve, which the isotropic pass does not do yet)."""
+    n = mesh.n_points
+    pz = T.point_zones(mesh)
+    nz = np.asarray(pz.sum(axis=1)).ravel()
+    corner = nz >= 2
+    if mesh.dim == 2:
+        bf = [b.data for b in mesh.facets if b.type == "line" and len(b)]
+        if bf:
+            f = np.concatenate(bf)
+            d = mesh.points[f[:, 1]] - mesh.points[f[:, 0]]
+            d = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-300)
+            # sum of unit tangents in and out: at a straight point the incoming
+            # (end at p) and outgoing (start at p) tangents are equal
+            tin = np.zeros((n, d.shape[1]))
+            tout = np.zeros((n, d.shape[1]))
+            np.add.at(tin, f[:, 1], d)
+            np.add.at(tout, f[:, 0], d)
+            deg = np.bincount(f.ravel(), minlength=n)
+            both = deg == 2
+            cos = (tin * tout).sum(1) / np.maximum(np.linalg.norm(tin, axis=1) * np.linalg.norm(tout, axis=1), 1e-300)
+            corner |= both & (cos < np.cos(np.radians(turning_angle)))
+            corner |= (deg > 0) & (deg != 2)
+    else:
+        corner |= feature_points_3d(mesh, feature_angle=feature_angle)
+    return corner
+
+
+def feature_points_3d(mesh, *, feature_angle: float = 45.0) -> np.ndarray:
+    """(N,) bool: points on boundary edges whose dihedral angle between the two
+    adjacent boundary faces exceeds ``feature_angle`` degrees (feature curves)."""
+    n = mesh.n_points
+    bfs = T.boundary_faces(mesh)
+    tris, normals = [], []
+    for k, f in bfs.items():
+        if not len(f):
+            continue
+        p = mesh.points[f]
+        c = p.mean(axis=1, keepdims=True)
+        nrm = np.cross(p - c, np.roll(p, -1, axis=1) - c).sum(axis=1)
+        nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
+        loc = np.c_[np.arange(k), np.roll(np.arange(k), -1)]
+        tris.append(np.sort(f[:, loc].reshape(-1, 2), axis=1))
+        normals.append(np.repeat(nrm, k, axis=0))
+    if not tris:
+        return np.zeros(n, bool)
+    e = np.concatenate(tris)
+    nr = np.concatenate(normals)
+    u, inv, cnt = T.unique_rows(e)
+    order = np.argsort(inv, kind="stable")
+    s = inv[order]
+    first = np.r_[True, s[1:] != s[:-1]]
+    idx = np.flatnonzero(first)
+    two = cnt[s[idx]] == 2
+    i0 = order[idx[two]]
+    i1 = order[idx[two] + 1]
+    cos = (nr[i0] * nr[i1]).sum(1)
+    feat = cos < np.cos(np.radians(feature_angle))
+    m = np.zeros(n, bool)
+    m[u[s[idx[two]]][feat].ravel()] = True
+    # non-manifold boundary edges (not exactly two faces) are features too
+    m[u[cnt != 2].ravel()] = True
+    return m
+
+
+def chord_candidates(mesh, layer: np.ndarray, h_dir: np.ndarray, *, aligned: float = 0.7) -> Candidates:
+    """Chord/sheet candidates: each point of an even layer ``2k`` merges into its
+    neighbour of layer ``2k-1`` whose edge is best aligned with the point's
+    smallest-size direction ``h_dir`` (N, d). One group per connected piece of
+    each even layer."""
+    e = T.edges(mesh)
+    la, lb = layer[e[:, 0]], layer[e[:, 1]]
+    a = np.r_[e[:, 0], e[:, 1]]
+    b = np.r_[e[:, 1], e[:, 0]]
+    l_a = np.r_[la, lb]
+    l_b = np.r_[lb, la]
+    ok = (l_a > 0) & (l_a % 2 == 0) & (l_b == l_a - 1)
+    a, b = a[ok], b[ok]
+    if len(a) == 0:
+        return Candidates.empty()
+    d = h_dir.shape[1]
+    v = (mesh.points[b] - mesh.points[a])[:, :d]
+    v /= np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-300)
+    cos = np.abs((v * h_dir[a]).sum(1))
+    keep_ok = cos >= aligned
+    a, b, cos = a[keep_ok], b[keep_ok], cos[keep_ok]
+    order = np.lexsort((b, -cos, a))
+    a, b = a[order], b[order]
+    first = np.r_[True, a[1:] != a[:-1]]
+    rem, tgt = a[first], b[first]
+    # groups: connected pieces of each even layer (edges between points of the same layer)
+    same = (la == lb) & (la > 0) & (la % 2 == 0)
+    es = e[same]
+    n = mesh.n_points
+    G = sp.csr_matrix((np.ones(len(es)), (es[:, 0], es[:, 1])), shape=(n, n))
+    _, comp = connected_components(G, directed=False)
+    grp = comp[rem]
+    _, grp = np.unique(grp, return_inverse=True)
+    pr = 2.0 + 1.0 / (1.0 + layer[rem].astype(np.float64))  # inner layers first
+    return Candidates(rem.astype(np.int64), tgt.astype(np.int64), grp.astype(np.int64), pr, np.zeros(len(rem), np.int8))
+
+
+def spacing_conflicts(mesh, M: np.ndarray, *, beta: float, e: np.ndarray | None = None):
+    """Edges violating the spacing condition in the metric ``M`` (the coarsened one).
+
+    Returns (mask (E,), length (E,)): ``mask`` is True where
+    ``l_M(P, Q) < beta * (Sp(P) + Sp(Q))``, ``Sp`` = half the nearest-neighbour
+    metric distance of each point.
+    """
+    if e is None:
+        e = T.edges(mesh)
+    L = metric_edge_length(mesh.points, M, e)
+    nn = np.full(mesh.n_points, np.inf)
+    np.minimum.at(nn, e[:, 0], L)
+    np.minimum.at(nn, e[:, 1], L)
+    sp_ = 0.5 * nn
+    return L < beta * (sp_[e[:, 0]] + sp_[e[:, 1]]), L
+
+
+def mis_candidates(mesh, *, conflict: np.ndarray, length: np.ndarray, active: np.ndarray,
+                   protect: np.ndarray, priority: np.ndarray, kind: int, rank: int = 0,
+                   boundary_edge: np.ndarray | None = None, e: np.ndarray | None = None) -> Candidates:
+    """Candidates from a maximal independent set of the conflict graph.
+
+    conflict : (E,) bool edges that conflict; active : (N,) bool points that
+    may be removed or kept by this pass; protect : (N,) bool points forced
+    into the kept set; priority : (N,) keep-priority. Boundary points (on a
+    tagged facet) only conflict through boundary edges (``boundary_edge``), so
+    they merge only along their curve; interior points conflict through any
+    edge, with kept boundary points acting as fixed kept points.
+    """
+    if e is None:
+        e = T.edges(mesh)
+    n = mesh.n_points
+    bnd = T.boundary_points(mesh) | (np.asarray(T.point_zones(mesh).sum(axis=1)).ravel() > 0)
+    if boundary_edge is None:
+        boundary_edge = boundary_edge_mask(mesh, e)
+    act_e = conflict & active[e[:, 0]] & active[e[:, 1]]
+    # phase 1: boundary points through boundary edges
+    eb = e[act_e & boundary_edge & bnd[e[:, 0]] & bnd[e[:, 1]]]
+    keep_b = luby_mis(n, eb, priority, active=active & bnd, forced=protect & bnd)
+    # phase 2: interior points; kept boundary points (and protected) are forced in
+    ei = e[act_e & ~(bnd[e[:, 0]] & bnd[e[:, 1]])]
+    forced = keep_b | (protect & active)
+    keep_i = luby_mis(n, ei, priority, active=active & ~(bnd & ~keep_b), forced=forced)
+    kept = keep_b | keep_i | ~active
+    removed_b = active & bnd & ~keep_b
+    removed_i = active & ~bnd & ~keep_i
+    # targets: nearest kept conflict neighbour (boundary points: along boundary edges)
+    rb, tb = nearest_target(removed_b, kept & bnd, eb, length[act_e & boundary_edge & bnd[e[:, 0]] & bnd[e[:, 1]]], rank=rank)
+    ri, ti = nearest_target(removed_i, kept, e[act_e], length[act_e], rank=rank)
+    rem = np.r_[rb, ri].astype(np.int64)
+    tgt = np.r_[tb, ti].astype(np.int64)
+    pr = 1.0 + priority[rem] * 0.0 - 1e-3 * np.arange(len(rem)) / max(len(rem), 1)
+    return Candidates(rem, tgt, np.arange(len(rem), dtype=np.int64), pr, np.full(len(rem), kind, np.int8))
+
+
+def aligned_conflicts(mesh, points_dir: np.ndarray, *, aligned: float = 0.8, e: np.ndarray | None = None) -> np.ndarray:
+    """(E,) bool: edges whose direction is within acos(aligned) of the smallest
+    size direction of *both* end points (semi-coarsening direction)."""
+    if e is None:
+        e = T.edges(mesh)
+    d = points_dir.shape[1]
+    v = (mesh.points[e[:, 1]] - mesh.points[e[:, 0]])[:, :d]
+    v /= np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-300)
+    ca = np.abs((v * points_dir[e[:, 0]]).sum(1))
+    cb = np.abs((v * points_dir[e[:, 1]]).sum(1))
+    return (ca >= aligned) & (cb >= aligned)

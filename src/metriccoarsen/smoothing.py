@@ -1,0 +1,76 @@
+"""Laplacian smoothing of the coarse mesh (paper: "smoothing is also performed N times").
+
+Only free interior points move: points on tagged boundaries, on the boundary
+of the volume, in boundary-layer/wake layers or marked anisotropic stay where
+they are (so the wall and the layer heights are untouched). Each pass moves a
+point part-way to the average of its edge neighbours, weighted by the inverse
+of the edge's length in the point metric (a metric-weighted Laplacian: short
+metric edges pull harder), then undoes the move of every point of a cell that
+the pass inverted (repeated until no cell is inverted).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from . import geometry as G
+from . import topology as T
+
+
+def smooth(mesh, *, free: np.ndarray, passes: int = 1, relax: float = 0.5, metric: np.ndarray | None = None,
+           orientation: float | None = None):
+    """Smoothed copy of ``mesh``.
+
+    free : (N,) bool points allowed to move; metric : optional (N, d, d) point
+    metric for the edge weights; orientation : sign of planar 2D cells (default
+    the mesh's own). Returns (new_mesh, moved (N,) bool).
+    """
+    if passes <= 0 or not free.any():
+        return mesh, np.zeros(mesh.n_points, bool)
+    if orientation is None:
+        orientation = G.mesh_orientation(mesh)
+    free = free & ~T.boundary_points(mesh)
+    e = T.edges(mesh)
+    n = mesh.n_points
+    pts = mesh.points.copy()
+    if metric is not None:
+        from .selection import metric_edge_length
+
+        w = 1.0 / np.maximum(metric_edge_length(pts, metric, e), 1e-12)
+    else:
+        w = np.ones(len(e))
+    W = sp.csr_matrix((np.r_[w, w], (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])), shape=(n, n))
+    wsum = np.asarray(W.sum(axis=1)).ravel()
+    moved_any = np.zeros(n, bool)
+    pc = T.point_cells(mesh)
+    for _ in range(passes):
+        avg = (W @ pts) / np.maximum(wsum, 1e-300)[:, None]
+        new = pts.copy()
+        new[free] = (1 - relax) * pts[free] + relax * avg[free]
+        moving = free.copy()
+        for _ in range(10):
+            bad_pts = _points_of_inverted_cells(mesh, new, moving, pc, orientation)
+            if not bad_pts.any():
+                break
+            new[bad_pts] = pts[bad_pts]
+            moving &= ~bad_pts
+        moved_any |= moving
+        pts = new
+    return mesh.replace(points=pts), moved_any
+
+
+def _points_of_inverted_cells(mesh, pts, moving, pc, orientation):
+    """(N,) bool: moving points that belong to a cell inverted under ``pts``."""
+    cells_touched = np.asarray(pc[np.flatnonzero(moving)].sum(axis=0)).ravel() > 0
+    bad = np.zeros(mesh.n_points, bool)
+    off = T.cell_offsets(mesh)
+    for bi, b in enumerate(mesh.cells):
+        sel = cells_touched[off[bi]:off[bi + 1]]
+        if not sel.any():
+            continue
+        conn = b.data[sel]
+        inv = G.inverted_mask(pts, b.type, conn, orientation)
+        if inv.any():
+            bad[conn[inv].ravel()] = True
+    return bad & moving
