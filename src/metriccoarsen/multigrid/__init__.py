@@ -1,0 +1,29 @@
+"""Geometric multigrid on the coarse mesh hierarchy (issue 8).
+
+* :mod:`.shape` reference elements, shape functions, quadrature (all six cell types);
+* :mod:`.prolongation` point location and shape-function prolongation;
+* :mod:`.operators` P1/Q1 finite-element diffusion operator, Dirichlet elimination;
+* :mod:`.cycle` Galerkin V-cycle, as a solver and as a CG preconditioner;
+* :mod:`.bench` the ``solve-bench`` comparison with PyAMG;
+* :mod:`.grids` small structured and hybrid meshes for tests and benchmarks.
+"""
+
+from .cycle import MultigridSolver, SolveResult, convergence_factor, hierarchy_operators, multigrid_solver
+from .operators import DiffusionProblem, diffusion_problem, dirichlet_mask, load_vector, stiffness_matrix
+from .prolongation import interpolation_matrix, locate, prolongation
+
+__all__ = [
+    "prolongation",
+    "locate",
+    "interpolation_matrix",
+    "stiffness_matrix",
+    "load_vector",
+    "dirichlet_mask",
+    "diffusion_problem",
+    "DiffusionProblem",
+    "multigrid_solver",
+    "MultigridSolver",
+    "SolveResult",
+    "convergence_factor",
+    "hierarchy_operators",
+]

@@ -1,0 +1,226 @@
+"""Geometric multigrid V-cycle on a hierarchy of prolongations.
+
+Given the fine operator ``A_0`` and prolongations ``P_l`` (n_l, n_{l+1}), the
+coarse operators are Galerkin products ``A_{l+1} = P_l^T A_l P_l``; the coarsest
+is factorised once (``scipy.sparse.linalg.splu``). One V-cycle:
+
+    pre-smooth on A_l -> restrict the residual (P^T) -> recurse -> prolong (P)
+    and correct -> post-smooth
+
+Smoothers: weighted Jacobi (``omega``) or Gauss-Seidel through sparse
+triangular solves (forward sweeps before, backward sweeps after, so the cycle
+is symmetric and can precondition CG).
+
+The convergence factor of a run is the geometric mean of the residual
+reduction per cycle, ``(|r_n| / |r_0|)^(1/n)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from ..errors import ParameterError
+
+
+@dataclass
+class SolveResult:
+    """x : (n,) solution; residuals : list of |b - A x| (index 0 = initial);
+    iterations : cycles (or CG iterations) run; factor : mean reduction per
+    iteration; converged : reached the tolerance."""
+
+    x: np.ndarray
+    residuals: list
+    iterations: int
+    factor: float
+    converged: bool
+
+
+def convergence_factor(residuals) -> float:
+    """Geometric mean of the residual reduction per iteration."""
+    r = np.asarray(residuals, dtype=np.float64)
+    if len(r) < 2 or r[0] == 0:
+        return 0.0
+    last = max(r[-1], 1e-300)
+    return float((last / r[0]) ** (1.0 / (len(r) - 1)))
+
+
+@dataclass
+class _Level:
+    A: sp.csr_matrix
+    P: sp.csr_matrix | None = None  # to this level from the next coarser
+    R: sp.csr_matrix | None = None
+    dinv: np.ndarray | None = None
+    lower: sp.csr_matrix | None = None
+    upper: sp.csr_matrix | None = None
+
+
+@dataclass
+class MultigridSolver:
+    """A V-cycle solver; build with :func:`multigrid_solver`.
+
+    levels : finest first; ``levels[l].P`` prolongs from level l+1 to l.
+    """
+
+    levels: list
+    smoother: str = "gauss_seidel"
+    omega: float = 2.0 / 3.0
+    presmooth: int = 1
+    postsmooth: int = 1
+    coarse: object = field(default=None, repr=False)
+
+    # --------------------------------------------------------------- smoothing
+    def _smooth(self, lvl: _Level, x, b, sweeps, forward: bool):
+        for _ in range(sweeps):
+            r = b - lvl.A @ x
+            if self.smoother == "jacobi":
+                x = x + self.omega * lvl.dinv * r
+            else:
+                T = lvl.lower if forward else lvl.upper
+                x = x + spla.spsolve_triangular(T, r, lower=forward)
+        return x
+
+    def _cycle(self, l: int, b, x):
+        lvl = self.levels[l]
+        if l == len(self.levels) - 1:
+            return self.coarse.solve(b)
+        x = self._smooth(lvl, x, b, self.presmooth, True)
+        r = b - lvl.A @ x
+        e = self._cycle(l + 1, lvl.R @ r, np.zeros(lvl.P.shape[1]))
+        x = x + lvl.P @ e
+        return self._smooth(lvl, x, b, self.postsmooth, False)
+
+    def vcycle(self, b, x=None) -> np.ndarray:
+        """One V-cycle from ``x`` (zeros if None) for ``A_0 x = b``."""
+        b = np.asarray(b, dtype=np.float64)
+        x = np.zeros_like(b) if x is None else np.asarray(x, dtype=np.float64).copy()
+        return self._cycle(0, b, x)
+
+    # ------------------------------------------------------------------ solves
+    def solve(self, b, *, x0=None, tol: float = 1e-8, maxiter: int = 200) -> SolveResult:
+        """Stand-alone V-cycles until ``|r| <= tol * |r_0|``."""
+        A = self.levels[0].A
+        b = np.asarray(b, dtype=np.float64)
+        x = np.zeros_like(b) if x0 is None else np.asarray(x0, dtype=np.float64).copy()
+        res = [float(np.linalg.norm(b - A @ x))]
+        it = 0
+        while res[-1] > tol * res[0] and it < maxiter:
+            x = self._cycle(0, b, x)
+            it += 1
+            res.append(float(np.linalg.norm(b - A @ x)))
+            if not np.isfinite(res[-1]) or res[-1] > 1e6 * res[0]:
+                break
+        return SolveResult(x, res, it, convergence_factor(res), bool(res[-1] <= tol * res[0]))
+
+    def aspreconditioner(self) -> spla.LinearOperator:
+        """One V-cycle from zero as a LinearOperator (symmetric for CG)."""
+        n = self.levels[0].A.shape[0]
+        return spla.LinearOperator((n, n), matvec=lambda r: self.vcycle(np.ravel(r)), dtype=np.float64)
+
+    def cg(self, b, *, tol: float = 1e-8, maxiter: int = 200) -> SolveResult:
+        """scipy CG preconditioned by one V-cycle, to ``|r| <= tol * |b|``."""
+        A = self.levels[0].A
+        b = np.asarray(b, dtype=np.float64)
+        res = [float(np.linalg.norm(b))]
+
+        def cb(xk):
+            res.append(float(np.linalg.norm(b - A @ xk)))
+
+        x, info = spla.cg(A, b, rtol=tol, atol=0.0, maxiter=maxiter, M=self.aspreconditioner(), callback=cb)
+        return SolveResult(x, res, len(res) - 1, convergence_factor(res), info == 0)
+
+    @property
+    def operator_complexity(self) -> float:
+        """sum of nnz over levels / nnz of the finest."""
+        return float(sum(l.A.nnz for l in self.levels) / self.levels[0].A.nnz)
+
+    @property
+    def sizes(self) -> list:
+        return [l.A.shape[0] for l in self.levels]
+
+
+def multigrid_solver(A, prolongations, *, smoother: str = "gauss_seidel", omega: float | None = None,
+                     presmooth: int = 1, postsmooth: int = 1) -> MultigridSolver:
+    """Build the Galerkin hierarchy.
+
+    Parameters
+    ----------
+    A : (n_0, n_0) sparse symmetric positive definite matrix.
+    prolongations : list of sparse (n_l, n_{l+1}) matrices, finest first.
+    smoother : ``"gauss_seidel"`` (forward before, backward after) or ``"jacobi"``.
+    omega : Jacobi weight (default 2/3).
+    """
+    if smoother not in ("gauss_seidel", "jacobi"):
+        raise ParameterError(f"smoother must be 'gauss_seidel' or 'jacobi', got {smoother!r}")
+    if presmooth < 0 or postsmooth < 0:
+        raise ParameterError(f"presmooth/postsmooth must be >= 0, got {presmooth}, {postsmooth}")
+    A = sp.csr_matrix(A, dtype=np.float64)
+    levels = []
+    for l, P in enumerate(list(prolongations)):
+        P = sp.csr_matrix(P, dtype=np.float64)
+        if P.shape[0] != A.shape[0]:
+            raise ParameterError(f"prolongation {l} has {P.shape[0]} rows for a level of {A.shape[0]} unknowns")
+        lvl = _Level(A=A, P=P, R=P.T.tocsr())
+        levels.append(lvl)
+        Ac = (lvl.R @ A @ P).tocsr()
+        Ac = ((Ac + Ac.T) * 0.5).tocsr()
+        Ac.eliminate_zeros()
+        A = Ac
+    levels.append(_Level(A=A))
+    for lvl in levels[:-1]:
+        d = lvl.A.diagonal()
+        if (d <= 0).any():
+            raise ParameterError(f"operator has {int((d <= 0).sum())} non-positive diagonal entries")
+        lvl.dinv = 1.0 / d
+        lvl.lower = sp.tril(lvl.A, format="csr")
+        lvl.upper = sp.triu(lvl.A, format="csr")
+    coarse = spla.splu(levels[-1].A.tocsc())
+    return MultigridSolver(levels, smoother, 2.0 / 3.0 if omega is None else float(omega), presmooth, postsmooth, coarse)
+
+
+def hierarchy_operators(meshes, parents=None, *, hints=None, source=1.0, conductivity=None, walls="all",
+                        boundary_value=0.0):
+    """Fine problem and free-point prolongations of a mesh hierarchy.
+
+    Parameters
+    ----------
+    meshes : list of HybridMesh, finest first (the fine mesh, then each coarser level).
+    parents : optional list (len(meshes) - 1) of (n_{l+1},) point_parent arrays
+        (coarse point -> index in the finer mesh), or None entries.
+    hints : optional list of (n_l,) fine_to_coarse arrays (location hints).
+    source, conductivity, walls, boundary_value : see :func:`.operators.diffusion_problem`.
+
+    Returns (problem, prolongations): the fine :class:`~.operators.DiffusionProblem`
+    and the list of (n_free_l, n_free_{l+1}) CSR prolongations. Dirichlet points of
+    a coarse level: those of its parent points when ``parents`` is given, else the
+    ``walls`` rule applied to the coarse mesh.
+    """
+    from .operators import diffusion_problem, dirichlet_mask, reduced_prolongation
+    from .prolongation import prolongation
+
+    meshes = list(meshes)
+    if len(meshes) < 1:
+        raise ParameterError("hierarchy_operators: need at least the fine mesh")
+    n = len(meshes) - 1
+    parents = list(parents) if parents is not None else [None] * n
+    hints = list(hints) if hints is not None else [None] * n
+    if len(parents) != n or len(hints) != n:
+        raise ParameterError(f"hierarchy_operators: {len(meshes)} meshes need {n} parents/hints, got {len(parents)}/{len(hints)}")
+    prob = diffusion_problem(meshes[0], source=source, conductivity=conductivity, walls=walls,
+                             boundary_value=boundary_value)
+    mask = dirichlet_mask(meshes[0], walls=walls)
+    Ps = []
+    for l in range(n):
+        fine, coarse = meshes[l], meshes[l + 1]
+        P = prolongation(fine, coarse, point_parent=parents[l], fine_to_coarse=hints[l])
+        if parents[l] is not None:
+            cmask = mask[np.asarray(parents[l], dtype=np.int64)]
+        else:
+            w = walls if not (hasattr(walls, "dtype") or isinstance(walls, np.ndarray)) else "all"
+            cmask = dirichlet_mask(coarse, walls=w)
+        Ps.append(reduced_prolongation(P, np.flatnonzero(~mask), np.flatnonzero(~cmask)))
+        mask = cmask
+    return prob, Ps
