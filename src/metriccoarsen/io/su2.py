@@ -143,7 +143,7 @@ class _Text:
         if len(rows) < n:
             raise self.err(
                 f"truncated {what} section: {n} lines announced, only {len(rows)} before the end of the file",
-                len(self.start) - 1,
+                self.nonblank[-1],
             )
         return rows
 
