@@ -168,7 +168,7 @@ def _numbers(src: _Src, start: int, end: int, dtype, what: str) -> np.ndarray:
     if not ok:
         conv = int if dtype is np.int64 else float
         line, tok = _bad_token_line(src, start, end, conv)
-        raise src.error(f"bad token {tok!r} in ${what} (expected {'an integer' if conv is int else 'a number'})",
+        raise src.error(f"bad token {tok!r} in {what} (expected {'an integer' if conv is int else 'a number'})",
                         line=line)
     return arr
 
@@ -214,7 +214,7 @@ def _read_v2(src: _Src, secs):
         n_nodes = int(head)
     except ValueError:
         raise src.error(f"bad node count {head.decode('latin-1').strip()!r}", ns) from None
-    vals = _numbers(src, body, ne, np.float64, "Nodes")
+    vals = _numbers(src, body, ne, np.float64, "$Nodes")
     if vals.size != 4 * n_nodes:
         raise src.error(f"$Nodes declares {n_nodes} nodes but holds {vals.size} numbers "
                         f"(expected {4 * n_nodes}: tag x y z per node)", ns)
@@ -231,7 +231,7 @@ def _read_v2(src: _Src, secs):
     except ValueError:
         raise src.error(f"bad element count {head.decode('latin-1').strip()!r}", es) from None
     counts = _line_token_counts(src.data[body:ee])
-    ev = _numbers(src, body, ee, np.int64, "Elements")
+    ev = _numbers(src, body, ee, np.int64, "$Elements")
     if ev.size != counts.sum():
         raise src.error("could not parse $Elements", es)
     lines = np.flatnonzero(counts)
@@ -278,7 +278,7 @@ def _read_entities_41(src: _Src, secs):
     if "Entities" not in secs:
         return out
     s, e = secs["Entities"][0]
-    v = _numbers(src, s, e, np.float64, "Entities")
+    v = _numbers(src, s, e, np.float64, "$Entities")
     try:
         counts = v[:4].astype(int)
         p = 4
@@ -305,7 +305,7 @@ def _read_v41(src: _Src, secs):
     if "Nodes" not in secs:
         raise src.error("no $Nodes section")
     ns, ne = secs["Nodes"][0]
-    v = _numbers(src, ns, ne, np.float64, "Nodes")
+    v = _numbers(src, ns, ne, np.float64, "$Nodes")
     tags_l, xyz_l = [], []
     try:
         nblocks, n_nodes = int(v[0]), int(v[1])
@@ -333,7 +333,7 @@ def _read_v41(src: _Src, secs):
     if "Elements" not in secs:
         raise src.error("no $Elements section")
     es, ee = secs["Elements"][0]
-    ev = _numbers(src, es, ee, np.int64, "Elements")
+    ev = _numbers(src, es, ee, np.int64, "$Elements")
     by_type: dict[str, list] = {}
     multi = []
     try:
