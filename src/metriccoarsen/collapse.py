@@ -1,0 +1,909 @@
+"""Batched edge contraction with validity checks: the *mechanism* of coarsening.
+
+:func:`collapse` takes candidate collapses (point ``remove[i]`` merges into
+point ``keep[i]``, which stays where it is), optionally bundled into compound
+groups (a chord or sheet of a boundary layer), and applies as many of them as
+it legally can, in independent batches. Which edges to propose is the policy's
+business (:mod:`metriccoarsen.selection`); this module only decides whether a
+collapse is legal and carries it out.
+
+One call runs up to ``max_rounds`` rounds, each:
+
+1. **Cheap per-candidate rejections** on the current connectivity: protected
+   points, ``remove == keep`` or not an edge of a cell, a point removed twice
+   in one group or removed and kept by one group, the boundary rule (a removed
+   boundary point needs a boundary edge to a boundary point) and, with
+   ``zone_rule``, the zone rule (every boundary zone of the removed point must
+   contain the edge ``(remove, keep)``, i.e. have a facet with both points:
+   corner points between two zones only move along the zones' junction, and in
+   2D never; every cell zone around the removed point must contain a cell with
+   the edge, so cell-zone interfaces stay put). A failing candidate rejects
+   its whole group.
+2. **Independent set of groups** (Luby rounds, deterministic): the *star* of a
+   group is the set of cells containing one of its removed points. Groups are
+   ranked by priority (highest first), ties broken by a splitmix64 hash of the
+   group's first candidate index. A group wins when it has the highest rank on
+   every cell of its star (``np.maximum.at`` over the star incidence) and no
+   higher group keeps one of its removed points or removes one of its kept
+   points; winners block their neighbours; repeat until every group is
+   selected or blocked. So stars in one batch are disjoint and no chain
+   ``u -> v, v -> w`` happens in one round.
+3. **Apply**: ``remap = arange(N); remap[remove] = keep``; the cells of the
+   stars get ``remap[conn]`` and the per-type transition table of
+   :mod:`metriccoarsen.transitions` gives their new type and node order, or
+   VANISH, or ILLEGAL. Boundary facets touching a removed point are remapped
+   with their own tables (keeping their zone); facets that become duplicates
+   merge.
+4. **Check** the changed cells, cheap first, geometry last: illegal
+   transitions; duplicate cells (same sorted nodes); faces in more than two
+   cells; boundary topology (a face of a changed cell that is a boundary face
+   after the collapse must be the image of a boundary face before it, and the
+   image of every old boundary face must still be a boundary face); every
+   tagged facet touching a removed point must still be a face of exactly one
+   cell; inverted cells (``geometry.inverted_mask``; planar 2D relative to the
+   input orientation; surfaces: the new cell's normal against the old one's);
+   low quality: scaled Jacobian below ``min(min_quality, old value)`` (an
+   absolute floor, relaxed for cells that were already worse than it, so a
+   collapse never makes a cell worse than both the floor and its old self).
+   Cell-local failures belong to the one group owning the cell (stars are
+   disjoint). A face or duplicate failure involving cells of two groups
+   defers both groups to the next round. Failing groups are reverted and the
+   rest re-applied and re-checked until a batch passes.
+5. **Commit** the batch and go on with the still undecided groups on the
+   updated connectivity.
+
+Within one call a point that has absorbed another point is not removed
+afterwards (its candidates end as CONFLICT; the caller may retry them in the
+next call, mapped through ``fine_to_coarse``); a candidate whose removed or
+kept point was removed by another accepted group also ends as CONFLICT.
+Groups still undecided after ``max_rounds`` rounds end as CONFLICT.
+
+Compaction happens once per call: vanished cells and facets are dropped,
+points renumbered with a cumulative sum, parent maps composed, point data
+taken from the surviving (kept) points and cell data / zones from the parent
+cells.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from . import cells as C
+from . import geometry as G
+from . import topology as T
+from .errors import ParameterError
+from .mesh import CellBlock, HybridMesh
+from .transitions import ILLEGAL, STANDARD, TYPE_CODE, VANISH, transition_table
+
+__all__ = ["collapse", "CollapseResult", "Reason"]
+
+
+class Reason(enum.IntEnum):
+    """Outcome of one candidate (stored as int8 in :attr:`CollapseResult.reason`)."""
+
+    ACCEPTED = 0
+    CONFLICT = 1  #: not in an independent set in this call (may be retried)
+    PROTECTED = 2
+    ILLEGAL_TRANSITION = 3
+    INVERTED = 4
+    LOW_QUALITY = 5
+    DUPLICATE_CELL = 6
+    NONMANIFOLD_FACE = 7
+    BOUNDARY = 8
+    NOT_AN_EDGE = 9
+    BAD_GROUP = 10  #: a point removed twice, or removed and kept, within one group
+
+
+@dataclass(frozen=True, eq=False)
+class CollapseResult:
+    """Result of :func:`collapse`.
+
+    mesh : HybridMesh after the accepted collapses, compacted.
+    fine_to_coarse : (n_fine,) int64 index in ``mesh`` of the point each input point became.
+    point_parent : (n_coarse,) int64 input index of each surviving point
+        (``fine_to_coarse[point_parent] == arange(n_coarse)``).
+    accepted : (m,) bool per candidate.
+    reason : (m,) int8 :class:`Reason` code per candidate.
+    cell_parent : tuple of (n_b,) int64, per output cell block, the global
+        input cell index each output cell came from.
+    facet_parent : tuple of (n_b,) int64, the same for the facet blocks.
+    rounds : number of rounds run.
+    """
+
+    mesh: HybridMesh
+    fine_to_coarse: np.ndarray
+    point_parent: np.ndarray
+    accepted: np.ndarray
+    reason: np.ndarray
+    cell_parent: tuple
+    facet_parent: tuple
+    rounds: int
+
+    @property
+    def n_accepted(self) -> int:
+        return int(self.accepted.sum())
+
+
+# --------------------------------------------------------------------------- helpers
+_TYPES = C.TYPE_ORDER
+_NN = np.array([C.NUM_NODES[t] for t in _TYPES], np.int64)
+
+
+def _splitmix64(x: np.ndarray) -> np.ndarray:
+    """Deterministic 64-bit hash of non-negative integers (splitmix64 finaliser)."""
+    z = np.asarray(x, dtype=np.uint64) + np.uint64(0x9E3779B97F4A7C15)
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return z ^ (z >> np.uint64(31))
+
+
+def _expand_rows(indptr: np.ndarray, rows: np.ndarray):
+    """Positions of the CSR entries of ``rows``: (entry positions, row position of each)."""
+    start = indptr[rows]
+    cnt = indptr[rows + 1] - start
+    tot = int(cnt.sum())
+    if tot == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    which = np.repeat(np.arange(len(rows)), cnt)
+    csum = np.cumsum(cnt) - cnt
+    pos = np.arange(tot) - np.repeat(csum, cnt) + np.repeat(start, cnt)
+    return pos, which
+
+
+def _adjacency_table() -> np.ndarray:
+    """(n_types, 8, 8) bool: local nodes a, b joined by an edge of the type."""
+    adj = np.zeros((len(_TYPES), 8, 8), bool)
+    for i, t in enumerate(_TYPES):
+        e = C.EDGES[t]
+        adj[i, e[:, 0], e[:, 1]] = True
+        adj[i, e[:, 1], e[:, 0]] = True
+    return adj
+
+
+_ADJ = _adjacency_table()
+
+
+def _faces_of(conn: np.ndarray, ctype: np.ndarray, dim: int):
+    """Faces of a set of cells, sorted node lists, per face size.
+
+    conn : (n, W) int64; ctype : (n,) type codes. Returns dict size ->
+    ((F, size) sorted nodes, (F,) row in conn).
+    """
+    out: dict[int, tuple[list, list]] = {}
+    for tc in np.unique(ctype):
+        t = _TYPES[int(tc)]
+        rows = np.flatnonzero(ctype == tc)
+        sub = conn[rows]
+        for f in C.FACES[t]:
+            out.setdefault(len(f), ([], []))
+            out[len(f)][0].append(sub[:, list(f)])
+            out[len(f)][1].append(rows)
+    res = {}
+    for k, (a, r) in out.items():
+        res[k] = (np.sort(np.concatenate(a), axis=1), np.concatenate(r))
+    return res
+
+
+def _dedup_sorted(s: np.ndarray):
+    """Rows of sorted node lists with repeats dropped: dict size -> (rows, origin)."""
+    if len(s) == 0:
+        return {}
+    k = s.shape[1]
+    new = np.ones(s.shape, bool)
+    new[:, 1:] = s[:, 1:] != s[:, :-1]
+    nd = new.sum(axis=1)
+    out = {}
+    for d in np.unique(nd):
+        rows = np.flatnonzero(nd == d)
+        out[int(d)] = (s[rows][new[rows]].reshape(len(rows), int(d)), rows)
+    return out
+
+
+def _ids(parts: list[np.ndarray]):
+    """Common integer ids of the rows of several (n_i, k) sorted arrays."""
+    lens = [len(p) for p in parts]
+    allr = np.concatenate(parts) if parts else np.zeros((0, 1), np.int64)
+    _, inv, _ = T.unique_rows(allr)
+    nu = int(inv.max()) + 1 if len(inv) else 0
+    out, o = [], 0
+    for n in lens:
+        out.append(inv[o : o + n])
+        o += n
+    return out, nu
+
+
+def _validate(mesh, remove, keep, group, priority, protect, min_quality, orientation, max_rounds):
+    n = mesh.n_points
+
+    def as_index(a, name):
+        a = np.asarray(a)
+        if a.ndim != 1:
+            raise ParameterError(f"{name} must be a 1-D array of point indices, got shape {a.shape}")
+        if a.size and not np.issubdtype(a.dtype, np.integer):
+            raise ParameterError(f"{name} must hold integers, got dtype {a.dtype}")
+        a = a.astype(np.int64)
+        bad = (a < 0) | (a >= n)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise ParameterError(f"{name}[{i}] = {int(a[i])} is not a point index in [0, {n})")
+        return a
+
+    remove = as_index(remove, "remove")
+    keep = as_index(keep, "keep")
+    m = len(remove)
+    if len(keep) != m:
+        raise ParameterError(f"keep has {len(keep)} entries, remove has {m}")
+    if group is None:
+        gid = np.arange(m, dtype=np.int64)
+    else:
+        g = np.asarray(group)
+        if g.shape != (m,):
+            raise ParameterError(f"group must have shape ({m},), got {g.shape}")
+        _, gid = np.unique(g.astype(np.int64), return_inverse=True)
+        gid = gid.ravel().astype(np.int64)
+    if priority is None:
+        pri = np.zeros(m)
+    else:
+        pri = np.asarray(priority, dtype=np.float64)
+        if pri.shape != (m,):
+            raise ParameterError(f"priority must have shape ({m},), got {pri.shape}")
+        if not np.isfinite(pri).all():
+            i = int(np.flatnonzero(~np.isfinite(pri))[0])
+            raise ParameterError(f"priority[{i}] = {pri[i]} is not finite")
+    if protect is None:
+        prot = np.zeros(n, bool)
+    else:
+        prot = np.asarray(protect, dtype=bool)
+        if prot.shape != (n,):
+            raise ParameterError(f"protect must have shape ({n},) (one flag per point), got {prot.shape}")
+    mq = float(min_quality)
+    if not np.isfinite(mq) or mq < 0 or mq > 1:
+        raise ParameterError(f"min_quality must be in [0, 1], got {min_quality}")
+    if int(max_rounds) < 1:
+        raise ParameterError(f"max_rounds must be >= 1, got {max_rounds}")
+    if orientation is None:
+        orient = G.mesh_orientation(mesh)
+    else:
+        orient = float(orientation)
+        if orient not in (1.0, -1.0):
+            raise ParameterError(f"orientation must be +1 or -1, got {orientation}")
+    return remove, keep, gid, pri, prot, mq, orient
+
+
+# --------------------------------------------------------------------------- the engine
+class _State:
+    """Mutable working copy of the connectivity (input point ids throughout).
+
+    conn : (n_cells, W) int64 padded with the sentinel N; ctype : (n_cells,) int8;
+    alive : (n_cells,) bool; the same for facets (f*). cur : (N + 1,) current
+    representative of every input point; removed / absorbed : (N + 1,) bool.
+    """
+
+    def __init__(self, mesh: HybridMesh):
+        N = mesh.n_points
+        self.N = N
+        W = max(C.NUM_NODES[b.type] for b in mesh.cells)
+        nc = mesh.n_cells
+        self.conn = np.full((nc, W), N, np.int64)
+        self.ctype = np.empty(nc, np.int8)
+        self.czone = np.empty(nc, np.int64)
+        o = 0
+        for b, z in zip(mesh.cells, mesh.cell_zone):
+            k = C.NUM_NODES[b.type]
+            self.conn[o : o + len(b), :k] = b.data
+            self.ctype[o : o + len(b)] = TYPE_CODE[b.type]
+            self.czone[o : o + len(b)] = z
+            o += len(b)
+        self.alive = np.ones(nc, bool)
+        Wf = max([C.NUM_NODES[b.type] for b in mesh.facets], default=2)
+        nf = mesh.n_facets
+        self.fconn = np.full((nf, Wf), N, np.int64)
+        self.ftype = np.empty(nf, np.int8)
+        self.fzone = np.empty(nf, np.int64)
+        o = 0
+        for b, z in zip(mesh.facets, mesh.facet_zone):
+            k = C.NUM_NODES[b.type]
+            self.fconn[o : o + len(b), :k] = b.data
+            self.ftype[o : o + len(b)] = TYPE_CODE[b.type]
+            self.fzone[o : o + len(b)] = z
+            o += len(b)
+        self.falive = np.ones(nf, bool)
+        self.cur = np.arange(N + 1, dtype=np.int64)
+        self.removed = np.zeros(N + 1, bool)
+        self.absorbed = np.zeros(N + 1, bool)
+        self.removed_ids = np.zeros(0, np.int64)
+
+
+def _apply_table(conn, ctype, rows_idx, remap, kind_out, nk_out):
+    """Remap cells ``rows_idx`` of (conn, ctype) in place through the transition tables.
+
+    kind_out : (len(rows_idx),) int8 filled with STANDARD / VANISH / ILLEGAL.
+    """
+    sub_t = ctype[rows_idx]
+    for tc in np.unique(sub_t):
+        t = _TYPES[int(tc)]
+        k = C.NUM_NODES[t]
+        loc = np.flatnonzero(sub_t == tc)
+        ci = rows_idx[loc]
+        r = remap[conn[ci, :k]]
+        tab = transition_table(t)
+        row = tab.lookup(r)
+        kd = tab.kind[row]
+        kind_out[loc] = kd
+        st = kd == STANDARD
+        if not st.any():
+            continue
+        nt = tab.new_type[row]
+        for t2 in np.unique(nt[st]):
+            sel = st & (nt == t2)
+            k2 = int(_NN[int(t2)])
+            order = tab.order[row[sel], :k2]
+            new = np.take_along_axis(r[sel], order, axis=1)
+            cc = ci[sel]
+            conn[cc, :k2] = new
+            conn[cc, k2:] = nk_out
+            ctype[cc] = t2
+
+
+def collapse(
+    mesh: HybridMesh,
+    remove,
+    keep,
+    *,
+    group=None,
+    priority=None,
+    protect=None,
+    min_quality: float = 0.05,
+    orientation: float | None = None,
+    max_rounds: int = 8,
+    check_boundary: bool = True,
+    zone_rule: bool = True,
+) -> CollapseResult:
+    """Apply candidate edge collapses ``remove[i] -> keep[i]`` in legal independent batches.
+
+    Parameters
+    ----------
+    mesh : HybridMesh (not modified).
+    remove, keep : (m,) int64 point indices; ``remove[i]`` merges into ``keep[i]``
+        (which stays in place). The pair must be an edge of a cell.
+    group : (m,) int64, optional, compound-collapse ids: all candidates of one
+        group are applied, checked and accepted or rejected together (default:
+        every candidate alone).
+    priority : (m,) float64, optional; higher goes first when groups conflict
+        (a group's priority is the maximum of its candidates'); ties are broken
+        by a deterministic hash of the group's first candidate index.
+    protect : (N,) bool, optional, points that must not be removed.
+    min_quality : float in [0, 1]; a changed cell is rejected when its scaled
+        Jacobian falls below ``min(min_quality, its old scaled Jacobian)``.
+    orientation : +1 / -1, orientation of a planar 2D mesh (default: the
+        sign of its total area, ``geometry.mesh_orientation``).
+    max_rounds : int >= 1, independent batches applied in this call.
+    check_boundary : bool; False skips the per-point boundary rule (a removed
+        boundary point must move along a boundary edge) and the zone rule; the
+        face-level boundary-topology checks always run.
+    zone_rule : bool; the zone rule described in the module docstring.
+
+    Returns
+    -------
+    CollapseResult
+
+    Raises
+    ------
+    ParameterError for arrays of the wrong shape, indices out of range or bad options.
+    """
+    remove, keep, gid, pri, prot, mq, orient = _validate(
+        mesh, remove, keep, group, priority, protect, min_quality, orientation, max_rounds
+    )
+    m = len(remove)
+    N = mesh.n_points
+    dim = mesh.dim
+    surface = dim == 2 and mesh.gdim == 3
+    points = mesh.points
+    st = _State(mesh)
+    A = T.point_cells(mesh)
+    indptr, indices = A.indptr.astype(np.int64), A.indices.astype(np.int64)
+    nG = int(gid.max()) + 1 if m else 0
+
+    reason = np.full(m, -1, np.int16)  # -1 undecided
+    gfinal = np.full(nG, -1, np.int16)  # final reason per group (-1 undecided)
+
+    # group ranks: priority, then hash of the first candidate index
+    first = np.full(nG, m, np.int64)
+    np.minimum.at(first, gid, np.arange(m))
+    gpri = np.full(nG, -np.inf)
+    np.maximum.at(gpri, gid, pri)
+    order = np.lexsort((_splitmix64(first), gpri))
+    grank = np.empty(nG, np.int64)
+    grank[order] = np.arange(nG)
+
+    def reject(cmask, r):
+        """Candidates in cmask (undecided) get reason r; their groups fail."""
+        cm = cmask & (reason < 0)
+        reason[cm] = r
+        g = np.unique(gid[cm])
+        g = g[gfinal[g] < 0]
+        gfinal[g] = r
+
+    # ---- static checks
+    reject(remove == keep, Reason.NOT_AN_EDGE)
+    reject(prot[remove], Reason.PROTECTED)
+    # bad groups: a point removed twice in one group, or removed and kept by one group
+    kr = gid * (N + 1) + remove
+    kk = gid * (N + 1) + keep
+    srt = np.argsort(kr, kind="stable")
+    dup = np.zeros(m, bool)
+    if m > 1:
+        d = kr[srt][1:] == kr[srt][:-1]
+        dup[srt[1:][d]] = True
+        dup[srt[:-1][d]] = True
+    dup |= np.isin(kr, kk)
+    reject(dup, Reason.BAD_GROUP)
+
+    bpt = np.zeros(N + 1, bool)
+    bpt[:N] = T.boundary_points(mesh)
+    bfaces = T.boundary_faces(mesh)
+    bl = []
+    for k, f in bfaces.items():
+        if len(f):
+            bl.append(np.sort(np.stack([f, np.roll(f, -1, axis=1)], axis=2).reshape(-1, 2), axis=1))
+    bedge = np.unique(np.concatenate(bl) @ np.array([N + 1, 1])) if bl else np.zeros(0, np.int64)
+    zpos = {z.id: j for j, z in enumerate(mesh.zones)}
+    nz = len(mesh.zones)
+    Z = T.point_zones(mesh)
+    zcz = np.array(sorted(zpos), np.int64)
+    zcp = np.array([zpos[i] for i in sorted(zpos)], np.int64)
+
+    def zone_pos(ids):
+        return zcp[np.searchsorted(zcz, ids)]
+
+    cz_pos = zone_pos(st.czone) if len(st.czone) else st.czone
+    remap = np.arange(N + 1, dtype=np.int64)
+    rounds = 0
+
+    for rnd in range(int(max_rounds)):
+        und = reason < 0
+        if not und.any():
+            break
+        rounds = rnd + 1
+        # ---- per-round state checks
+        stale = und & (st.removed[remove] | st.removed[keep] | st.absorbed[remove])
+        reject(stale, Reason.CONFLICT)
+        und = reason < 0
+        # groups of undecided candidates whose group already failed
+        und &= gfinal[gid] < 0
+        ci = np.flatnonzero(und)
+        if len(ci) == 0:
+            break
+        u, v = remove[ci], keep[ci]
+        pos, which = _expand_rows(indptr, u)
+        pc = indices[pos]
+        okc = st.alive[pc]
+        pc, which = pc[okc], which[okc]
+        cc = st.conn[pc]
+        pu = (cc == u[which, None]).argmax(axis=1)
+        hasv = cc == v[which, None]
+        pv = hasv.argmax(axis=1)
+        edge = hasv.any(axis=1) & _ADJ[st.ctype[pc], pu, pv]
+        has_edge = np.bincount(which[edge], minlength=len(ci)) > 0
+        fail = np.zeros(m, bool)
+        fail[ci[~has_edge]] = True
+        reject(fail, Reason.NOT_AN_EDGE)
+        if check_boundary:
+            bad = np.zeros(len(ci), bool)
+            onb = bpt[u]
+            if onb.any():
+                key = np.minimum(u, v) * (N + 1) + np.maximum(u, v)
+                p = np.searchsorted(bedge, key)
+                inb = (p < len(bedge)) & (bedge[np.minimum(p, len(bedge) - 1)] == key) if len(bedge) else np.zeros(len(u), bool)
+                bad |= onb & ~(bpt[v] & inb)
+            if zone_rule and nz and st.falive.any():
+                # facet edges with their zone: key (edge, zone position)
+                fa = np.flatnonzero(st.falive)
+                fk = []
+                for tc in np.unique(st.ftype[fa]):
+                    k = int(_NN[int(tc)])
+                    rows = fa[st.ftype[fa] == tc]
+                    f = st.fconn[rows, :k]
+                    zp = zone_pos(st.fzone[rows])
+                    e = np.stack([f, np.roll(f, -1, axis=1)], axis=2)
+                    lo, hi = e.min(axis=2), e.max(axis=2)
+                    fk.append(((lo * (N + 1) + hi) * nz + zp[:, None]).ravel())
+                fkeys = np.unique(np.concatenate(fk))
+                zp_pos, zw = _expand_rows(Z.indptr.astype(np.int64), u)
+                if len(zp_pos):
+                    zj = Z.indices[zp_pos].astype(np.int64)
+                    uu, vv = u[zw], v[zw]
+                    key = (np.minimum(uu, vv) * (N + 1) + np.maximum(uu, vv)) * nz + zj
+                    p = np.searchsorted(fkeys, key)
+                    hit = (p < len(fkeys)) & (fkeys[np.minimum(p, len(fkeys) - 1)] == key)
+                    bad |= np.bincount(zw[~hit], minlength=len(ci)) > 0
+            if zone_rule:
+                # cell zones around u must all contain a cell with the edge (u, v)
+                czp = cz_pos[pc]
+                nzc = int(cz_pos.max()) + 1 if len(cz_pos) else 1
+                k_all = np.unique(which * nzc + czp)
+                k_edge = np.unique(which[edge] * nzc + czp[edge])
+                bad |= np.bincount(k_all // nzc, minlength=len(ci)) != np.bincount(k_edge // nzc, minlength=len(ci))
+            fail = np.zeros(m, bool)
+            fail[ci[bad]] = True
+            reject(fail, Reason.BOUNDARY)
+        # ---- independent set of the remaining groups
+        live_c = (reason[ci] < 0) & (gfinal[gid[ci]] < 0)
+        # candidates of groups with a failing member are out
+        keepc = live_c[which]
+        pc_l, which_l = pc[keepc], which[keepc]
+        cand = ci[live_c]
+        if len(cand) == 0:
+            continue
+        pg = gid[ci[which_l]]  # group of each (candidate, cell) pair
+        cg = gid[cand]
+        gact = np.zeros(nG, bool)
+        gact[cg] = True
+        selected = np.zeros(nG, bool)
+        cell_taken = np.zeros(len(st.alive), bool)
+        rem_taken = np.zeros(N + 1, bool)
+        keep_taken = np.zeros(N + 1, bool)
+        undec = gact.copy()
+        for _ in range(64):
+            pm = undec[pg]
+            cm = undec[cg]
+            if not cm.any():
+                break
+            cellmax = np.full(len(st.alive), -1, np.int64)
+            np.maximum.at(cellmax, pc_l[pm], grank[pg[pm]])
+            remmax = np.full(N + 1, -1, np.int64)
+            keepmax = np.full(N + 1, -1, np.int64)
+            np.maximum.at(remmax, remove[cand[cm]], grank[cg[cm]])
+            np.maximum.at(keepmax, keep[cand[cm]], grank[cg[cm]])
+            lose = np.zeros(nG, bool)
+            lp = pm & (cellmax[pc_l] != grank[pg])
+            lose[pg[lp]] = True
+            r = grank[cg]
+            lc = cm & ((keepmax[remove[cand]] > r) | (remmax[keep[cand]] > r) | (remmax[remove[cand]] > r))
+            lose[cg[lc]] = True
+            win = undec & ~lose
+            if not win.any():
+                break
+            selected |= win
+            wp = win[pg]
+            cell_taken[pc_l[wp]] = True
+            wc = win[cg]
+            rem_taken[remove[cand[wc]]] = True
+            keep_taken[keep[cand[wc]]] = True
+            undec &= ~win
+            # block the neighbours of the winners
+            blk = np.zeros(nG, bool)
+            bp = undec[pg] & cell_taken[pc_l]
+            blk[pg[bp]] = True
+            bc = undec[cg] & (keep_taken[remove[cand]] | rem_taken[remove[cand]] | rem_taken[keep[cand]])
+            blk[cg[bc]] = True
+            undec &= ~blk
+        if not selected.any():
+            continue
+        # ---- apply / check / revert until a batch passes
+        sel = selected.copy()
+        for _attempt in range(6):
+            if not sel.any():
+                break
+            res = _apply_and_check(
+                st, mesh, points, sel, gid, remove, keep, cand, cg, pc_l, pg, remap, indptr, indices,
+                dim, surface, orient, mq,
+            )
+            final_fail, defer, undo = res
+            if not (final_fail >= 0).any() and not defer.any():
+                break
+            undo()
+            ff = np.flatnonzero(final_fail >= 0)
+            for r_ in np.unique(final_fail[ff]):
+                g = ff[final_fail[ff] == r_]
+                cm = np.isin(gid, g) & (reason < 0)
+                reason[cm] = r_
+                gfinal[g] = r_
+            sel &= ~((final_fail >= 0) | defer)
+        else:
+            sel[:] = False  # gave up for this round: everything deferred
+        if not sel.any():
+            continue
+        # ---- commit
+        csel = cand[sel[cg]]
+        us, vs = remove[csel], keep[csel]
+        st.removed[us] = True
+        st.cur[us] = vs
+        st.absorbed[vs] = True
+        st.removed_ids = np.concatenate([st.removed_ids, us])
+        reason[csel] = Reason.ACCEPTED
+        gfinal[sel] = Reason.ACCEPTED
+        _merge_duplicate_facets(st)
+        if len(bedge):
+            a_, b_ = st.cur[bedge // (N + 1)], st.cur[bedge % (N + 1)]
+            ok_ = a_ != b_
+            bedge = np.unique(np.minimum(a_, b_)[ok_] * (N + 1) + np.maximum(a_, b_)[ok_])
+
+    # undecided -> CONFLICT; candidates of failed groups without own reason
+    und = reason < 0
+    g_r = gfinal[gid]
+    reason[und & (g_r >= 0)] = g_r[und & (g_r >= 0)]
+    reason[reason < 0] = Reason.CONFLICT
+    accepted = reason == Reason.ACCEPTED
+    out_mesh, f2c, parent, cpar, fpar = _compact(mesh, st)
+    return CollapseResult(
+        mesh=out_mesh,
+        fine_to_coarse=f2c,
+        point_parent=parent,
+        accepted=accepted,
+        reason=reason.astype(np.int8),
+        cell_parent=cpar,
+        facet_parent=fpar,
+        rounds=rounds,
+    )
+
+
+def _merge_duplicate_facets(st: _State):
+    """Drop alive facets whose sorted nodes repeat an earlier alive facet."""
+    fa = np.flatnonzero(st.falive)
+    if len(fa) < 2:
+        return
+    for tc in np.unique(st.ftype[fa]):
+        rows = fa[st.ftype[fa] == tc]
+        k = int(_NN[int(tc)])
+        s = np.sort(st.fconn[rows, :k], axis=1)
+        _, inv, cnt = T.unique_rows(s)
+        if (cnt > 1).any():
+            firstrow = np.full(len(cnt), len(rows), np.int64)
+            np.minimum.at(firstrow, inv, np.arange(len(rows)))
+            dupl = firstrow[inv] != np.arange(len(rows))
+            st.falive[rows[dupl]] = False
+
+
+def _apply_and_check(st, mesh, points, sel, gid, remove, keep, cand, cg, pc_l, pg, remap, indptr, indices,
+                     dim, surface, orient, mq):
+    """Apply the groups ``sel`` to ``st`` and check them.
+
+    Returns (final_fail (nG,) int16 reason or -1, defer (nG,) bool, undo callable).
+    """
+    N = st.N
+    nG = len(sel)
+    csel = cand[sel[cg]]
+    us, vs = remove[csel], keep[csel]
+    remap[us] = vs
+    owner_pt = np.full(N + 1, -1, np.int64)
+    owner_pt[us] = gid[csel]
+    # affected cells and their owner group
+    pm = sel[pg]
+    Acells, ia = np.unique(pc_l[pm], return_index=True)
+    Aown = pg[pm][ia]
+    old_conn = st.conn[Acells].copy()
+    old_type = st.ctype[Acells].copy()
+    kind = np.empty(len(Acells), np.int8)
+    _apply_table(st.conn, st.ctype, Acells, remap, kind, N)
+    van = kind == VANISH
+    st.alive[Acells[van]] = False
+    # facets touching a removed point
+    rm = np.zeros(N + 1, bool)
+    rm[us] = True
+    fa = np.flatnonzero(st.falive & rm[st.fconn].any(axis=1))
+    fold_conn = st.fconn[fa].copy()
+    fold_type = st.ftype[fa].copy()
+    fkind = np.empty(len(fa), np.int8)
+    if len(fa):
+        _apply_table(st.fconn, st.ftype, fa, remap, fkind, N)
+        st.falive[fa[fkind == VANISH]] = False
+    fown = owner_pt[fold_conn].max(axis=1) if len(fa) else np.zeros(0, np.int64)
+
+    def undo():
+        st.conn[Acells] = old_conn
+        st.ctype[Acells] = old_type
+        st.alive[Acells] = True
+        if len(fa):
+            st.fconn[fa] = fold_conn
+            st.ftype[fa] = fold_type
+            st.falive[fa] = True
+
+    final = np.full(nG, -1, np.int16)
+    defer = np.zeros(nG, bool)
+
+    def fail(groups, r):
+        g = np.unique(groups)
+        g = g[(g >= 0) & (final[g] < 0)]
+        final[g] = r
+
+    def fail_ids(bad_ids, id_lists, r):
+        """Attribute bad face/cell ids: one group involved -> final, several -> defer."""
+        if not len(bad_ids):
+            return
+        nu = int(max(int(x[0].max()) if len(x[0]) else 0 for x in id_lists) + 1)
+        nu = max(nu, int(bad_ids.max()) + 1)
+        gmin = np.full(nu, np.iinfo(np.int64).max)
+        gmax = np.full(nu, -1, np.int64)
+        for ids, own in id_lists:
+            ok = own >= 0
+            np.minimum.at(gmin, ids[ok], own[ok])
+            np.maximum.at(gmax, ids[ok], own[ok])
+        bmin, bmax = gmin[bad_ids], gmax[bad_ids]
+        has = bmax >= 0
+        single = has & (bmin == bmax)
+        fail(bmin[single], r)
+        multi = has & (bmin != bmax)
+        if multi.any():
+            bm = np.zeros(nu, bool)
+            bm[bad_ids[multi]] = True
+            for ids, own in id_lists:
+                hit = bm[ids] & (own >= 0)
+                defer[own[hit]] = True
+
+    # 1. illegal transitions
+    fail(Aown[kind == ILLEGAL], Reason.ILLEGAL_TRANSITION)
+    if len(fa):
+        fail(fown[fkind == ILLEGAL], Reason.BOUNDARY)
+    # 2. neighbourhood R: current cells containing a point of the old stars
+    P = np.unique(old_conn)
+    P = P[P < N]
+    inP = np.zeros(N + 1, bool)
+    inP[P] = True
+    extra = st.removed_ids[inP[st.cur[st.removed_ids]]] if len(st.removed_ids) else st.removed_ids
+    Q = np.concatenate([P, extra])
+    qpos, _ = _expand_rows(indptr, Q)
+    R = np.unique(indices[qpos])
+    inA = np.zeros(len(st.alive), bool)
+    inA[Acells] = True
+    rest = R[~inA[R] & st.alive[R]]
+    # faces: old A, rest, new A (alive, non-illegal), remapped old A faces
+    newA_ok = ~van & (kind != ILLEGAL)
+    fo = _faces_of(old_conn, old_type, dim)
+    fr = _faces_of(st.conn[rest], st.ctype[rest], dim)
+    fn = _faces_of(st.conn[Acells[newA_ok]], st.ctype[Acells[newA_ok]], dim)
+    Aown_new = Aown[newA_ok]
+    # remapped old faces (may shrink: a quad face with a merged edge is a triangle)
+    fm: dict[int, tuple[list, list]] = {}
+    for k, (s, r) in fo.items():
+        for k2, (s2, rows) in _dedup_sorted(np.sort(remap[s], axis=1)).items():
+            if k2 >= dim:
+                fm.setdefault(k2, ([], []))
+                fm[k2][0].append(s2)
+                fm[k2][1].append((k, rows))
+    # touched facets after the remap
+    ffac: dict[int, tuple] = {}
+    if len(fa):
+        alive_f = st.falive[fa] & (fkind != ILLEGAL)
+        for tc in np.unique(st.ftype[fa[alive_f]]):
+            k = int(_NN[int(tc)])
+            rows = np.flatnonzero(alive_f & (st.ftype[fa] == tc))
+            ffac[k] = (np.sort(st.fconn[fa[rows], :k], axis=1), fown[rows])
+    sizes = set(fo) | set(fr) | set(fn) | set(fm) | set(ffac)
+    empty = lambda k: (np.zeros((0, k), np.int64), np.zeros(0, np.int64))  # noqa: E731
+    old_is_bnd: dict[int, np.ndarray] = {}  # per old face size: (F_k,) was a boundary face
+    # descending sizes: remapped faces only shrink, so their origin is known first
+    for k in sorted(sizes, reverse=True):
+        so, ro = fo.get(k, empty(k))
+        sr, _ = fr.get(k, empty(k))
+        sn, rn = fn.get(k, empty(k))
+        sm_parts = fm.get(k, ([], []))
+        sm = np.concatenate(sm_parts[0]) if sm_parts[0] else np.zeros((0, k), np.int64)
+        sf, of_ = ffac.get(k, empty(k))
+        (io, ir, inn, im, iff), nu = _ids([so, sr, sn, sm, sf])
+        cnt_old = np.bincount(np.r_[io, ir], minlength=nu)
+        cnt_new = np.bincount(np.r_[inn, ir], minlength=nu)
+        old_is_bnd[k] = cnt_old[io] == 1
+        own_o = Aown[ro]
+        own_n = Aown_new[rn]
+        is_b = [old_is_bnd[k0][rows] for k0, rows in sm_parts[1]]
+        m_own = [Aown[fo[k0][1][rows]] for k0, rows in sm_parts[1]]
+        is_b = np.concatenate(is_b) if is_b else np.zeros(0, bool)
+        m_own = np.concatenate(m_own) if m_own else np.zeros(0, np.int64)
+        bi = im[is_b]
+        inB = np.zeros(nu, bool)
+        inB[bi] = True
+        lists = [(io, own_o), (inn, own_n), (bi, m_own[is_b]), (iff, of_)]
+        # non-manifold: a new face in more than two cells
+        bad = np.unique(inn[cnt_new[inn] > 2])
+        fail_ids(bad, lists, Reason.NONMANIFOLD_FACE)
+        # boundary topology: new boundary faces must be images of old boundary faces ...
+        bad = np.unique(inn[(cnt_new[inn] == 1) & ~inB[inn]])
+        fail_ids(bad, lists, Reason.BOUNDARY)
+        # ... and images of old boundary faces must stay boundary faces
+        bad = np.unique(bi[cnt_new[bi] != 1])
+        fail_ids(bad, lists, Reason.BOUNDARY)
+        # tagged facets: a face of exactly one cell
+        bad = np.unique(iff[cnt_new[iff] != 1])
+        fail_ids(bad, lists, Reason.BOUNDARY)
+    # 3. duplicate cells
+    nn_new = (st.conn[Acells[newA_ok]] < N).sum(axis=1)
+    nn_rest = (st.conn[rest] < N).sum(axis=1)
+    for k in np.unique(nn_new):
+        a = np.flatnonzero(nn_new == k)
+        b = np.flatnonzero(nn_rest == k)
+        sa = np.sort(st.conn[Acells[newA_ok][a], :k], axis=1)
+        sb = np.sort(st.conn[rest[b], :k], axis=1)
+        (ia_, ib_), nu = _ids([sa, sb])
+        cnt = np.bincount(np.r_[ia_, ib_], minlength=nu)
+        bad = np.unique(ia_[cnt[ia_] > 1])
+        fail_ids(bad, [(ia_, Aown_new[a])], Reason.DUPLICATE_CELL)
+    # 4. geometry, on the cells of groups that passed so far
+    chk = newA_ok & (final[Aown] < 0) & ~defer[Aown]
+    ca = Acells[chk]
+    if len(ca):
+        oc, ot = old_conn[chk], old_type[chk]
+        ntype = st.ctype[ca]
+        inv = np.zeros(len(ca), bool)
+        low = np.zeros(len(ca), bool)
+        for tc in np.unique(ntype):
+            t = _TYPES[int(tc)]
+            k = C.NUM_NODES[t]
+            loc = np.flatnonzero(ntype == tc)
+            conn = st.conn[ca[loc], :k]
+            inv[loc] = G.inverted_mask(points, t, conn, orient)
+            sj = G.scaled_jacobian(points, t, conn)
+            if mesh.gdim == 2:
+                sj = sj * orient
+            if surface:
+                nrm_new = _mean_normal(points, conn)
+            for to in np.unique(ot[loc]):
+                t0 = _TYPES[int(to)]
+                k0 = C.NUM_NODES[t0]
+                l2 = loc[ot[loc] == to]
+                c0 = oc[l2, :k0]
+                sj0 = G.scaled_jacobian(points, t0, c0)
+                if mesh.gdim == 2:
+                    sj0 = sj0 * orient
+                low[l2] = sj[np.searchsorted(loc, l2)] < np.minimum(mq, sj0)
+                if surface:
+                    n0 = _mean_normal(points, c0)
+                    inv[l2] |= (nrm_new[np.searchsorted(loc, l2)] * n0).sum(axis=1) <= 0
+        fail(Aown[chk][inv], Reason.INVERTED)
+        fail(Aown[chk][low & ~inv], Reason.LOW_QUALITY)
+    remap[us] = us  # restore the identity for the next call
+    return final, defer, undo
+
+
+def _mean_normal(points, conn):
+    p = points[conn]
+    c = p.mean(axis=1, keepdims=True)
+    q = np.roll(p, -1, axis=1)
+    return np.cross(p - c, q - c).sum(axis=1)
+
+
+def _compact(mesh: HybridMesh, st: _State):
+    N = st.N
+    surv = ~st.removed[:N]
+    coarse = np.cumsum(surv) - 1
+    parent = np.flatnonzero(surv).astype(np.int64)
+    f2c = coarse[st.cur[:N]].astype(np.int64)
+    coarse_ext = np.append(coarse, -1)
+    blocks, zones, cpar = [], [], []
+    for tc, t in enumerate(_TYPES):
+        idx = np.flatnonzero(st.alive & (st.ctype == tc))
+        if not len(idx):
+            continue
+        k = C.NUM_NODES[t]
+        blocks.append(CellBlock(t, coarse_ext[st.conn[idx, :k]]))
+        zones.append(st.czone[idx])
+        cpar.append(idx.astype(np.int64))
+    fblocks, fzones, fpar = [], [], []
+    for tc, t in enumerate(_TYPES):
+        idx = np.flatnonzero(st.falive & (st.ftype == tc))
+        if not len(idx):
+            continue
+        k = C.NUM_NODES[t]
+        fblocks.append(CellBlock(t, coarse_ext[st.fconn[idx, :k]]))
+        fzones.append(st.fzone[idx])
+        fpar.append(idx.astype(np.int64))
+    cell_data = {}
+    for name, arrs in mesh.cell_data.items():
+        full = np.concatenate(arrs)
+        cell_data[name] = tuple(full[p] for p in cpar)
+    point_data = {k: np.asarray(v)[parent] for k, v in mesh.point_data.items()}
+    out = HybridMesh(
+        points=mesh.points[parent],
+        cells=tuple(blocks),
+        facets=tuple(fblocks),
+        cell_zone=tuple(zones),
+        facet_zone=tuple(fzones),
+        zones=mesh.zones,
+        point_data=point_data,
+        cell_data=cell_data,
+    )
+    return out, f2c, parent, tuple(cpar), tuple(fpar)
