@@ -139,3 +139,45 @@ def test_default_airfoil_hshock_keeps_bl_anisotropy():
     np.testing.assert_allclose(a.ratio, off.ratio, rtol=1e-9)
     # H-shock only refines
     assert (a.h_min <= off.h_min * (1 + 1e-12)).all()
+
+
+# ------------------------------------------------------------------ CLI
+def test_cli_metric_writes_point_data_and_plot(tmp_path):
+    import meshio
+
+    from clihelp import run_cli
+
+    src = shared_mesh("su2_testcases/naca0012__mesh_NACA0012_lam_hybrid_v1.su2")
+    out = tmp_path / "m.vtu"
+    png = tmp_path / "m.png"
+    r = run_cli("metric", src, out, "--plot", png, "--cf", "2", "--aniso-threshold", "4")
+    assert r.returncode == 0, r.stderr
+    v = meshio.read(out)
+    a = analyse(read_su2(src))
+    assert set(["metric", "h_min", "h_max", "anisotropic", "aniso_class", "layer"]) <= set(v.point_data)
+    assert v.point_data["metric"].shape == (len(v.points), 9)
+    M = v.point_data["metric"].reshape(-1, 3, 3)
+    np.testing.assert_allclose(M[:, :2, :2], a.metric, rtol=1e-12)
+    assert (M[:, 2, 2] == 1).all() and (M[:, :2, 2] == 0).all()
+    np.testing.assert_array_equal(v.point_data["layer"], a.layer)
+    np.testing.assert_array_equal(v.point_data["anisotropic"], a.anisotropic.astype(int))
+    np.testing.assert_allclose(v.point_data["h_min"], a.h_min, rtol=1e-12)
+    assert png.stat().st_size > 10000 and png.read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize("opt,val,word", [("--cf", "0", "--cf"), ("--hshock", "0.5", "--hshock"),
+                                          ("--aniso-threshold", "1", "--aniso-threshold")])
+def test_cli_metric_bad_options_exit_2(tmp_path, opt, val, word):
+    from clihelp import assert_cli_error
+
+    src = shared_mesh("su2_testcases/naca0012__mesh_NACA0012_lam_hybrid_v1.su2")
+    out = tmp_path / "m.vtu"
+    assert_cli_error("metric", src, out, opt, val, contains=word)
+    assert not out.exists()
+
+
+def test_cli_metric_bad_output_extension(tmp_path):
+    from clihelp import assert_cli_error
+
+    src = shared_mesh("su2_testcases/naca0012__mesh_NACA0012_lam_hybrid_v1.su2")
+    assert_cli_error("metric", src, tmp_path / "m.txt", contains=".vtu")
