@@ -149,6 +149,35 @@ def test_real_file_orientation(name):
     assert inv == INVERTED.get(name, {})
 
 
+# cells flipped by reorient=True (all with a negative signed measure)
+REORIENTED = {
+    "MixElemsKnowles__mesh.su2": {"pyramid": 2624, "wedge": 0, "hexahedron": 3680},
+    "cylinder__mesh_cylinder.su2": {"triangle": 1218, "quad": 1843},  # clockwise ones -> counter-clockwise
+}
+
+
+@pytest.mark.parametrize("name", sorted(INVERTED))
+def test_reorient_flips_mirrored_cells_like_su2(name):
+    path = shared_mesh(f"su2_testcases/{name}")
+    m = su2.read(path)
+    r = su2.read(path, reorient=True)
+    assert mesh_orientation(r) == 1.0  # as SU2: every cell positive, 2D counter-clockwise
+    for a, b in zip(m.cells, r.cells):
+        assert a.type == b.type
+        assert not inverted_mask(r.points, b.type, b.data, 1.0).any()
+        # same node sets, same rows; the volumes' magnitudes are unchanged
+        assert np.array_equal(np.sort(a.data, axis=1), np.sort(b.data, axis=1))
+        va = signed_measure(m.points, a.type, a.data)
+        vb = signed_measure(r.points, b.type, b.data)
+        assert np.allclose(np.abs(va), np.abs(vb), rtol=1e-12, atol=0)
+        flipped = (a.data != b.data).any(axis=1)
+        assert np.array_equal(flipped, va < 0)
+    n_flipped = {a.type: int((a.data != b.data).any(axis=1).sum()) for a, b in zip(m.cells, r.cells)}
+    assert n_flipped == REORIENTED[name]
+    # nothing to do on a mesh without mirrored cells: the same object back
+    assert su2.reorient(r) is r
+
+
 @pytest.mark.parametrize("name", REAL)
 def test_real_file_round_trip(name, tmp_path):
     path = shared_mesh(f"su2_testcases/{name}")
@@ -464,3 +493,28 @@ def test_read_speed_synthetic(tmp_path):
     assert np.array_equal(m2.cells[0].data, hexes)
     assert not inverted_mask(P, "hexahedron", hexes).any()
     assert dt < 10.0, dt  # generous: shared 2-core machine
+
+
+def test_surface_mesh_and_empty_marker_round_trip(tmp_path):
+    # two triangles folded along the x axis (2D cells in 3D) + a marker with no elements
+    pts = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0.5], [0, -1, 0.5]], float)
+    tris = np.array([[0, 1, 2], [1, 0, 3]])
+    lines = np.array([[1, 2], [2, 0]])
+    zones = (Zone("fluid", "cell", 0), Zone("edge", "boundary", 1), Zone("unused", "boundary", 2))
+    m = HybridMesh(points=pts, cells=[("triangle", tris)], facets=[("line", lines)],
+                   facet_zone=(np.array([1, 1]),), zones=zones)
+    p = tmp_path / "s.su2"
+    su2.write(m, p)
+    text = p.read_text()
+    assert "NDIME= 3" in text and "MARKER_TAG= unused\nMARKER_ELEMS= 0\n" in text
+    back = su2.read(p)
+    _assert_same(m, back)
+    assert back.zone_counts()["unused"] == {"kind": "boundary", "faces": 0}
+
+
+def test_invalid_su2_index_falls_back_to_block_order(tmp_path):
+    m = _mesh_2d()
+    m = m.replace(cell_data={"su2:index": (np.array([0, 0]), np.array([1]))})  # not a permutation
+    p = tmp_path / "f.su2"
+    su2.write(m, p)
+    assert _elem_lines(p) == [(5, 1, 4, 5), (5, 1, 5, 2), (9, 0, 1, 2, 3)]

@@ -43,8 +43,18 @@ particular SU2's prism face table (``CPrismConnectivity::Faces`` in SU2's
 same faces with the same rotational sense as ``cells.FACES["wedge"]`` (each a
 cyclic shift of ours), and likewise its hexahedron table equals ours, so SU2's
 prisms have VTK's orientation (base 0,1,2 clockwise seen from the top), not
-Gmsh's. The real SU2 test meshes confirm it: 0 inverted wedges/pyramids/hexes
-(tests/test_io_su2.py).
+Gmsh's. The real SU2 test meshes agree: all 7758 prisms of
+sphere__slice_2syms.su2 and all 4128 of MixElemsKnowles__mesh.su2 are positive
+in our convention. Individual elements may still be mirrored in the data:
+SU2 accepts that because it re-orients negative-volume elements on loading
+(``CPhysicalGeometry::Check_IntElem_Orientation``, option
+``REORIENT_ELEMENTS``). MixElemsKnowles__mesh.su2 has all 3680 hexahedra and
+2624 of 3936 pyramids mirrored (every corner Jacobian negative), and
+cylinder__mesh_cylinder.su2 mixes clockwise and counter-clockwise quads (1843 /
+722). ``read`` keeps the file's node order; ``read(path, reorient=True)`` does
+what SU2 does and flips mirrored elements (all corner Jacobians negative, in
+2D: clockwise) so that all become positive; folded elements with mixed signs
+are left as they are.
 
 Parsing is in bulk: the file is read once as bytes, line and token boundaries
 are found with numpy on the byte array, and each section is converted by one
@@ -64,7 +74,7 @@ from .. import cells as C
 from ..errors import InvalidMeshError, MeshFormatError
 from ..mesh import CellBlock, HybridMesh, Zone
 
-__all__ = ["read", "write"]
+__all__ = ["read", "write", "reorient"]
 
 # --------------------------------------------------------------------------- tables
 _NN = np.full(256, -1, np.int64)  # VTK id -> number of nodes (-1 unknown)
@@ -314,8 +324,49 @@ def _scan(t: _Text):
     return zones, nzone, gdime
 
 
-def read(path) -> HybridMesh:
+#: node permutation that mirrors a cell (reverses its orientation), VTK order
+_MIRROR = {
+    "triangle": [0, 2, 1],
+    "quad": [0, 3, 2, 1],
+    "tetra": [0, 2, 1, 3],
+    "pyramid": [0, 3, 2, 1, 4],
+    "wedge": [0, 2, 1, 3, 5, 4],
+    "hexahedron": [0, 3, 2, 1, 4, 7, 6, 5],
+}
+
+
+def reorient(mesh: HybridMesh) -> HybridMesh:
+    """Flip mirrored cells, as SU2 does on loading (REORIENT_ELEMENTS).
+
+    A cell is mirrored when *all* its corner Jacobians are negative (2D:
+    clockwise); its nodes are permuted with ``_MIRROR``, so that afterwards
+    every unfolded cell is positive (2D: counter-clockwise), as in SU2. Cells
+    with mixed signs (folded) and surface meshes are left unchanged.
+    Returns a new mesh (the same object if nothing is flipped); rows, zones
+    and cell data keep their positions.
+    """
+    from ..geometry import corner_dets
+
+    if mesh.dim == 2 and mesh.gdim == 3:
+        return mesh
+    blocks, changed = [], False
+    for b in mesh.cells:
+        d = b.data
+        if len(d):
+            flip = (corner_dets(mesh.points, b.type, d) < 0).all(axis=1)
+            if flip.any():
+                d = d.copy()
+                d[flip] = d[flip][:, _MIRROR[b.type]]
+                changed = True
+        blocks.append(CellBlock(b.type, d))
+    return mesh.replace(cells=tuple(blocks)) if changed else mesh
+
+
+def read(path, *, reorient: bool = False) -> HybridMesh:
     """Read an ASCII SU2 mesh.
+
+    ``reorient=True`` flips mirrored elements after reading (see
+    :func:`reorient`); the default keeps the file's node order.
 
     Returns a HybridMesh with (N, NDIME) float64 points, one int64 CellBlock per
     element type, boundary facets from the markers and the zones described in
@@ -436,7 +487,7 @@ def read(path) -> HybridMesh:
             facets.append(CellBlock(name, np.concatenate([p[0] for p in parts])))
             fzs.append(np.concatenate([p[1] for p in parts]))
     try:
-        return HybridMesh(
+        mesh = HybridMesh(
             points=np.concatenate(pts_all) if len(pts_all) > 1 else pts_all[0],
             cells=tuple(cells),
             facets=tuple(facets),
@@ -447,6 +498,7 @@ def read(path) -> HybridMesh:
         )
     except InvalidMeshError as e:
         raise MeshFormatError(str(e), path=path) from e
+    return _reorient(mesh) if reorient else mesh
 
 
 def _check_nodes(t: _Text, conn: np.ndarray, n: int, rows: np.ndarray, what: str, name: str):
@@ -645,3 +697,6 @@ def _multizone_text(mesh, czones, bzones, ndime):
         parts.append(f"\nIZONE= {k + 1}\n")
         parts.append(_zone_text(mesh, sel, np.flatnonzero(pz == k), bz_of[k], ndime, _order(mesh, sel)))
     return "".join(parts)
+
+
+_reorient = reorient  # read() has a parameter of the same name
