@@ -288,7 +288,7 @@ def hshock(mesh, metric: np.ndarray, *, beta: float | None = DEFAULT_HSHOCK, max
     E = T.edges(mesh)
     pts = _coords(mesh)
     x = pts[E[:, 1]] - pts[E[:, 0]]
-    L = np.linalg.norm(x, axis=1)
+    L = np.sqrt(np.einsum("ei,ei->e", x, x))
     ok = L > 0
     E, x, L = E[ok], x[ok], L[ok]
     v = x / L[:, None]
@@ -296,10 +296,15 @@ def hshock(mesh, metric: np.ndarray, *, beta: float | None = DEFAULT_HSHOCK, max
     logb = np.log(beta)
     scale = np.ones(len(M))
     # v^T M v changes only by the per-point scale: compute once, update by scale
-    vv = (v[:, :, None] * v[:, None, :]).reshape(len(v), -1)
-    Mf = M.reshape(len(M), -1)
-    qP0 = np.sum(Mf[P] * vv, axis=1)
-    qQ0 = np.sum(Mf[Q] * vv, axis=1)
+    d = M.shape[1]
+    qP0 = np.zeros(len(v))
+    qQ0 = np.zeros(len(v))
+    for i in range(d):  # v^T M v from the d(d+1)/2 components (no (E, d, d) gathers)
+        for j in range(i, d):
+            w = v[:, i] * v[:, j] * (1.0 if i == j else 2.0)
+            mij = np.ascontiguousarray(M[:, i, j])
+            qP0 += mij[P] * w
+            qQ0 += mij[Q] * w
     for _ in range(int(max_sweeps)):
         qP = qP0 * scale[P]
         qQ = qQ0 * scale[Q]
