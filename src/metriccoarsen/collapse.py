@@ -753,10 +753,22 @@ def _apply_and_check(st, mesh, points, sel, gid, remove, keep, cand, cg, pc_l, p
     rest = R[~inA[R] & st.alive[R]]
     # faces: old A, rest, new A (alive, non-illegal), remapped old A faces
     newA_ok = ~van & (kind != ILLEGAL)
+    Aown_new = Aown[newA_ok]
+    # 3a. duplicate cells (before the face checks: cheaper, more specific)
+    nn_new = (st.conn[Acells[newA_ok]] < N).sum(axis=1)
+    nn_rest = (st.conn[rest] < N).sum(axis=1)
+    for k in np.unique(nn_new):
+        a = np.flatnonzero(nn_new == k)
+        b = np.flatnonzero(nn_rest == k)
+        sa = np.sort(st.conn[Acells[newA_ok][a], :k], axis=1)
+        sb = np.sort(st.conn[rest[b], :k], axis=1)
+        (ia_, ib_), nu = _ids([sa, sb])
+        cnt = np.bincount(np.r_[ia_, ib_], minlength=nu)
+        bad = np.unique(ia_[cnt[ia_] > 1])
+        fail_ids(bad, [(ia_, Aown_new[a])], Reason.DUPLICATE_CELL)
     fo = _faces_of(old_conn, old_type, dim)
     fr = _faces_of(st.conn[rest], st.ctype[rest], dim)
     fn = _faces_of(st.conn[Acells[newA_ok]], st.ctype[Acells[newA_ok]], dim)
-    Aown_new = Aown[newA_ok]
     # remapped old faces (may shrink: a quad face with a merged edge is a triangle)
     fm: dict[int, tuple[list, list]] = {}
     for k, (s, r) in fo.items():
@@ -810,18 +822,6 @@ def _apply_and_check(st, mesh, points, sel, gid, remove, keep, cand, cg, pc_l, p
         # tagged facets: a face of exactly one cell
         bad = np.unique(iff[cnt_new[iff] != 1])
         fail_ids(bad, lists, Reason.BOUNDARY)
-    # 3. duplicate cells
-    nn_new = (st.conn[Acells[newA_ok]] < N).sum(axis=1)
-    nn_rest = (st.conn[rest] < N).sum(axis=1)
-    for k in np.unique(nn_new):
-        a = np.flatnonzero(nn_new == k)
-        b = np.flatnonzero(nn_rest == k)
-        sa = np.sort(st.conn[Acells[newA_ok][a], :k], axis=1)
-        sb = np.sort(st.conn[rest[b], :k], axis=1)
-        (ia_, ib_), nu = _ids([sa, sb])
-        cnt = np.bincount(np.r_[ia_, ib_], minlength=nu)
-        bad = np.unique(ia_[cnt[ia_] > 1])
-        fail_ids(bad, [(ia_, Aown_new[a])], Reason.DUPLICATE_CELL)
     # 4. geometry, on the cells of groups that passed so far
     chk = newA_ok & (final[Aown] < 0) & ~defer[Aown]
     ca = Acells[chk]
