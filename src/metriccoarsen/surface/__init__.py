@@ -1,0 +1,300 @@
+"""Coarsening of surface meshes for graphics (triangles and quads in 3D).
+
+>>> from metriccoarsen.surface import coarsen_surface
+>>> res = coarsen_surface(points, faces, target_ratio=0.5)      # doctest: +SKIP
+>>> res.points, res.faces['triangle'], res.faces['quad']         # doctest: +SKIP
+
+Method (see :mod:`.coarsen` for the engine, :mod:`.curvature` for the metric):
+
+* target metric = tangent-plane mesh metric (scaled by the coarsening factor)
+  intersected with the curvature metric ``h_i <= sqrt(8 tol / |kappa_i|)``,
+  ``tol = geom_tol x bounding-box diagonal``;
+* batched independent edge collapses (Luby rounds, deterministic priorities),
+  placement and cost from per-vertex quadrics (QEM) plus the metric length of the
+  edge (face shape); checks: link condition, normal turn < 60 deg, no degenerate
+  face, smallest angle not below ``min(before, 10 deg)``;
+* borders, edges with dihedral angle > ``feature_angle`` and user ``feature_edges``
+  are curves: their points move only along them (collapse onto a neighbour on the
+  same curve), corners (1 or >= 3 curve edges, non-manifold points) never move;
+* quads (``keep_quads=True``): quads are split into triangle pairs, the triangles
+  coarsened, then recombined into quads by a maximal matching on the dual graph
+  (:mod:`.quads`); the loop adjusts the triangle target until the *face* count
+  lands on the target.
+* point data: mean over the merged fine points (:mod:`.attributes`).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import InvalidMeshError, ParameterError
+from .attributes import transfer_point_data
+from .coarsen import TriOptions, coarsen_triangles
+from .quads import recombine, split_quads
+from .quality import summary
+
+__all__ = ["coarsen_surface", "SurfaceResult", "coarsen_surface_mesh", "normalize_faces"]
+
+
+@dataclass(frozen=True)
+class SurfaceResult:
+    """Result of :func:`coarsen_surface`.
+
+    points : (n, 3) float64
+    faces : dict {'triangle': (F3, 3) int64, 'quad': (F4, 4) int64}
+    fine_to_coarse : (N,) int64, coarse point each input point merged into (-1: the
+        input point was not used by any face)
+    point_parent : (n,) int64, input index of each coarse point
+    feature_edges : (K, 2) int64 coarse edges kept as curves (borders, creases, user)
+    point_data : dict of transferred point arrays
+    stats : dict (faces_before, faces_after, triangles, quads, quad_fraction,
+        min_angle_deg, frac_angle_below_10, passes, collapses, feature_edges_in,
+        feature_edges_out, time_s, stalled)
+    """
+
+    points: np.ndarray
+    faces: dict
+    fine_to_coarse: np.ndarray
+    point_parent: np.ndarray
+    feature_edges: np.ndarray
+    point_data: dict = field(default_factory=dict)
+    stats: dict = field(default_factory=dict)
+
+
+def _fan(poly: np.ndarray) -> np.ndarray:
+    k = poly.shape[1]
+    return np.concatenate([poly[:, [0, i, i + 1]] for i in range(1, k - 1)])
+
+
+def normalize_faces(faces, n_points: int) -> dict:
+    """Faces as ``{'triangle': (F3, 3), 'quad': (F4, 4)}`` int64.
+
+    Accepts an (F, 3) or (F, 4) int array, a dict with keys ``'triangle'``/``'quad'``
+    (other polygon keys are fan-triangulated), or a list of faces of any length >= 3
+    (polygons with more than 4 points are fan-triangulated). Raises
+    :class:`InvalidMeshError` naming the bad face."""
+    groups: dict[int, list] = {}
+    if isinstance(faces, dict):
+        items = [np.asarray(v, np.int64) for v in faces.values()]
+        for name, v in zip(faces, items):
+            if v.size == 0:
+                continue
+            if v.ndim != 2 or v.shape[1] < 3:
+                raise InvalidMeshError(f"faces[{name!r}] must have shape (F, k>=3), got {v.shape}")
+            groups.setdefault(v.shape[1], []).append(v)
+    elif isinstance(faces, np.ndarray) and faces.dtype != object:
+        if faces.ndim != 2 or faces.shape[1] < 3:
+            raise InvalidMeshError(f"faces must have shape (F, 3) or (F, 4), got {faces.shape}")
+        groups[faces.shape[1]] = [faces.astype(np.int64)]
+    else:
+        lst = list(faces)
+        lens = np.fromiter((len(f) for f in lst), np.int64, len(lst))
+        if len(lst) and lens.min() < 3:
+            i = int(np.argmin(lens))
+            raise InvalidMeshError(f"face {i} has {int(lens[i])} points (need >= 3): {list(lst[i])}")
+        for k in np.unique(lens):
+            sel = np.flatnonzero(lens == k)
+            groups[int(k)] = [np.array([lst[i] for i in sel], np.int64).reshape(-1, int(k))]
+    tri = [np.concatenate(groups.pop(3))] if 3 in groups else []
+    quad = np.concatenate(groups.pop(4)) if 4 in groups else np.zeros((0, 4), np.int64)
+    for k, g in groups.items():
+        tri.append(_fan(np.concatenate(g)))
+    tri = np.concatenate(tri) if tri else np.zeros((0, 3), np.int64)
+    out = {"triangle": tri.astype(np.int64), "quad": quad.astype(np.int64)}
+    for name, f in out.items():
+        if len(f) == 0:
+            continue
+        bad = (f < 0) | (f >= n_points)
+        if bad.any():
+            i = int(np.flatnonzero(bad.any(1))[0])
+            raise InvalidMeshError(f"{name} {i} has a point index out of range [0, {n_points}): {f[i].tolist()}")
+        s = np.sort(f, axis=1)
+        rep = (s[:, 1:] == s[:, :-1]).any(1)
+        if rep.any():
+            i = int(np.flatnonzero(rep)[0])
+            raise InvalidMeshError(f"{name} {i} has a repeated point: {f[i].tolist()}")
+    if len(out["triangle"]) + len(out["quad"]) == 0:
+        raise InvalidMeshError("surface has no faces")
+    return out
+
+
+def _check(name, value, lo, hi, *, lo_open=False):
+    ok = np.isfinite(value) and (value > lo if lo_open else value >= lo) and value <= hi
+    if not ok:
+        lb = "(" if lo_open else "["
+        raise ParameterError(f"{name} must be in {lb}{lo}, {hi}], got {value!r}")
+
+
+def coarsen_surface(points, faces, *, target_ratio=0.5, target_faces=None, geom_tol=1e-3,
+                    preserve_boundary=True, preserve_features=True, feature_angle=60.0,
+                    feature_edges=None, keep_quads=True, smooth_iter=1, point_data=None,
+                    progress=None) -> SurfaceResult:
+    """Coarsen a triangle / quad surface in 3D.
+
+    Parameters
+    ----------
+    points : (N, 3) float64
+    faces : (F, 3) or (F, 4) int array, dict {'triangle', 'quad'}, or list of faces
+    target_ratio : float in (0, 1], fraction of faces KEPT (ignored when target_faces given)
+    target_faces : int, absolute face count of the result
+    geom_tol : float > 0, geometric tolerance as a fraction of the bounding-box diagonal
+        (sets the curvature metric's sizes)
+    preserve_boundary, preserve_features : keep borders / edges with dihedral angle
+        > feature_angle (degrees) as curves
+    feature_edges : (K, 2) int, extra edges kept as curves (sharp edges, UV seams)
+    keep_quads : recombine triangles into quads when the input has quads
+    smooth_iter : int >= 0, tangential relaxation steps around faces below 10 deg
+    point_data : dict name -> (N, ...) array, carried to the coarse points (mean)
+    progress : callable(fraction in [0, 1]) or None
+
+    Returns
+    -------
+    SurfaceResult
+    """
+    t0 = time.perf_counter()
+    P = np.asarray(points, dtype=np.float64)
+    if P.ndim != 2 or P.shape[1] != 3:
+        raise InvalidMeshError(f"points must have shape (N, 3), got {P.shape}")
+    if not np.isfinite(P).all():
+        i = int(np.flatnonzero(~np.isfinite(P).all(1))[0])
+        raise InvalidMeshError(f"point {i} has a non-finite coordinate {P[i].tolist()}")
+    fd = normalize_faces(faces, len(P))
+    F0 = len(fd["triangle"]) + len(fd["quad"])
+    if target_faces is not None:
+        if isinstance(target_faces, bool) or not isinstance(target_faces, (int, np.integer)):
+            raise ParameterError(f"target_faces must be an int, got {target_faces!r}")
+        _check("target_faces", int(target_faces), 1, F0)
+        Ft = int(target_faces)
+    else:
+        _check("target_ratio", float(target_ratio), 0.0, 1.0, lo_open=True)
+        Ft = max(1, int(round(target_ratio * F0)))
+    _check("geom_tol", float(geom_tol), 0.0, 1.0, lo_open=True)
+    _check("feature_angle", float(feature_angle), 0.0, 180.0)
+    if isinstance(smooth_iter, bool) or not isinstance(smooth_iter, (int, np.integer)) or smooth_iter < 0:
+        raise ParameterError(f"smooth_iter must be an int >= 0, got {smooth_iter!r}")
+    if feature_edges is not None:
+        fe = np.asarray(feature_edges, np.int64)
+        if fe.size and (fe.ndim != 2 or fe.shape[1] != 2):
+            raise ParameterError(f"feature_edges must have shape (K, 2), got {fe.shape}")
+        fe = fe.reshape(-1, 2)
+        if fe.size and (fe.min() < 0 or fe.max() >= len(P)):
+            raise ParameterError(f"feature_edges has a point index out of range [0, {len(P)})")
+    else:
+        fe = None
+    if progress is not None and not callable(progress):
+        raise ParameterError(f"progress must be callable, got {progress!r}")
+
+    bbox = float(np.linalg.norm(P.max(0) - P.min(0)))
+    tol = float(geom_tol) * max(bbox, 1e-300)
+    has_quads = len(fd["quad"]) > 0
+    tris = fd["triangle"]
+    if has_quads:
+        tris = np.concatenate([tris, split_quads(P, fd["quad"])])
+
+    def opts(target):
+        return TriOptions(target_faces=int(target), tol=tol, preserve_boundary=preserve_boundary,
+                          preserve_features=preserve_features, feature_angle=float(feature_angle),
+                          smooth_iter=int(smooth_iter))
+
+    N0 = len(P)
+    f2c = np.arange(N0)
+    parent = np.arange(N0)
+    passes = collapses = 0
+    stalled = False
+    if has_quads and keep_quads:
+        cur_P, cur_T = P, tris
+        cur_fe, cur_lock = fe, None
+        tri_target = min(len(cur_T), 2 * Ft)
+        info0 = None
+        for step in range(6):
+            prog = None
+            if progress is not None:
+                prog = lambda x, s=step: progress(min(1.0, (s + x) / (s + 2)))  # noqa: E731
+            Pn, Tn, m, par, info = coarsen_triangles(cur_P, cur_T, options=opts(tri_target),
+                                                     extra_feature_edges=cur_fe, locked=cur_lock, progress=prog)
+            info0 = info0 or info
+            f2c = np.where(f2c >= 0, m[np.maximum(f2c, 0)], -1)
+            parent = parent[par]
+            passes += info["passes"]
+            collapses += info["collapses"]
+            fk = info["feature_edges"]
+            keys = np.unique(np.minimum(fk[:, 0], fk[:, 1]) * len(Pn) + np.maximum(fk[:, 0], fk[:, 1]))
+            out = recombine(Pn, Tn, feature_keys=keys)
+            nf = len(out["triangle"]) + len(out["quad"])
+            cur_P, cur_T, cur_fe, cur_lock = Pn, Tn, fk, info["locked"]
+            if nf <= 1.03 * Ft or info["stalled"] or len(Tn) <= Ft:
+                stalled = info["stalled"] and nf > 1.05 * Ft
+                break
+            r = 1.0 - nf / len(Tn)  # faces saved by pairing, per triangle
+            tri_target = max(Ft, int(round(Ft / max(1.0 - r, 0.5))))
+            tri_target = min(tri_target, len(Tn) - 2)
+        Pc, faces_out, feat_out = cur_P, out, cur_fe
+        info = dict(info0, feature_edges_out=len(cur_fe))
+    else:
+        Pc, Tc, f2c, parent, info = coarsen_triangles(P, tris, options=opts(Ft), extra_feature_edges=fe,
+                                                      progress=progress)
+        passes, collapses, stalled = info["passes"], info["collapses"], info["stalled"]
+        faces_out = {"triangle": Tc, "quad": np.zeros((0, 4), np.int64)}
+        feat_out = info["feature_edges"]
+    pdata = transfer_point_data(point_data, f2c, len(Pc)) if point_data else {}
+    st = summary(Pc, faces_out)
+    stats = {
+        "faces_before": int(F0),
+        "target_faces": int(Ft),
+        "faces_after": st["faces"],
+        "triangles": int(len(faces_out["triangle"])),
+        "quads": int(len(faces_out["quad"])),
+        "quad_fraction": st["quad_fraction"],
+        "min_angle_deg": st["min_angle_deg"],
+        "frac_angle_below_10": st["frac_angle_below_10"],
+        "nonmanifold_edges": st["nonmanifold_edges"],
+        "passes": int(passes),
+        "collapses": int(collapses),
+        "feature_edges_in": int(info["feature_edges_in"]),
+        "feature_edges_out": int(len(feat_out)),
+        "stalled": bool(stalled),
+        "time_s": time.perf_counter() - t0,
+    }
+    if progress is not None:
+        progress(1.0)
+    return SurfaceResult(points=Pc, faces=faces_out, fine_to_coarse=f2c, point_parent=parent,
+                         feature_edges=np.asarray(feat_out, np.int64).reshape(-1, 2), point_data=pdata,
+                         stats=stats)
+
+
+_SURFACE_OPTIONS = {"target_ratio", "target_faces", "geom_tol", "preserve_boundary", "preserve_features",
+                    "feature_angle", "feature_edges", "keep_quads", "smooth_iter", "progress"}
+
+
+def coarsen_surface_mesh(mesh, **options):
+    """Coarsen a surface :class:`~metriccoarsen.mesh.HybridMesh` (triangles/quads in 3D).
+
+    Options are those of :func:`coarsen_surface` (others are ignored, so the
+    hierarchy can pass its own). Point data is carried (mean over merged points).
+
+    Returns
+    -------
+    (HybridMesh, report dict, fine_to_coarse (N,) int64, point_parent (n,) int64)
+    """
+    from ..mesh import HybridMesh
+    from ..report import mesh_info
+
+    if mesh.dim != 2 or mesh.gdim != 3:
+        raise InvalidMeshError(f"coarsen_surface_mesh needs 2D cells in 3D, got dim={mesh.dim}, gdim={mesh.gdim}")
+    kw = {k: v for k, v in options.items() if k in _SURFACE_OPTIONS}
+    if kw.get("target_ratio") is None:
+        kw.pop("target_ratio", None)
+    faces = {"triangle": mesh.block("triangle"), "quad": mesh.block("quad")}
+    pd = {k: v for k, v in mesh.point_data.items() if np.issubdtype(np.asarray(v).dtype, np.number)}
+    res = coarsen_surface(mesh.points, faces, point_data=pd, **kw)
+    cz = [z.id for z in mesh.zones if z.kind == "cell"][0]
+    cells = [(t, f) for t, f in res.faces.items() if len(f)]
+    zones = tuple(z for z in mesh.zones if z.kind == "cell")
+    out = HybridMesh(points=res.points, cells=cells, cell_zone=[np.full(len(f), cz, np.int64) for _, f in cells],
+                     zones=zones, point_data=res.point_data)
+    report = dict(mesh_info(out))
+    report.update({k: v for k, v in res.stats.items() if k not in report})
+    return out, report, res.fine_to_coarse, res.point_parent

@@ -1,0 +1,89 @@
+"""Small vectorised topology helpers for triangle surfaces (private).
+
+All functions take ``faces : (F, 3) int64`` and the number of points ``n`` and
+return arrays; nothing loops over faces, edges or points.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def edge_table(faces: np.ndarray, n: int):
+    """Unique undirected edges of a triangle mesh.
+
+    Returns
+    -------
+    ea, eb : (E,) int64, ``ea < eb``
+    keys : (E,) int64 sorted packed keys ``ea * n + eb``
+    count : (E,) int64 faces on each edge (1 border, 2 interior, >2 non-manifold)
+    face_edge : (F, 3) int64 edge id of local edges (0,1), (1,2), (2,0)
+    """
+    e = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    lo = np.minimum(e[:, 0], e[:, 1])
+    hi = np.maximum(e[:, 0], e[:, 1])
+    keys, inv, count = np.unique(lo * n + hi, return_inverse=True, return_counts=True)
+    return keys // n, keys % n, keys, count, inv.reshape(-1, 3)
+
+
+def pack(a: np.ndarray, b: np.ndarray, n: int) -> np.ndarray:
+    """Packed undirected keys ``min * n + max`` (int64)."""
+    a = np.asarray(a, np.int64)
+    b = np.asarray(b, np.int64)
+    return np.minimum(a, b) * n + np.maximum(a, b)
+
+
+def in_sorted(keys: np.ndarray, table: np.ndarray) -> np.ndarray:
+    """Boolean mask: which ``keys`` occur in the sorted array ``table``."""
+    if len(table) == 0:
+        return np.zeros(len(keys), bool)
+    i = np.searchsorted(table, keys)
+    i[i >= len(table)] = len(table) - 1
+    return table[i] == keys
+
+
+def face_normals(points: np.ndarray, faces: np.ndarray):
+    """Unnormalised normals (F, 3) (length = 2 x area) and areas (F,)."""
+    p = points[faces]
+    n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    return n, 0.5 * np.linalg.norm(n, axis=1)
+
+
+def unit(v: np.ndarray) -> np.ndarray:
+    l = np.linalg.norm(v, axis=-1, keepdims=True)
+    return v / np.where(l > 0, l, 1.0)
+
+
+def dihedral_feature_edges(points, faces, face_edge, count, feature_angle_deg):
+    """Mask (E,) of interior manifold edges whose dihedral angle (angle between the
+    two face normals) exceeds ``feature_angle_deg``."""
+    E = len(count)
+    nf = unit(face_normals(points, faces)[0])
+    fe = face_edge.ravel()
+    fid = np.repeat(np.arange(len(faces)), 3)
+    order = np.argsort(fe, kind="stable")
+    fe_s, fid_s = fe[order], fid[order]
+    start = np.zeros(E + 1, np.int64)
+    np.cumsum(count, out=start[1:])
+    two = np.flatnonzero(count == 2)
+    f0 = fid_s[start[two]]
+    f1 = fid_s[start[two] + 1]
+    cosang = np.einsum("ij,ij->i", nf[f0], nf[f1])
+    out = np.zeros(E, bool)
+    out[two] = cosang < np.cos(np.radians(feature_angle_deg))
+    return out
+
+
+def min_angles_deg(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Smallest interior angle of each triangle, degrees (F,)."""
+    p = points[faces]
+    a = p[:, 1] - p[:, 0]
+    b = p[:, 2] - p[:, 1]
+    c = p[:, 0] - p[:, 2]
+
+    def ang(u, v):
+        cu = np.einsum("ij,ij->i", u, v)
+        cr = np.linalg.norm(np.cross(u, v), axis=1)
+        return np.degrees(np.arctan2(cr, cu))
+
+    return np.minimum(np.minimum(ang(a, -c), ang(b, -a)), ang(c, -b))
