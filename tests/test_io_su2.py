@@ -6,7 +6,6 @@ from __future__ import annotations
 import hashlib
 import json
 import time
-import warnings
 from collections import Counter
 from pathlib import Path
 

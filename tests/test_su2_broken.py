@@ -128,3 +128,14 @@ def test_truncated_real_file(tmp_path):
     with pytest.raises(MeshFormatError, match="truncated NELEM section"):
         su2.read(p)
     assert_cli_error("info", p, contains="truncated NELEM")
+
+
+def test_extra_lines_after_a_section_warn(tmp_path):
+    from test_su2_broken import _edit as edit
+
+    text = edit(l2="NELEM= 1")  # the second triangle (line 4) is outside the section
+    p = tmp_path / "extra.su2"
+    p.write_text(text)
+    with pytest.warns(UserWarning, match=r"extra\.su2:4: data line '5 0 2 3 1' after the 1 lines of the NELEM"):
+        m = su2.read(p)
+    assert m.cell_counts() == {"triangle": 1}

@@ -155,6 +155,13 @@ class _Text:
                 f"truncated {what} section: {n} lines announced, only {len(rows)} before the end of the file",
                 self.nonblank[-1],
             )
+        if p + n < len(self.nonblank) and not self.is_kw[self.nonblank[p + n]]:
+            nxt = int(self.nonblank[p + n])
+            warnings.warn(
+                f"{self.path}:{nxt + 1}: data line {self.line(nxt)!r} after the {n} lines of the {what} "
+                f"section (line {kw_line + 1}) is ignored: is the announced count too small?",
+                stacklevel=4,
+            )
         return rows
 
     def numbers(self, rows: np.ndarray, dtype, what: str) -> np.ndarray:
