@@ -388,3 +388,17 @@ def test_demo_command_writes_default_mesh(tmp_path):
     assert counts.get("triangle") == ref.cell_counts()["triangle"]
     assert counts.get("quad") == ref.cell_counts()["quad"]
     assert len(mm.points) == ref.n_points
+
+
+def test_chord_scales_lengths():
+    m = naca0012(n_cells=3000, chord=2.0, layers=10, first_height=1e-3)
+    n_wall = m.zone("fluid").meta["wall_points"]
+    wall, _ = _wall_points(m)
+    np.testing.assert_allclose(m.points[wall, 0].min(), 0.0, atol=1e-15)
+    np.testing.assert_allclose(m.points[wall, 0].max(), 2.0, rtol=1e-15)
+    # first height = first_height * chord, along the trailing-edge ray (index 0 -> n_wall)
+    np.testing.assert_allclose(np.linalg.norm(m.points[n_wall] - m.points[0]), 2e-3, rtol=1e-12)
+    ff = m.facets[0].data[m.facet_zone[0] == m.zone("farfield").id]
+    np.testing.assert_allclose(np.linalg.norm(m.points[np.unique(ff)] - [1.0, 0.0], axis=1), 40.0, rtol=1e-6)
+    assert quality_summary(m)["inverted_cells"] == 0
+    assert abs(m.n_cells - 3000) <= 0.3 * 3000
