@@ -142,45 +142,46 @@ class _Src:
         return MeshFormatError(msg, path=self.path, line=None if offset is None else self.line(offset))
 
 
-def _hex_tokens(src: _Src, lo: int, hi: int, *, need_lines: bool = False):
+def _hex_tokens(src: _Src, lo: int, hi: int):
     """Parse the whitespace-separated hexadecimal tokens of ``data[lo:hi]``.
 
-    Returns (values (T,) int64, starts (T,) int64 absolute byte offsets).
-    Vectorised over bytes: tokens are grouped by length and accumulated digit
-    by digit (no Python loop over tokens).
+    Returns (values (T,) int64, starts (T,) int64 absolute byte offsets of the
+    tokens). Vectorised over bytes: tokens lie between separators (bytes <= 32);
+    tokens of equal length are accumulated digit by digit (a Python loop over
+    lengths and digit positions only).
     """
     b = np.frombuffer(src.data, np.uint8, count=hi - lo, offset=lo)
-    v = _HEX[b]
-    bad = np.flatnonzero(v == -1)
-    if len(bad):
-        o = lo + int(bad[0])
-        e = o
-        while e < hi and _HEX[src.data[e]] != -2:
-            e += 1
-        s = o
-        while s > lo and _HEX[src.data[s - 1]] != -2:
-            s -= 1
-        tok = src.data[s:e].decode("latin-1")
-        raise src.error(f"bad hexadecimal token {tok!r}", o)
-    isd = np.empty(len(v) + 2, np.int8)
-    isd[0] = isd[-1] = 0
-    isd[1:-1] = v >= 0
-    dd = np.diff(isd)
-    starts = np.flatnonzero(dd == 1)
-    ends = np.flatnonzero(dd == -1)
-    lens = ends - starts
+    sep = np.flatnonzero(b <= 32)
+    bounds = np.empty(len(sep) + 2, np.int64)
+    bounds[0] = -1
+    bounds[1:-1] = sep
+    bounds[-1] = len(b)
+    starts = bounds[:-1] + 1
+    lens = bounds[1:] - starts
+    keep = lens > 0
+    starts, lens = starts[keep], lens[keep]
     vals = np.zeros(len(starts), np.int64)
-    if len(lens) and lens.max() > 15:
+    if not len(starts):
+        return vals, starts + lo
+    if lens.max() > 15:
         i = int(np.argmax(lens))
-        raise src.error(f"hexadecimal number too long: {src.data[lo + starts[i]: lo + ends[i]][:40]!r}", lo + int(starts[i]))
-    v64 = v.astype(np.int64)
-    for L in np.unique(lens):
-        sel = np.flatnonzero(lens == L)
-        st = starts[sel]
+        raise src.error(f"hexadecimal number too long: {bytes(b[starts[i]:starts[i] + 40])!r}", lo + int(starts[i]))
+    lut = _HEX.astype(np.int64)
+    uniq = np.unique(lens).tolist()
+    for L in uniq:
+        sel = None if len(uniq) == 1 else np.flatnonzero(lens == L)
+        st = starts if sel is None else starts[sel]
         acc = np.zeros(len(st), np.int64)
-        for j in range(int(L)):
-            acc = (acc << 4) | v64[st + j]
-        vals[sel] = acc
+        for j in range(L):
+            d = lut[b[st + j]]
+            if d.min() < 0:
+                i = int(st[np.argmax(d < 0)])
+                raise src.error(f"bad hexadecimal token {bytes(b[i:i + L]).decode('latin-1')!r}", lo + i)
+            acc = (acc << 4) | d
+        if sel is None:
+            vals = acc
+        else:
+            vals[sel] = acc
     return vals, starts + lo
 
 
@@ -636,12 +637,13 @@ def _orient(fn, k, rv):
     return np.where(rv[:, None], a[:, ::-1], a)
 
 
-def _next_node(edges_from, edges_to, node, exclude=None):
-    """For each row, the end of the directed edge starting at node (m,) whose
-    end is not in exclude (m, e); returns (m,) and a found mask."""
+def _next_node(edges_from, edges_to, node, mask=None):
+    """For each row, the end of the directed edge (edges_from (m, e) -> edges_to
+    (m, e)) starting at node (m,), among the edges where mask (m, e) is True;
+    returns (m,) node ids and a (m,) found mask."""
     hit = edges_from == node[:, None]
-    if exclude is not None:
-        hit &= ~(edges_to[:, :, None] == exclude[:, None, :]).any(axis=2)
+    if mask is not None:
+        hit &= mask
     j = np.argmax(hit, axis=1)
     return edges_to[np.arange(len(node)), j], hit.any(axis=1)
 
@@ -696,9 +698,10 @@ def _assemble(src, name, fn, sz, rv, idx, where):
         # directed edges of the side faces; from each bottom node one goes up (end not in base)
         ef = np.concatenate([s for s in sides], axis=1)
         et = np.concatenate([np.roll(s, -1, axis=1) for s in sides], axis=1)
+        up = ~(et[:, :, None] == bottom[:, None, :]).any(axis=2)  # edge ends off the base
         tops = []
         for i in range(bottom.shape[1]):
-            t, f = _next_node(ef, et, bottom[:, i], exclude=bottom)
+            t, f = _next_node(ef, et, bottom[:, i], mask=up)
             tops.append(t)
             ok &= f
         conn = np.concatenate([bottom, np.stack(tops, axis=1)], axis=1)
