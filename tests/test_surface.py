@@ -1,0 +1,214 @@
+"""Surface coarsening (metriccoarsen.surface): counts, validity, features, quads, attributes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import shared_mesh
+from metriccoarsen.errors import InvalidMeshError, ParameterError
+from metriccoarsen.surface import coarsen_surface, normalize_faces
+from metriccoarsen.surface._topo import dihedral_feature_edges, edge_table
+from metriccoarsen.surface.quality import flipped_faces, nonmanifold_edges, polygon_edges, triangulate
+
+
+def icosphere(level=4):
+    t = (1 + 5**0.5) / 2
+    P = np.array([[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0], [0, -1, t], [0, 1, t], [0, -1, -t], [0, 1, -t],
+                  [t, 0, -1], [t, 0, 1], [-t, 0, -1], [-t, 0, 1]], float)
+    F = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4], [11, 10, 2],
+                  [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5],
+                  [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1]])
+    for _ in range(level):
+        e = np.sort(F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+        key = e[:, 0] * 10**7 + e[:, 1]
+        u, inv = np.unique(key, return_inverse=True)
+        mid = 0.5 * (P[u // 10**7] + P[u % 10**7])
+        m = inv.reshape(-1, 3) + len(P)
+        P = np.concatenate([P, mid])
+        a, b, c = F.T
+        ab, bc, ca = m.T
+        F = np.concatenate([np.stack(x, 1) for x in ([a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca])])
+    return P / np.linalg.norm(P, axis=1, keepdims=True), F
+
+
+def grid(n=30, quads=False):
+    x, y = np.meshgrid(np.linspace(0, 1, n + 1), np.linspace(0, 1, n + 1))
+    P = np.stack([x.ravel(), y.ravel(), 0.05 * np.sin(3 * x.ravel()) * np.cos(2 * y.ravel())], 1)
+    i, j = np.meshgrid(np.arange(n), np.arange(n))
+    v0 = (j * (n + 1) + i).ravel()
+    q = np.stack([v0, v0 + 1, v0 + n + 2, v0 + n + 1], 1)
+    if quads:
+        return P, q
+    return P, np.concatenate([q[:, [0, 1, 2]], q[:, [0, 2, 3]]])
+
+
+def euler(P, faces):
+    e, _ = polygon_edges(faces)
+    used = np.unique(np.concatenate([f.ravel() for f in faces.values()]))
+    return len(used) - len(e) + sum(len(f) for f in faces.values())
+
+
+def test_sphere_count_validity_and_genus():
+    P, F = icosphere(4)  # 5120 faces
+    res = coarsen_surface(P, F, target_ratio=0.2)
+    T = res.faces["triangle"]
+    assert abs(len(T) - 1024) <= 0.05 * 1024
+    assert nonmanifold_edges(res.faces) == 0
+    assert euler(res.points, res.faces) == 2
+    assert flipped_faces(res.points, res.faces, P, F) == 0
+    # points stay on the unit sphere up to the chord sagitta
+    r = np.linalg.norm(res.points, axis=1)
+    assert np.all(np.abs(r - 1) < 0.05)
+    assert res.stats["min_angle_deg"] > 10.0
+    # provenance
+    assert len(res.fine_to_coarse) == len(P) and res.fine_to_coarse.min() >= 0
+    assert len(res.point_parent) == len(res.points)
+    assert np.all(np.bincount(res.fine_to_coarse, minlength=len(res.points)) >= 1)
+
+
+def test_target_faces_absolute_and_input_unchanged():
+    P, F = icosphere(3)
+    P0, F0 = P.copy(), F.copy()
+    res = coarsen_surface(P, F, target_faces=400)
+    assert abs(res.stats["faces_after"] - 400) <= 20
+    assert np.array_equal(P, P0) and np.array_equal(F, F0)
+
+
+def test_open_grid_border_points_stay_on_border():
+    P, F = grid(30)
+    res = coarsen_surface(P, F, target_ratio=0.25)
+    n = len(res.points)
+    ea, eb, _, cnt, _ = edge_table(res.faces["triangle"], n)
+    b = np.zeros(n, bool)
+    b[ea[cnt == 1]] = True
+    b[eb[cnt == 1]] = True
+    q = res.points[b]
+    on_side = (np.isclose(q[:, 0], 0) | np.isclose(q[:, 0], 1) | np.isclose(q[:, 1], 0) | np.isclose(q[:, 1], 1))
+    assert on_side.all()
+    # the four corners survive, exactly
+    for cx, cy in ((0, 0), (1, 0), (0, 1), (1, 1)):
+        assert np.min(np.linalg.norm(res.points[:, :2] - [cx, cy], axis=1)) < 1e-12
+    # the border is still one closed loop of the same length (4)
+    e = np.stack([ea[cnt == 1], eb[cnt == 1]], 1)
+    assert np.isclose(np.linalg.norm(res.points[e[:, 0], :2] - res.points[e[:, 1], :2], axis=1).sum(), 4.0)
+    assert abs(res.stats["faces_after"] - 450) <= 23
+
+
+def test_cube_sharp_edges_and_corners_kept():
+    # a subdivided cube: 12 sharp edges (90 deg), 8 corners
+    n = 8
+    P, F = grid(n)
+    P[:, 2] = 0
+    faces, pts = [], []
+    R = [np.eye(3), np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]]), np.array([[0, 0, 1], [0, 1, 0], [-1, 0, 0]])]
+    base = P - [0.5, 0.5, 0]
+    off = 0
+    for Rm in R:
+        for sgn in (1, -1):
+            Q = (base + [0, 0, 0.5]) * [1, sgn, sgn] if False else base.copy()
+            Q[:, 2] = 0.5
+            FF = F.copy() if sgn > 0 else F[:, ::-1].copy()
+            Q = Q @ Rm.T * sgn
+            pts.append(Q)
+            faces.append(FF + off)
+            off += len(Q)
+    P = np.concatenate(pts)
+    F = np.concatenate(faces)
+    # weld duplicate points along the cube edges
+    key = np.round(P * 1e6).astype(np.int64)
+    _, idx, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    P = P[idx]
+    F = inv.ravel()[F]
+    res = coarsen_surface(P, F, target_ratio=0.2)
+    corners = np.array([[x, y, z] for x in (-.5, .5) for y in (-.5, .5) for z in (-.5, .5)])
+    d = np.linalg.norm(res.points[None, :, :] - corners[:, None, :], axis=2).min(axis=1)
+    assert np.all(d < 1e-12)
+    # every point stays on the cube surface, sharp-edge points on the edges
+    assert np.all(np.isclose(np.abs(res.points).max(axis=1), 0.5))
+    T = res.faces["triangle"]
+    ea, eb, _, cnt, fe = edge_table(T, len(res.points))
+    sharp = dihedral_feature_edges(res.points, T, fe, cnt, 60.0)
+    assert sharp.sum() == len(res.feature_edges)
+    # feature edge lengths sum to 12 (cube edges kept as curves)
+    L = np.linalg.norm(res.points[ea[sharp]] - res.points[eb[sharp]], axis=1).sum()
+    assert np.isclose(L, 12.0)
+    assert flipped_faces(res.points, res.faces, P, F) == 0
+
+
+def test_user_feature_edges_kept():
+    P, F = grid(20)
+    # a diagonal polyline of user feature edges (like a Blender seam)
+    idx = np.arange(21) * 22
+    fe = np.stack([idx[:-1], idx[1:]], 1)
+    res = coarsen_surface(P, F, target_ratio=0.2, feature_edges=fe)
+    q = res.points[np.unique(res.feature_edges)]
+    on_diag = np.isclose(q[:, 0], q[:, 1]) | np.isclose(q[:, 0] * (q[:, 0] - 1) * q[:, 1] * (q[:, 1] - 1), 0)
+    assert on_diag.all()
+    fp = res.points[res.feature_edges]
+    diag = np.isclose(fp[:, :, 0], fp[:, :, 1]).all(axis=1)
+    assert np.isclose(np.linalg.norm(fp[diag, 0, :2] - fp[diag, 1, :2], axis=1).sum(), 2**0.5)
+
+
+def test_point_data_mean_over_merged_points():
+    P, F = icosphere(3)
+    col = np.random.default_rng(0).random((len(P), 3))
+    res = coarsen_surface(P, F, target_ratio=0.3, point_data={"color": col, "id": np.arange(len(P))})
+    c = res.point_data["color"]
+    f2c = res.fine_to_coarse
+    expect = np.zeros_like(c)
+    np.add.at(expect, f2c, col)
+    expect /= np.bincount(f2c, minlength=len(c))[:, None]
+    assert np.allclose(c, expect)
+    assert res.point_data["id"].dtype == np.arange(3).dtype
+
+
+def test_quads_grid_stays_quad_dominant():
+    P, Q = grid(24, quads=True)
+    res = coarsen_surface(P, Q, target_ratio=0.5)
+    assert abs(res.stats["faces_after"] - 288) <= 0.05 * 288
+    assert res.stats["quad_fraction"] > 0.6
+    assert nonmanifold_edges(res.faces) == 0
+
+
+def test_faces_as_list_and_dict():
+    P, Q = grid(4, quads=True)
+    lst = [list(q) for q in Q[:-1]] + [[Q[-1, 0], Q[-1, 1], Q[-1, 2]], [Q[-1, 0], Q[-1, 2], Q[-1, 3]]]
+    d = normalize_faces(lst, len(P))
+    assert d["quad"].shape == (15, 4) and d["triangle"].shape == (2, 3)
+    d2 = normalize_faces({"quad": Q}, len(P))
+    assert np.array_equal(d2["quad"], Q)
+    with pytest.raises(InvalidMeshError, match="face 0"):
+        normalize_faces([[0, 1]], len(P))
+    with pytest.raises(InvalidMeshError, match="out of range"):
+        normalize_faces(np.array([[0, 1, 99]]), len(P))
+
+
+@pytest.mark.parametrize("kw,name", [({"target_ratio": 0}, "target_ratio"), ({"target_ratio": 1.5}, "target_ratio"),
+                                     ({"target_faces": 10**9}, "target_faces"), ({"geom_tol": -1}, "geom_tol"),
+                                     ({"feature_angle": 200}, "feature_angle"), ({"smooth_iter": -1}, "smooth_iter"),
+                                     ({"feature_edges": np.array([[0, 10**6]])}, "feature_edges")])
+def test_bad_parameters_name_the_parameter(kw, name):
+    P, F = icosphere(1)
+    with pytest.raises(ParameterError, match=name):
+        coarsen_surface(P, F, **kw)
+
+
+def test_progress_called_monotone():
+    P, F = icosphere(3)
+    seen = []
+    coarsen_surface(P, F, target_ratio=0.2, progress=seen.append)
+    assert seen and seen[-1] == 1.0 and all(0 <= x <= 1 for x in seen)
+    assert all(b >= a - 1e-12 for a, b in zip(seen, seen[1:]))
+
+
+@pytest.mark.shared
+def test_hybridmesh_entry_point():
+    import metriccoarsen as mc
+    from metriccoarsen.surface import coarsen_surface_mesh
+
+    m = mc.read(str(shared_mesh("pmp/fandisk.off")))
+    out, rep, f2c, parent = coarsen_surface_mesh(m, target_ratio=0.5)
+    assert abs(out.n_cells - 6473) <= 0.05 * 6473
+    assert len(f2c) == m.n_points and len(parent) == out.n_points
+    assert rep["faces_after"] == out.n_cells
