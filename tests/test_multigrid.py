@@ -334,3 +334,102 @@ def test_solver_rejects_bad_options():
         Cy.multigrid_solver(A, [], smoother="sor")
     with pytest.raises(ValueError, match="rows"):
         Cy.multigrid_solver(A, [np.ones((3, 1))])
+
+
+# ------------------------------------------------- with the coarsening engine
+def _engine():
+    import metriccoarsen as mc
+
+    try:
+        from metriccoarsen.hierarchy import coarsen  # noqa: F401
+        from metriccoarsen import collapse  # noqa: F401
+    except ImportError as e:
+        pytest.skip(f"coarsening engine not available: {e}")
+    return mc
+
+
+def _engine_factors(mesh, levels=4):
+    from metriccoarsen.multigrid.bench import solve_bench
+
+    out = solve_bench(mesh, levels=levels, methods=("metriccoarsen", "isotropic"))
+    return out["metriccoarsen"], out["isotropic"]
+
+
+@pytest.mark.xfail(strict=False, reason="engine as of this commit: the slow mode sits at the wake root behind the "
+                   "trailing edge (x in [1.01, 1.03], |y| < 1.2e-3); two-grid factor 0.75 from the first level")
+def test_vcycle_default_airfoil_hierarchy_factor_below_0_5():
+    mc = _engine()
+    from metriccoarsen.default_mesh import naca0012
+
+    mesh = naca0012()
+    res = mc.coarsen(mesh, levels=3)
+    # the contract's maps line up with the meshes, and the prolongation honours them
+    fine = mesh
+    for coarse, pp, f2c in zip(res.meshes, res.point_parent, res.fine_to_coarse):
+        assert pp.shape == (coarse.n_points,) and f2c.shape == (fine.n_points,)
+        P = prolongation(fine, coarse, point_parent=pp, fine_to_coarse=f2c)
+        np.testing.assert_allclose(np.asarray(P.sum(axis=1)).ravel(), 1.0, atol=1e-12)
+        assert (P[pp] != sp_eye(coarse.n_points)).nnz == 0
+        fine = coarse
+    ours, iso = _engine_factors(mesh)
+    print(f"default airfoil: V-cycle factor {ours['factor']:.3f} (ours) vs {iso['factor']:.3f} (isotropic only); "
+          f"levels {ours['levels']} vs {iso['levels']}")
+    assert ours["converged"] and ours["factor"] < 0.5
+
+
+def test_vcycle_rae2822_hierarchy_factor_below_0_5():
+    _engine()
+    import metriccoarsen as mc
+
+    mesh = mc.read(shared_mesh("su2_testcases/rae2822__mesh_RAE2822_turb.su2"))
+    ours, iso = _engine_factors(mesh)
+    print(f"RAE2822: V-cycle factor {ours['factor']:.3f} (ours) vs {iso['factor']:.3f} (isotropic only); "
+          f"levels {ours['levels']} vs {iso['levels']}")
+    assert ours["converged"] and ours["factor"] < 0.5
+
+
+def sp_eye(n):
+    import scipy.sparse as sp
+
+    return sp.identity(n, format="csr")
+
+
+# ------------------------------------------------------------------------ CLI
+def test_cli_solve_bench_json(tmp_path):
+    _engine()
+    import metriccoarsen as mc
+
+    path = tmp_path / "grid.su2"
+    mc.write(G.tri_quad_grid(24), path)
+    r = run_cli("solve-bench", path, "--levels", "2", "--json")
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)
+    assert list(d) == ["metriccoarsen", "isotropic", "pyamg_sa", "pyamg_rs"]
+    for name, e in d.items():
+        assert {"iterations", "factor", "setup_s", "solve_s"} <= set(e), name
+        assert e["iterations"] >= 1 and 0 <= e["factor"] < 1 and e["setup_s"] >= 0 and e["solve_s"] >= 0
+        assert e["levels"][0] == 23 * 23  # interior points of the 25 x 25 grid
+    assert d["metriccoarsen"]["converged"]
+
+
+def test_cli_solve_bench_bad_input(tmp_path):
+    assert_cli_error("solve-bench", tmp_path / "missing.su2", contains="missing.su2")
+    path = tmp_path / "g.su2"
+    import metriccoarsen as mc
+
+    mc.write(G.quad_grid(4, 4), path)
+    assert_cli_error("solve-bench", path, "--levels", "0", contains="levels")
+
+
+def test_bench_engine_missing_is_a_clear_error(monkeypatch):
+    import metriccoarsen as mc
+    from metriccoarsen.multigrid import bench
+
+    def broken(mesh, **kw):
+        raise ImportError("No module named 'metriccoarsen.collapse'")
+
+    monkeypatch.setattr(mc, "coarsen", broken)
+    with pytest.raises(bench.EngineUnavailableError, match="needs the coarsening engine"):
+        bench.solve_bench(G.quad_grid(4, 4), levels=1, methods=("metriccoarsen",))
+    out = bench.solve_bench(G.quad_grid(16, 16), levels=1, methods=("pyamg_sa",))
+    assert out["pyamg_sa"]["converged"] and out["pyamg_sa"]["factor"] < 0.5

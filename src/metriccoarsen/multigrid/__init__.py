@@ -10,10 +10,12 @@
 
 from .cycle import MultigridSolver, SolveResult, convergence_factor, hierarchy_operators, multigrid_solver
 from .operators import DiffusionProblem, diffusion_problem, dirichlet_mask, load_vector, stiffness_matrix
-from .prolongation import interpolation_matrix, locate, prolongation
+from .prolongation import interpolation_matrix, locate
+
+# the function prolongation() lives in the module of the same name (the package
+# attribute stays the module): from metriccoarsen.multigrid.prolongation import prolongation
 
 __all__ = [
-    "prolongation",
     "locate",
     "interpolation_matrix",
     "stiffness_matrix",

@@ -163,6 +163,11 @@ def multigrid_solver(A, prolongations, *, smoother: str = "gauss_seidel", omega:
         P = sp.csr_matrix(P, dtype=np.float64)
         if P.shape[0] != A.shape[0]:
             raise ParameterError(f"prolongation {l} has {P.shape[0]} rows for a level of {A.shape[0]} unknowns")
+        # coarse unknowns that no fine unknown sees (empty column) would give a
+        # singular coarse operator: drop them
+        seen = np.asarray(abs(P).sum(axis=0)).ravel() > 0
+        if not seen.all():
+            P = P[:, np.flatnonzero(seen)].tocsr()
         lvl = _Level(A=A, P=P, R=P.T.tocsr())
         levels.append(lvl)
         Ac = (lvl.R @ A @ P).tocsr()
@@ -181,37 +186,35 @@ def multigrid_solver(A, prolongations, *, smoother: str = "gauss_seidel", omega:
     return MultigridSolver(levels, smoother, 2.0 / 3.0 if omega is None else float(omega), presmooth, postsmooth, coarse)
 
 
-def hierarchy_operators(meshes, parents=None, *, hints=None, source=1.0, conductivity=None, walls="all",
-                        boundary_value=0.0):
-    """Fine problem and free-point prolongations of a mesh hierarchy.
+def hierarchy_prolongations(meshes, parents=None, *, hints=None, walls="all") -> list:
+    """Free-point prolongations of a mesh hierarchy.
 
     Parameters
     ----------
     meshes : list of HybridMesh, finest first (the fine mesh, then each coarser level).
     parents : optional list (len(meshes) - 1) of (n_{l+1},) point_parent arrays
         (coarse point -> index in the finer mesh), or None entries.
-    hints : optional list of (n_l,) fine_to_coarse arrays (location hints).
-    source, conductivity, walls, boundary_value : see :func:`.operators.diffusion_problem`.
+    hints : optional list of (n_l,) fine_to_coarse arrays (location hints), or None entries.
+    walls : Dirichlet rule, see :func:`.operators.dirichlet_mask`.
 
-    Returns (problem, prolongations): the fine :class:`~.operators.DiffusionProblem`
-    and the list of (n_free_l, n_free_{l+1}) CSR prolongations. Dirichlet points of
-    a coarse level: those of its parent points when ``parents`` is given, else the
-    ``walls`` rule applied to the coarse mesh.
+    Returns the list of (n_free_l, n_free_{l+1}) CSR prolongations. Dirichlet
+    points of a coarse level: those of its parent points when ``parents`` is
+    given, else the ``walls`` rule applied to the coarse mesh (``"all"`` when
+    ``walls`` is a mask of the fine mesh).
     """
-    from .operators import diffusion_problem, dirichlet_mask, reduced_prolongation
+    from .operators import dirichlet_mask, reduced_prolongation
     from .prolongation import prolongation
 
     meshes = list(meshes)
     if len(meshes) < 1:
-        raise ParameterError("hierarchy_operators: need at least the fine mesh")
+        raise ParameterError("hierarchy: need at least the fine mesh")
     n = len(meshes) - 1
     parents = list(parents) if parents is not None else [None] * n
     hints = list(hints) if hints is not None else [None] * n
     if len(parents) != n or len(hints) != n:
-        raise ParameterError(f"hierarchy_operators: {len(meshes)} meshes need {n} parents/hints, got {len(parents)}/{len(hints)}")
-    prob = diffusion_problem(meshes[0], source=source, conductivity=conductivity, walls=walls,
-                             boundary_value=boundary_value)
+        raise ParameterError(f"hierarchy: {len(meshes)} meshes need {n} parents/hints, got {len(parents)}/{len(hints)}")
     mask = dirichlet_mask(meshes[0], walls=walls)
+    coarse_walls = "all" if isinstance(walls, np.ndarray) else walls
     Ps = []
     for l in range(n):
         fine, coarse = meshes[l], meshes[l + 1]
@@ -219,8 +222,25 @@ def hierarchy_operators(meshes, parents=None, *, hints=None, source=1.0, conduct
         if parents[l] is not None:
             cmask = mask[np.asarray(parents[l], dtype=np.int64)]
         else:
-            w = walls if not (hasattr(walls, "dtype") or isinstance(walls, np.ndarray)) else "all"
-            cmask = dirichlet_mask(coarse, walls=w)
+            cmask = dirichlet_mask(coarse, walls=coarse_walls)
         Ps.append(reduced_prolongation(P, np.flatnonzero(~mask), np.flatnonzero(~cmask)))
         mask = cmask
-    return prob, Ps
+    return Ps
+
+
+def hierarchy_operators(meshes, parents=None, *, hints=None, source=1.0, conductivity=None, walls="all",
+                        boundary_value=0.0):
+    """Fine problem and free-point prolongations of a mesh hierarchy.
+
+    Returns (problem, prolongations): the fine :class:`~.operators.DiffusionProblem`
+    (``source``, ``conductivity``, ``walls``, ``boundary_value``: see
+    :func:`.operators.diffusion_problem`) and :func:`hierarchy_prolongations`.
+    """
+    from .operators import diffusion_problem
+
+    meshes = list(meshes)
+    if not meshes:
+        raise ParameterError("hierarchy: need at least the fine mesh")
+    prob = diffusion_problem(meshes[0], source=source, conductivity=conductivity, walls=walls,
+                             boundary_value=boundary_value)
+    return prob, hierarchy_prolongations(meshes, parents, hints=hints, walls=walls)

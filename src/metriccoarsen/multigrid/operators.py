@@ -133,31 +133,36 @@ def load_vector(mesh, source=1.0) -> np.ndarray:
 
 
 def dirichlet_mask(mesh, *, walls="all") -> np.ndarray:
-    """(N,) bool: Dirichlet points.
+    """(N,) bool: Dirichlet points. Points of no cell are always included
+    (they have no equation).
 
     walls : ``"all"`` (every boundary point of the volume cells), ``None`` or
         ``"none"`` (no Dirichlet point), a sequence of boundary zone names (the
         points of those zones' facets), or an (N,) bool mask.
     """
     n = mesh.n_points
+    # points of no cell (orphans) have no equation: always fixed
+    orphan = np.ones(n, bool)
+    for b in mesh.cells:
+        orphan[b.data.ravel()] = False
     if walls is None or (isinstance(walls, str) and walls == "none"):
-        return np.zeros(n, bool)
+        return orphan
     if isinstance(walls, str) and walls == "all":
-        return topology.boundary_points(mesh).copy()
+        return topology.boundary_points(mesh) | orphan
     if isinstance(walls, str):
         walls = [walls]
     arr = np.asarray(walls)
     if arr.dtype == bool:
         if arr.shape != (n,):
             raise ParameterError(f"walls mask must have shape ({n},), got {arr.shape}")
-        return arr.copy()
+        return arr | orphan
     names = [str(w) for w in walls]
     known = {z.name: z for z in mesh.zones if z.kind == "boundary"}
     missing = [w for w in names if w not in known]
     if missing:
         raise ParameterError(f"walls: unknown boundary zone(s) {missing}; the mesh has {sorted(known)}")
     ids = {known[w].id for w in names}
-    m = np.zeros(n, bool)
+    m = orphan
     for b, z in zip(mesh.facets, mesh.facet_zone):
         sel = np.isin(z, list(ids))
         m[b.data[sel].ravel()] = True
