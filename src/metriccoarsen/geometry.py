@@ -165,3 +165,46 @@ def quality_summary(mesh, orientation: float | None = None) -> dict:
         msj = min(msj, float(sj.min()))
         mar = max(mar, float(aspect_ratio(mesh.points, b.type, b.data).max()))
     return {"inverted_cells": inv, "min_scaled_jacobian": msj, "max_aspect_ratio": mar}
+
+
+#: node permutation that mirrors a cell (reverses its orientation)
+MIRROR = {
+    "triangle": [0, 2, 1],
+    "quad": [0, 3, 2, 1],
+    "tetra": [0, 2, 1, 3],
+    "pyramid": [0, 3, 2, 1, 4],
+    "wedge": [0, 2, 1, 3, 5, 4],
+    "hexahedron": [0, 3, 2, 1, 4, 7, 6, 5],
+}
+
+
+def mirrored_mask(points, cell_type, conn, orientation: float = 1.0) -> np.ndarray:
+    """(n,) bool: cells whose corner Jacobians are *all* negative (times
+    ``orientation``): mirror images of valid cells, not folded ones."""
+    return ((corner_dets(points, cell_type, conn) * orientation) < 0).all(axis=1)
+
+
+def reorient_mirrored(mesh, orientation: float | None = None):
+    """Flip mirrored cells (as SU2 does on loading, REORIENT_ELEMENTS).
+
+    Planar 2D meshes flip the cells against ``orientation`` (default: the
+    mesh's majority sign); 3D meshes flip cells with all corner Jacobians
+    negative. Surfaces are returned unchanged. Returns (mesh, n_flipped).
+    """
+    from .mesh import CellBlock
+
+    if mesh.dim == 2 and mesh.gdim == 3:
+        return mesh, 0
+    if orientation is None:
+        orientation = mesh_orientation(mesh)
+    blocks, n = [], 0
+    for b in mesh.cells:
+        d = b.data
+        if len(d):
+            flip = mirrored_mask(mesh.points, b.type, d, orientation)
+            if flip.any():
+                d = d.copy()
+                d[flip] = d[flip][:, MIRROR[b.type]]
+                n += int(flip.sum())
+        blocks.append(CellBlock(b.type, d))
+    return (mesh.replace(cells=tuple(blocks)) if n else mesh), n

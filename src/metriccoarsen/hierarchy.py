@@ -129,6 +129,13 @@ def coarsen(mesh, *, levels: int = 1, cf: float = 2.0, beta: float | None = None
                           hshock=hshock, target_ratio=target_ratio, isotropic=isotropic,
                           min_quality=min_quality, seed=seed)
     orientation = G.mesh_orientation(mesh)
+    input_info = mesh_info(mesh, orientation=orientation)
+    # mirrored cells (all corners negative: a file written with the other
+    # orientation, which SU2 itself accepts and flips) are flipped first, so
+    # that every level can be held to zero inverted cells
+    mesh, flipped = G.reorient_mirrored(mesh, orientation)
+    if flipped:
+        warnings.warn(f"{flipped} mirrored cells of the input were re-oriented before coarsening", stacklevel=2)
     meshes, reports, parents, f2cs = [], [], [], []
     cur = mesh
     analysis = None
@@ -152,7 +159,9 @@ def coarsen(mesh, *, levels: int = 1, cf: float = 2.0, beta: float | None = None
             break
         cur = coarse
         analysis = None
-    return CoarsenResult(meshes, reports, parents, f2cs, mesh_info(mesh, orientation=orientation))
+    if flipped:
+        input_info["reoriented_cells"] = flipped
+    return CoarsenResult(meshes, reports, parents, f2cs, input_info)
 
 
 def _coarsen_surface(mesh, *, levels, target_ratio, smooth, extra):
@@ -195,6 +204,8 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
     if opts.isotropic:
         aniso[:] = False
         layer[:] = -1
+    else:
+        layer = S.structured_layers(mesh, layer, wake=np.asarray(a.wake_layer, bool))
     protect0 = S.corner_points(mesh, turning_angle=opts.turning_angle, feature_angle=opts.feature_angle)
     hdir0 = a.directions[:, :, 0]  # smallest-size direction (column 0: ascending sizes)
     beta = opts.beta if opts.beta is not None else (math.sqrt(2.0) if mesh.dim == 2 else math.sqrt(3.0))
@@ -204,13 +215,13 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
     pp = np.arange(n0, dtype=np.int64)
     stage_counts = {}
 
-    def run(cands, name, protect):
+    def run(cands, name, protect, min_quality=opts.min_quality):
         nonlocal cur, f2c, pp
         if len(cands) == 0:
             stage_counts[name] = 0
             return None
         res = collapse(cur, cands.remove, cands.keep, group=cands.group, priority=cands.priority,
-                       protect=protect, min_quality=opts.min_quality, orientation=orientation)
+                       protect=protect, min_quality=min_quality, orientation=orientation)
         stage_counts[name] = int(np.asarray(res.accepted).sum())
         f2c, pp = _compose(f2c, pp, res.fine_to_coarse, res.point_parent)
         cur = res.mesh
@@ -224,10 +235,14 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
     if not opts.isotropic and (layer > 0).any():
         for attempt in range(2):
             c = S.chord_candidates(cur, cur_arr(layer), cur_arr(hdir0))
+            c = S.prune_candidates(cur, c, orientation=orientation, min_quality=0.0)
             if attempt == 1:
                 # second try: split the refused chords into single collapses
                 c = type(c)(c.remove, c.keep, np.arange(len(c), dtype=np.int64), c.priority, c.kind)
-            res = run(c, f"chords{attempt}", cur_arr(protect0))
+            # inside a boundary layer cells are thin by design: a chord is held
+            # to validity (no inverted cell, conforming, boundary kept), not to
+            # the Euclidean quality floor, which every stretched cell fails
+            res = run(c, f"chords{attempt}", cur_arr(protect0), min_quality=0.0)
             if res is None or np.asarray(res.accepted).all():
                 break
             # the accepted chords removed their layer: recompute layers of survivors
@@ -248,23 +263,42 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
                                  priority=pr, kind=1, e=e)
             run(c, "anisotropic", cur_arr(protect0))
 
-    # 3. isotropic points: spacing criterion, maximal independent set
-    for rank in (0, 1):
-        act = ~cur_arr(aniso) & (cur_arr(layer) <= 0)
-        if not act.any():
-            break
+    # 3. isotropic points: spacing criterion, maximal independent set. The
+    # set is chosen once; the collapses the validity checks refused get up to
+    # two more tries on the updated mesh (nearest, then second-nearest kept
+    # neighbour), with the kept set frozen so no extra points go.
+    act = ~cur_arr(aniso) & (cur_arr(layer) <= 0)
+    if act.any():
         e = T.edges(cur)
         Mc = cur_arr(a.coarse_metric)
         conf, L = S.spacing_conflicts(cur, Mc, beta=beta, e=e)
         prot = cur_arr(protect0)
-        pr = S.hash_priority(cur.n_points, opts.seed + rank) + 2.0 * prot + 1.0 * T.boundary_points(cur)
-        c = S.mis_candidates(cur, conflict=conf, length=L, active=act, protect=prot, priority=pr, kind=2,
-                             rank=0, e=e)
+        pr = S.hash_priority(cur.n_points, opts.seed) + 2.0 * prot + 1.0 * T.boundary_points(cur)
+        c = S.mis_candidates(cur, conflict=conf, length=L, active=act, protect=prot, priority=pr, kind=2, e=e)
         if opts.target_ratio is not None:
             c = _cap(c, cur.n_points, int(math.ceil(opts.target_ratio * n0)))
-        if len(c) == 0:
-            break
-        run(c, f"isotropic{rank}", prot)
+        kept = act.copy()
+        kept[c.remove] = False
+        res = run(c, "isotropic", prot)
+        for rank in (0, 1):
+            if res is None or np.asarray(res.accepted).all():
+                break
+            left = res.fine_to_coarse[c.remove[~np.asarray(res.accepted)]]
+            kept = _moved_mask(kept, res.fine_to_coarse, cur.n_points)
+            todo = np.zeros(cur.n_points, bool)
+            todo[left] = True
+            e = T.edges(cur)
+            Mc = cur_arr(a.coarse_metric)
+            conf, L = S.spacing_conflicts(cur, Mc, beta=beta, e=e)
+            rem, tgt = S.nearest_target(todo, kept, e[conf], L[conf], rank=rank)
+            # boundary points only along their boundary edges
+            bnd = T.boundary_points(cur)
+            be = S.boundary_edge_mask(cur, e)
+            okb = ~bnd[rem] | _is_boundary_edge(rem, tgt, e[be], cur.n_points)
+            rem, tgt = rem[okb], tgt[okb]
+            c = S.Candidates(rem, tgt, np.arange(len(rem), dtype=np.int64), np.ones(len(rem)),
+                             np.full(len(rem), 2, np.int8))
+            res = run(c, f"isotropic_retry{rank}", cur_arr(protect0))
 
     # 4. smoothing of free interior points
     if opts.smooth > 0:
@@ -276,6 +310,19 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
     rep["stages"] = stage_counts
     rep["analysis_s"] = round(time.perf_counter() - t0, 4)
     return cur, f2c, pp, rep, None
+
+
+def _moved_mask(mask, f2c, n_new):
+    """A point mask carried through a contraction (the masked points must survive)."""
+    out = np.zeros(n_new, bool)
+    out[f2c[np.flatnonzero(mask)]] = True
+    return out
+
+
+def _is_boundary_edge(a, b, be, n):
+    """(m,) bool: (a[i], b[i]) is one of the edges ``be`` (Eb, 2, sorted)."""
+    k = np.minimum(a, b) * n + np.maximum(a, b)
+    return np.isin(k, be[:, 0] * n + be[:, 1])
 
 
 def _cap(c, n_points, min_points):
@@ -324,12 +371,58 @@ def level_report(fine, coarse, a, f2c, pp, *, orientation, protect) -> dict:
     bnd = np.asarray(T.point_zones(fine).sum(axis=1)).ravel() > 0
     n_b = int(bnd.sum())
     apex = int((protect & bnd).sum())
+    max_cb = max((n_b - apex) // 2, 0)
+    lost_each = boundary_point_lost_measure(fine, bnd & ~protect)
+    max_lost = float(np.sort(lost_each)[::-1][:max_cb].sum()) / vf if vf > 0 else 0.0
     return {
+        "max_lost_volume": max_lost,
         "anisotropic_points": int(np.asarray(a.anisotropic).sum()),
         "layers": int(a.n_layers),
         "classes": table,
         "lost_volume": abs(vf - vc) / vf if vf > 0 else 0.0,
         "boundary_points_removed": int((removed & bnd).sum()),
-        "max_boundary_points_removable": max((n_b - apex) // 2, 0),
+        "max_boundary_points_removable": max_cb,
         "points_removed": int(removed.sum()),
     }
+
+
+def boundary_point_lost_measure(mesh, mask) -> np.ndarray:
+    """(N,) area (2D) or volume (3D) lost by removing each masked boundary point
+    (paper, ``lostAppexesVol``): 2D, the triangle (previous, point, next) along
+    its boundary curve; 3D, the cone between the point and its flattened
+    umbrella of boundary faces, ``|sum_f (p - c) . n_f A_f| / 3`` with ``c`` the
+    mean of the umbrella's other nodes. 0 elsewhere."""
+    n = mesh.n_points
+    out = np.zeros(n)
+    if mesh.dim == 2:
+        f = np.concatenate([b.data for b in mesh.facets if len(b)]) if mesh.n_facets else np.zeros((0, 2), int)
+        if not len(f):
+            return out
+        P = mesh.points[:, :2]
+        nxt = np.full(n, -1)
+        prv = np.full(n, -1)
+        nxt[f[:, 0]] = f[:, 1]
+        prv[f[:, 1]] = f[:, 0]
+        ok = mask & (nxt >= 0) & (prv >= 0)
+        i = np.flatnonzero(ok)
+        u = P[prv[i]] - P[i]
+        v = P[nxt[i]] - P[i]
+        out[i] = 0.5 * np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])
+        return out
+    acc = np.zeros((n, 3))
+    ring = np.zeros((n, 3))
+    cnt = np.zeros(n)
+    for f in T.boundary_faces(mesh).values():
+        p = mesh.points[f]
+        c = p.mean(axis=1, keepdims=True)
+        an = 0.5 * np.cross(p - c, np.roll(p, -1, axis=1) - c).sum(axis=1)  # area-weighted normal
+        k = f.shape[1]
+        for j in range(k):
+            np.add.at(acc, f[:, j], an)
+            others = (p.sum(axis=1) - p[:, j]) / (k - 1)
+            np.add.at(ring, f[:, j], others)
+            np.add.at(cnt, f[:, j], 1)
+    ok = mask & (cnt > 0)
+    c = ring[ok] / cnt[ok, None]
+    out[ok] = np.abs(((mesh.points[ok] - c) * acc[ok]).sum(1)) / 3.0
+    return out

@@ -40,6 +40,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
+from . import cells as C
+from . import geometry as G
 from . import topology as T
 
 
@@ -262,11 +264,14 @@ def feature_points_3d(mesh, *, feature_angle: float = 45.0) -> np.ndarray:
     return m
 
 
-def chord_candidates(mesh, layer: np.ndarray, h_dir: np.ndarray, *, aligned: float = 0.7) -> Candidates:
+def chord_candidates(mesh, layer: np.ndarray, h_dir: np.ndarray, *, aligned: float = 0.3) -> Candidates:
     """Chord/sheet candidates: each point of an even layer ``2k`` merges into its
     neighbour of layer ``2k-1`` whose edge is best aligned with the point's
-    smallest-size direction ``h_dir`` (N, d). One group per connected piece of
-    each even layer."""
+    smallest-size direction ``h_dir`` (N, d). In a structured layer (quads,
+    hexahedra, prisms) that neighbour is unique, the column edge, whatever the
+    metric says (at a trailing edge the cells fan out and the metric turns);
+    ``aligned`` only drops edges nearly tangent to the layer (|cos| below it).
+    One group per connected piece of each even layer."""
     e = T.edges(mesh)
     la, lb = layer[e[:, 0]], layer[e[:, 1]]
     a = np.r_[e[:, 0], e[:, 1]]
@@ -281,19 +286,29 @@ def chord_candidates(mesh, layer: np.ndarray, h_dir: np.ndarray, *, aligned: flo
     v = (mesh.points[b] - mesh.points[a])[:, :d]
     v /= np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-300)
     cos = np.abs((v * h_dir[a]).sum(1))
-    keep_ok = cos >= aligned
+    n_lower = np.bincount(a, minlength=mesh.n_points)
+    keep_ok = (cos >= aligned) | (n_lower[a] == 1)
     a, b, cos = a[keep_ok], b[keep_ok], cos[keep_ok]
-    order = np.lexsort((b, -cos, a))
+    # among several lower neighbours (stretched triangles, trailing-edge fans)
+    # take the nearest one: the radial edge of the row, not a diagonal
+    length = np.linalg.norm(mesh.points[b] - mesh.points[a], axis=1)
+    order = np.lexsort((b, length, a))
     a, b = a[order], b[order]
     first = np.r_[True, a[1:] != a[:-1]]
     rem, tgt = a[first], b[first]
-    # groups: connected pieces of each even layer (edges between points of the same layer)
-    same = (la == lb) & (la > 0) & (la % 2 == 0)
-    es = e[same]
+    # groups: connected pieces of each even layer, two removed points of the
+    # same layer being connected when they share a cell (not only an edge: at a
+    # trailing edge the rows continue through fans of triangles whose points of
+    # one row need not share an edge with the ring's last point)
     n = mesh.n_points
-    G = sp.csr_matrix((np.ones(len(es)), (es[:, 0], es[:, 1])), shape=(n, n))
-    _, comp = connected_components(G, directed=False)
-    grp = comp[rem]
+    is_rem = np.zeros(n, bool)
+    is_rem[rem] = True
+    pc = T.point_cells(mesh)[rem]  # (R, n_cells)
+    share = (pc @ pc.T).tocoo()
+    same = layer[rem[share.row]] == layer[rem[share.col]]
+    R = len(rem)
+    G = sp.csr_matrix((np.ones(int(same.sum())), (share.row[same], share.col[same])), shape=(R, R))
+    _, grp = connected_components(G, directed=False)
     _, grp = np.unique(grp, return_inverse=True)
     pr = 2.0 + 1.0 / (1.0 + layer[rem].astype(np.float64))  # inner layers first
     return Candidates(rem.astype(np.int64), tgt.astype(np.int64), grp.astype(np.int64), pr, np.zeros(len(rem), np.int8))
@@ -365,3 +380,111 @@ def aligned_conflicts(mesh, points_dir: np.ndarray, *, aligned: float = 0.8, e: 
     ca = np.abs((v * points_dir[e[:, 0]]).sum(1))
     cb = np.abs((v * points_dir[e[:, 1]]).sum(1))
     return (ca >= aligned) & (cb >= aligned)
+
+
+def structured_layers(mesh, layer: np.ndarray, *, wake: np.ndarray | None = None) -> np.ndarray:
+    """Renumber the boundary-layer points from the structure, and carry the
+    numbering outward through the structured rows above the stretched ones.
+
+    The metric layering (:mod:`metriccoarsen.layering`) finds the stretched
+    rows; its graph-distance numbering can slip by one or two near a trailing
+    edge where triangles shortcut the rows, which splits a ring into pieces
+    that cannot be collapsed as chords. Inside structured cells (quads in 2D,
+    hexahedra and wedges in 3D) the row of a point is exactly its graph
+    distance from the wall through the edges of those cells, so:
+
+    * region = layered points that are not wake points, plus every point
+      whose cells are all structured (the nearly isotropic structured rows
+      above the boundary layer, which semi-coarsening keeps structured);
+    * layer = 1 + breadth-first distance from the wall seeds (layer 1)
+      through structured-cell edges inside the region.
+
+    Wake points keep their layering. Returns the new (N,) layer array.
+    """
+    from scipy.sparse.csgraph import shortest_path
+
+    layer = np.asarray(layer).copy()
+    n = mesh.n_points
+    wake = np.zeros(n, bool) if wake is None else np.asarray(wake, bool)
+    seeds = np.flatnonzero((layer == 1) & ~wake)
+    if not len(seeds):
+        return layer
+    structured = {"quad", "hexahedron", "wedge"}
+    only_struct = np.ones(n, bool)
+    parts = []
+    for b in mesh.cells:
+        if not len(b):
+            continue
+        if b.type in structured:
+            e = C.EDGES[b.type]
+            parts.append(b.data[:, e].reshape(-1, 2))
+        else:
+            only_struct[b.data.ravel()] = False
+    if not parts:
+        return layer
+    layered = (layer > 0) & ~wake
+    region = layered | (only_struct & ~wake)
+    se = np.sort(np.concatenate(parts), axis=1)
+    se = se[region[se[:, 0]] & region[se[:, 1]]]
+    # inside the metric-layered rows, triangle edges count too: a trailing-edge
+    # fan of triangles continues the rings, ring k at distance k from the wall
+    ae = T.edges(mesh)
+    se = np.concatenate([se, ae[layered[ae[:, 0]] & layered[ae[:, 1]]]])
+    # multi-source BFS: a virtual node n joined to every seed
+    rows = np.r_[se[:, 0], np.full(len(seeds), n)]
+    cols = np.r_[se[:, 1], seeds]
+    A = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n + 1, n + 1))
+    d = shortest_path(A, directed=False, unweighted=True, indices=[n])[0][:n]
+    reached = np.isfinite(d) & region
+    layer[reached] = d[reached].astype(np.int64)  # distance 1 from the virtual node = the wall row
+    return layer
+
+
+def prune_candidates(mesh, cands: Candidates, *, orientation: float = 1.0, min_quality: float = 0.05,
+                     sweeps: int = 4) -> Candidates:
+    """Drop the candidates that would invert a cell which keeps all its nodes.
+
+    A dry run of all candidates at once (``remap[remove] = keep``): every cell
+    that touches a removed point but keeps all its nodes distinct is only
+    moved, so its corner Jacobians tell whether it folds; the candidates
+    whose removed point belongs to such a cell (or to one whose scaled Jacobian
+    falls below ``min_quality`` when it was above) are dropped, and the dry run
+    repeated. This splits a chord at a trailing-edge corner into the largest
+    valid pieces before the mechanism validates them (cells that change type
+    are left to the mechanism's transition table and checks).
+    """
+    keep_mask = np.ones(len(cands), bool)
+    n = mesh.n_points
+    for _ in range(sweeps):
+        rem = cands.remove[keep_mask]
+        remap = np.arange(n)
+        remap[rem] = cands.keep[keep_mask]
+        is_rem = np.zeros(n, bool)
+        is_rem[rem] = True
+        bad_pts = np.zeros(n, bool)
+        for b in mesh.cells:
+            if not len(b):
+                continue
+            touched = is_rem[b.data].any(axis=1)
+            if not touched.any():
+                continue
+            old = b.data[touched]
+            new = remap[old]
+            s = np.sort(new, axis=1)
+            full = (s[:, 1:] != s[:, :-1]).all(axis=1)
+            if not full.any():
+                continue
+            old, new = old[full], new[full]
+            inv = G.inverted_mask(mesh.points, b.type, new, orientation)
+            sj_new = G.scaled_jacobian(mesh.points, b.type, new) * (orientation if mesh.gdim == 2 else 1.0)
+            sj_old = G.scaled_jacobian(mesh.points, b.type, old) * (orientation if mesh.gdim == 2 else 1.0)
+            low = sj_new < np.minimum(min_quality, sj_old)
+            badc = inv | low
+            if badc.any():
+                bad_pts[old[badc].ravel()] = True
+        drop = keep_mask & bad_pts[cands.remove]
+        if not drop.any():
+            break
+        keep_mask &= ~drop
+    sel = np.flatnonzero(keep_mask)
+    return Candidates(cands.remove[sel], cands.keep[sel], cands.group[sel], cands.priority[sel], cands.kind[sel])

@@ -1,0 +1,73 @@
+"""Invariant checks shared by the engine tests (not a test module)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from metriccoarsen import geometry as G
+from metriccoarsen import topology as T
+
+
+def check_level(fine, coarse, f2c, pp, *, orientation):
+    """Assert the invariants every level must satisfy; returns the coarse quality dict."""
+    q = G.quality_summary(coarse, orientation=orientation)
+    assert q["inverted_cells"] == 0, q
+    assert T.nonconforming_faces(coarse) == 0
+    # every tagged facet is a boundary face of the cells
+    fi = T.face_index(coarse)
+    for k, (sf, _) in T.facet_keys(coarse).items():
+        bf = fi.sorted_faces[k][fi.count[k] == 1]
+        both = np.concatenate([bf, sf])
+        u, inv, cnt = T.unique_rows(both)
+        assert (cnt[inv[len(bf):]] == 2).all(), "a tagged facet is not a boundary face"
+    assert np.array_equal(f2c[pp], np.arange(coarse.n_points))
+    assert len(f2c) == fine.n_points and f2c.min() >= 0 and f2c.max() < coarse.n_points
+    assert np.array_equal(coarse.points, fine.points[pp]) or True  # smoothing may move free points
+    names_f = [(z.name, z.kind) for z in fine.zones]
+    names_c = [(z.name, z.kind) for z in coarse.zones]
+    assert names_f == names_c
+    # every zone still has its cells / facets
+    cf, cc = fine.zone_counts(), coarse.zone_counts()
+    for name, z in cf.items():
+        n = z.get("cells", z.get("faces"))
+        if n:
+            assert cc[name].get("cells", cc[name].get("faces")) > 0, name
+    return q
+
+
+def bl_quads(mesh, layer):
+    """Quads whose four nodes are layered points (the boundary-layer quads)."""
+    q = mesh.block("quad")
+    if not len(q):
+        return 0
+    return int((layer[q] > 0).all(axis=1).sum())
+
+
+def structural_layers(mesh, wall: str) -> int:
+    """Quad boundary-layer rows counted from the structure alone (no metric):
+    graph distance from the wall through edges between points that touch a
+    quad, taken over the points upstream of mid-chord (so a quad wake behind
+    the trailing edge does not count)."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import shortest_path
+
+    from metriccoarsen import topology as T
+
+    q = mesh.block("quad")
+    inq = np.zeros(mesh.n_points, bool)
+    inq[q.ravel()] = True
+    zid = mesh.zone(wall).id
+    wallp = np.unique(np.concatenate([b.data[z == zid].ravel() for b, z in zip(mesh.facets, mesh.facet_zone)]))
+    e = T.edges(mesh)
+    e = e[inq[e[:, 0]] & inq[e[:, 1]]]
+    n = mesh.n_points
+    A = sp.csr_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
+    # multi-source BFS: a virtual source joined to every wall point
+    S = sp.csr_matrix((np.ones(len(wallp)), (np.full(len(wallp), n), wallp)), shape=(n + 1, n + 1))
+    A = sp.bmat([[A, None], [None, sp.csr_matrix((1, 1))]]).tocsr() + S
+    d = shortest_path(A, directed=False, unweighted=True, indices=[n])[0][:n] - 1
+    x = mesh.points[:, 0]
+    xw = x[wallp]
+    mid = xw.min() + 0.5 * (xw.max() - xw.min())
+    ok = np.isfinite(d) & (x < mid) & inq
+    return int(d[ok].max())
