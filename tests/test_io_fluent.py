@@ -418,13 +418,15 @@ def all_types_mesh():
         tet = tet[:, [0, 2, 1, 3]]
     cells = {"tetra": tet, "pyramid": pyr, "wedge": wedge, "hexahedron": hexa}
     cz = (np.array([20]), np.array([20]), np.array([10]), np.array([10]))
-    facets = {"quad": np.array([[0, 3, 2, 1], [9, 10, 6, 5]]), "triangle": np.array([[6, 11, 8]])}
-    fz = (np.array([30, 31]), np.array([31]))
+    # [4, 5, 6, 7]: the hex/pyramid interface, tagged as an internal wall (a baffle)
+    facets = {"quad": np.array([[0, 3, 2, 1], [9, 10, 6, 5], [4, 5, 6, 7]]), "triangle": np.array([[6, 11, 8]])}
+    fz = (np.array([30, 31, 32]), np.array([31]))
     zones = (
         Zone("fluid", "cell", 10, {"fluent_type": "fluid"}),
         Zone("solid", "cell", 20, {"fluent_type": "solid"}),
         Zone("floor", "boundary", 30, {"fluent_type": "wall"}),
         Zone("mixed", "boundary", 31, {"fluent_type": "pressure-far-field"}),
+        Zone("baffle", "boundary", 32, {"fluent_type": "wall"}),
     )
     return HybridMesh(points=pts, cells=cells, cell_zone=cz, facets=facets, facet_zone=fz, zones=zones)
 
@@ -446,9 +448,17 @@ def test_all_cell_types_round_trip(tmp_path):
     assert {frozenset(p) for p in zip(w[:3], w[3:])} == {frozenset({1, 2}), frozenset({9, 10}), frozenset({5, 6})}
     zc = m2.zone_counts()
     assert zc["fluid"] == {"kind": "cell", "cells": 2} and zc["solid"] == {"kind": "cell", "cells": 2}
-    assert zc["floor"]["faces"] == 1 and zc["mixed"]["faces"] == 2
+    assert zc["floor"]["faces"] == 1 and zc["mixed"]["faces"] == 2 and zc["baffle"]["faces"] == 1
     # 20 cell faces, 3 shared -> 14 boundary faces, 3 of them tagged
     assert zc["default_boundary"]["faces"] == 11
+    assert zc["interior"]["faces"] == 0
+    # the baffle face keeps both cells: 2 interior faces + the baffle in the file
+    nodes, faces, _, _ = raw_parse(out)
+    by_bc = {bc: rows for _, _, _, bc, rows in faces}
+    assert len(by_bc[2]) == 2
+    assert all(c0 and c1 for _, c0, c1 in by_bc[2])
+    (baffle_rows,) = [rows for zid, _, _, _, rows in faces if zid == 32]
+    assert [(sorted(nn), bool(c0 and c1)) for nn, c0, c1 in baffle_rows] == [([5, 6, 7, 8], True)]
     assert m2.zone("mixed").meta["fluent_type"] == "pressure-far-field"
     assert m2.zone("mixed").meta["fluent_bc"] == 9
     assert m2.zone("interior").meta["fluent_type"] == "interior"
@@ -492,6 +502,13 @@ def test_error_lines(tmp_path):
     with pytest.raises(MeshFormatError, match="1f") as e:
         fluent.read(p)
     assert e.value.line == TET.splitlines().index("1 3 4 1 0") + 1
+
+
+def test_declared_type_mismatch(tmp_path):
+    p = _broken(tmp_path, "decl.msh", TET.replace("(12 (2 1 1 1 2))", "(12 (2 1 1 1 4))"))
+    with pytest.raises(MeshFormatError, match="declared element type 4") as e:
+        fluent.read(p)
+    assert e.value.line == TET.splitlines().index("(12 (2 1 1 1 2))") + 1
 
 
 def test_periodic_section_warns(tmp_path):

@@ -65,6 +65,7 @@ Nodes and cells are renumbered compactly in the order of their file index
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import warnings
 
@@ -248,10 +249,21 @@ def _children(pos, depth, s_ev: int, e_ev: int):
 
 
 def _check_binary(src: _Src):
-    """Raise MeshFormatError at the first binary section (20xx/30xx) outside a string."""
+    """Raise MeshFormatError at the first top-level binary section (20xx/30xx).
+
+    Binary bodies hold arbitrary bytes (also parentheses and quotes), so this
+    runs before the parenthesis scan, on the ASCII text before the match."""
     for m in re.finditer(rb"\(\s*([23]0\d\d)[\s(]", src.data):
-        quotes = src.data.count(b'"', 0, m.start())
-        if quotes % 2 == 0:
+        pre = np.frombuffer(src.data, np.uint8, count=m.start())
+        q = np.flatnonzero(pre == 34)
+        if len(q) % 2:
+            continue  # inside a string
+        op = np.flatnonzero(pre == 40)
+        cl = np.flatnonzero(pre == 41)
+        if len(q):
+            op = op[np.searchsorted(q, op) % 2 == 0]
+            cl = cl[np.searchsorted(q, cl) % 2 == 0]
+        if len(op) == len(cl):
             raise src.error(
                 f"binary Fluent section ({m.group(1).decode()} ...) is not supported: "
                 "write the mesh/case as ASCII (in Fluent: file/binary-files? no)",
@@ -355,6 +367,12 @@ def read(path) -> HybridMesh:
                 if len(vals) != n:
                     raise src.error(f"cell zone {zone}: expected {n} cell types, got {len(vals)}", body[1])
                 types = vals
+                if (types == 7).any():
+                    raise src.error(f"cell zone {zone}: polyhedral cells (type 7) are not supported", int(starts[np.argmax(types == 7)]))
+            if extra == 7:
+                raise src.error(f"cell zone {zone}: polyhedral cells (type 7) are not supported", ha)
+            if extra is not None and extra not in ELEM_TYPE and extra != 0:
+                raise src.error(f"cell zone {zone}: unknown element type {extra}", ha)
             cell_secs.append((zone, first, last, typ, extra, types, ha))
         else:  # 13
             if zone == 0:
@@ -459,12 +477,13 @@ def read(path) -> HybridMesh:
     cdecl = cdecl[cdefined]
 
     cfile = np.flatnonzero(cdefined)
-    sec_first = np.array(sorted((s[1], s[6]) for s in cell_secs) or [(1, None)], dtype=object)
+    sec_lo = sorted((sec[1], sec[6]) for sec in cell_secs) or [(1, None)]
+    sec_first = np.array([t[0] for t in sec_lo], np.int64)
 
-    def where(c):  # file id (hex text) and offset of its (12) section
+    def where(c):  # file id of compact cell c (hex text) and the offset of its (12) section
         fid = int(cfile[c])
-        i = int(np.searchsorted(np.array(sec_first[:, 0], np.int64), fid, side="right")) - 1
-        return f"{fid:x}", sec_first[max(i, 0), 1]
+        i = max(int(np.searchsorted(sec_first, fid, side="right")) - 1, 0)
+        return f"{fid:x}", sec_lo[i][1]
 
     blocks, bzones = _build_cells(src, pts, Fm, S, cmap[c0], cmap[c1], ncell, cz, cdecl, dim, where)
 
@@ -494,6 +513,10 @@ def read(path) -> HybridMesh:
             a = np.where(r[:, None], a[:, ::-1], a)
             fblocks.append(CellBlock(C.FACET_TYPE[int(k)], a))
             fzs.append(zb[sel])
+    seen: dict[str, int] = {}
+    for z in zones:
+        seen[z.name] = seen.get(z.name, 0) + 1
+    zones = [dataclasses.replace(z, name=f"{z.name}_{z.id}") if seen[z.name] > 1 else z for z in zones]
     cells, czs = merge_blocks(blocks, bzones)
     facets, fz = merge_blocks(fblocks, fzs) if fblocks else ((), ())
     try:
@@ -767,8 +790,9 @@ def write(mesh: HybridMesh, path) -> None:
     gt = np.concatenate([np.full(len(b), ELEM_CODE[b.type], np.int64) for b in blocks])
     nc = len(gz)
     czones = [z for z in mesh.zones if z.kind == "cell"]
-    zpos = {z.id: i for i, z in enumerate(czones)}
-    zp = np.vectorize(zpos.get, otypes=[np.int64])(gz) if nc else gz
+    cids = np.array([z.id for z in czones], np.int64)
+    srt_ids = np.argsort(cids, kind="stable")
+    zp = srt_ids[np.searchsorted(cids[srt_ids], gz)]  # position of each cell's zone in czones
     corder = np.lexsort((np.arange(nc), zp))
     cfile = np.empty(nc, np.int64)
     cfile[corder] = np.arange(1, nc + 1)
