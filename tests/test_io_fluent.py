@@ -391,8 +391,12 @@ def test_hand_pyramid_tet_mixed_faces(tmp_path):
     txt += f"(13 (5 1 1 2 0)(\n{interior[0]}\n))\n"
     txt += "(13 (6 2 8 3 0)(\n" + "\n".join(bnd) + "\n))\n"
     txt += "(45 (4 fluid fluid)())\n(45 (5 interior interior-5)())\n(45 (6 wall walls)())\n"
+    # case-file settings around the mesh: skipped as balanced expressions (strings may hold parens)
+    txt = '(1 "case")\n(0 "Variables:")\n(37 (\n(rp-seg? #t)\n(title "a ) b (")\n(nested ((1 2) (3 (4))))\n))\n' + txt
+    txt += "(64 (6 (boundary-layer (rows 3))))\n(40 (x \"y\"))\n"
     p = tmp_path / "pt.cas"
     p.write_text(txt)
+    before = p.read_bytes()
     m = mio.read(p)
     assert m.cell_counts() == {"tetra": 1, "pyramid": 1}
     pyr = m.block("pyramid")[0]
@@ -403,6 +407,10 @@ def test_hand_pyramid_tet_mixed_faces(tmp_path):
     assert m.facet_counts() == {"triangle": 6, "quad": 1}
     assert quality_summary(m)["inverted_cells"] == 0
     assert total_measure(m) == pytest.approx(divergence_measure(p), rel=1e-12)
+    assert [z.name for z in m.zones] == ["fluid", "interior-5", "walls"]
+    fluent.write(m, tmp_path / "rt.cas")
+    assert_round_trip(m, mio.read(tmp_path / "rt.cas"))
+    assert p.read_bytes() == before
 
 
 def all_types_mesh():
