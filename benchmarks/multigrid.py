@@ -75,7 +75,7 @@ def main():
                   "|---|---|---|---|---|---|---|"]
         try:
             mesh = build()
-            lines[-3] = f"### {title}: {mesh.n_points} points, {mesh.cell_counts()}"
+            lines[-4] = f"### {title}: {mesh.n_points} points, {mesh.cell_counts()}"
             res = solve_bench(mesh, levels=args.levels)
             for m in METHODS:
                 lines.append(fmt(dict(res[m], method=m)))
