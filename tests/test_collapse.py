@@ -412,3 +412,18 @@ def test_random_batch_perturbed_2d():
     vi, vo = check_valid(res, m)
     assert vo == pytest.approx(vi)
     assert {Reason.ACCEPTED, Reason.CONFLICT} <= set(res.reason.tolist())
+
+
+def test_row_ids_hash_path_matches_unique_rows():
+    from metriccoarsen.collapse import _ids
+
+    rng = np.random.default_rng(0)
+    base = np.sort(rng.integers(0, 10**9, (50, 4)), axis=1)  # 4 x 30 bits: no packed key
+    rows = base[rng.integers(0, 50, 400)]
+    (a, b), nu = _ids([rows[:300], rows[300:]])
+    _, inv, _ = T.unique_rows(rows)
+    ids = np.r_[a, b]
+    assert nu == len(np.unique(inv))
+    # same partition of the rows into classes
+    pairs = np.unique(np.c_[ids, inv], axis=0)
+    assert len(pairs) == nu

@@ -48,7 +48,8 @@ One call runs up to ``max_rounds`` rounds, each:
    Cell-local failures belong to the one group owning the cell (stars are
    disjoint). A face or duplicate failure involving cells of two groups
    defers both groups to the next round. Failing groups are reverted and the
-   rest re-applied and re-checked until a batch passes.
+   applied groups next to them (whose neighbourhood just changed) re-checked,
+   until the batch passes.
 5. **Commit** the batch and go on with the still undecided groups on the
    updated connectivity.
 
@@ -141,6 +142,20 @@ def _splitmix64(x: np.ndarray) -> np.ndarray:
     return z ^ (z >> np.uint64(31))
 
 
+def _codes(a: np.ndarray) -> np.ndarray:
+    """Distinct values of a small non-negative int array (type codes), sorted."""
+    if len(a) == 0:
+        return np.zeros(0, np.int64)
+    return np.flatnonzero(np.bincount(np.asarray(a, np.int64)))
+
+
+def _uniq_idx(a: np.ndarray, n: int) -> np.ndarray:
+    """Sorted distinct values of an index array with values in [0, n) (mask, no sort)."""
+    m = np.zeros(n, bool)
+    m[a] = True
+    return np.flatnonzero(m)
+
+
 def _expand_rows(indptr: np.ndarray, rows: np.ndarray):
     """Positions of the CSR entries of ``rows``: (entry positions, row position of each)."""
     start = indptr[rows]
@@ -174,7 +189,7 @@ def _faces_of(conn: np.ndarray, ctype: np.ndarray, dim: int):
     ((F, size) sorted nodes, (F,) row in conn).
     """
     out: dict[int, tuple[list, list]] = {}
-    for tc in np.unique(ctype):
+    for tc in _codes(ctype):
         t = _TYPES[int(tc)]
         rows = np.flatnonzero(ctype == tc)
         sub = conn[rows]
@@ -184,7 +199,12 @@ def _faces_of(conn: np.ndarray, ctype: np.ndarray, dim: int):
             out[len(f)][1].append(rows)
     res = {}
     for k, (a, r) in out.items():
-        res[k] = (np.sort(np.concatenate(a), axis=1), np.concatenate(r))
+        a = np.concatenate(a)
+        if k == 2:
+            a = np.stack([np.minimum(a[:, 0], a[:, 1]), np.maximum(a[:, 0], a[:, 1])], axis=1)
+        else:
+            a = np.sort(a, axis=1)
+        res[k] = (a, np.concatenate(r))
     return res
 
 
@@ -197,22 +217,74 @@ def _dedup_sorted(s: np.ndarray):
     new[:, 1:] = s[:, 1:] != s[:, :-1]
     nd = new.sum(axis=1)
     out = {}
-    for d in np.unique(nd):
+    for d in _codes(nd):
         rows = np.flatnonzero(nd == d)
         out[int(d)] = (s[rows][new[rows]].reshape(len(rows), int(d)), rows)
     return out
 
 
 def _ids(parts: list[np.ndarray]):
-    """Common integer ids of the rows of several (n_i, k) sorted arrays."""
+    """Common integer ids of the rows of several (n_i, k) sorted node arrays.
+
+    Returns (list of (n_i,) int64 ids, number of distinct rows). When the packed
+    row key and the row index fit together in 63 bits, one ``np.sort`` of
+    ``key << b | index`` replaces the argsort inside ``np.unique`` (5-10x faster);
+    otherwise ``topology.unique_rows``.
+    """
     lens = [len(p) for p in parts]
     allr = np.concatenate(parts) if parts else np.zeros((0, 1), np.int64)
-    _, inv, _ = T.unique_rows(allr)
-    nu = int(inv.max()) + 1 if len(inv) else 0
+    n = len(allr)
+    if n == 0:
+        return [np.zeros(0, np.int64) for _ in parts], 0
+    k = allr.shape[1]
+    hi = int(allr.max()) + 1
+    kbits = int(np.ceil(k * np.log2(max(hi, 2))))
+    ibits = max(int(n - 1).bit_length(), 1)
+    if kbits + ibits <= 63:
+        key = allr[:, 0].copy()
+        for j in range(1, k):
+            key *= hi
+            key += allr[:, j]
+        packed = (key << ibits) | np.arange(n, dtype=np.int64)
+        packed.sort()
+        skey = packed >> ibits
+        new = np.empty(n, bool)
+        new[0] = True
+        np.not_equal(skey[1:], skey[:-1], out=new[1:])
+        gid = np.cumsum(new) - 1
+        inv = np.empty(n, np.int64)
+        inv[packed & ((1 << ibits) - 1)] = gid
+        nu = int(gid[-1]) + 1
+    else:
+        inv = None
+        if k > 2:
+            # order-independent hash of the (sorted) row, packed with the index; exact
+            # check of every run of equal hashes, unique_rows only on a collision
+            h = np.zeros(n, np.uint64)
+            for j in range(k):
+                h += _splitmix64(allr[:, j] + np.int64(j) * np.int64(0x5BD1E995))
+            hb = 63 - ibits
+            hk = (h >> np.uint64(64 - hb)).astype(np.int64)
+            packed = (hk << ibits) | np.arange(n, dtype=np.int64)
+            packed.sort()
+            pos = packed & ((1 << ibits) - 1)
+            skey = packed >> ibits
+            new = np.empty(n, bool)
+            new[0] = True
+            np.not_equal(skey[1:], skey[:-1], out=new[1:])
+            gid = np.cumsum(new) - 1
+            firstpos = pos[new][gid]
+            if (allr[pos] == allr[firstpos]).all():
+                inv = np.empty(n, np.int64)
+                inv[pos] = gid
+                nu = int(gid[-1]) + 1
+        if inv is None:
+            _, inv, _ = T.unique_rows(allr)
+            nu = int(inv.max()) + 1
     out, o = [], 0
-    for n in lens:
-        out.append(inv[o : o + n])
-        o += n
+    for m in lens:
+        out.append(inv[o : o + m])
+        o += m
     return out, nu
 
 
@@ -324,7 +396,7 @@ def _apply_table(conn, ctype, rows_idx, remap, kind_out, nk_out):
     kind_out : (len(rows_idx),) int8 filled with STANDARD / VANISH / ILLEGAL.
     """
     sub_t = ctype[rows_idx]
-    for tc in np.unique(sub_t):
+    for tc in _codes(sub_t):
         t = _TYPES[int(tc)]
         k = C.NUM_NODES[t]
         loc = np.flatnonzero(sub_t == tc)
@@ -338,7 +410,7 @@ def _apply_table(conn, ctype, rows_idx, remap, kind_out, nk_out):
         if not st.any():
             continue
         nt = tab.new_type[row]
-        for t2 in np.unique(nt[st]):
+        for t2 in _codes(nt[st]):
             sel = st & (nt == t2)
             k2 = int(_NN[int(t2)])
             order = tab.order[row[sel], :k2]
@@ -443,9 +515,10 @@ def collapse(
     dup |= np.isin(kr, kk)
     reject(dup, Reason.BAD_GROUP)
 
+    bfaces = _boundary_faces(mesh, st, dim)
     bpt = np.zeros(N + 1, bool)
-    bpt[:N] = T.boundary_points(mesh)
-    bfaces = T.boundary_faces(mesh)
+    for f in bfaces.values():
+        bpt[f.ravel()] = True
     bl = []
     for k, f in bfaces.items():
         if len(f):
@@ -504,7 +577,7 @@ def collapse(
                 # facet edges with their zone: key (edge, zone position)
                 fa = np.flatnonzero(st.falive)
                 fk = []
-                for tc in np.unique(st.ftype[fa]):
+                for tc in _codes(st.ftype[fa]):
                     k = int(_NN[int(tc)])
                     rows = fa[st.ftype[fa] == tc]
                     f = st.fconn[rows, :k]
@@ -525,9 +598,17 @@ def collapse(
                 # cell zones around u must all contain a cell with the edge (u, v)
                 czp = cz_pos[pc]
                 nzc = int(cz_pos.max()) + 1 if len(cz_pos) else 1
-                k_all = np.unique(which * nzc + czp)
-                k_edge = np.unique(which[edge] * nzc + czp[edge])
-                bad |= np.bincount(k_all // nzc, minlength=len(ci)) != np.bincount(k_edge // nzc, minlength=len(ci))
+                if nzc > 1:
+                    zmin = np.full(len(ci), nzc, np.int64)
+                    zmax = np.full(len(ci), -1, np.int64)
+                    np.minimum.at(zmin, which, czp)
+                    np.maximum.at(zmax, which, czp)
+                    multi = zmin != zmax  # only points on a cell-zone interface
+                    pm_ = multi[which]
+                    w_, z_, e_ = which[pm_], czp[pm_], edge[pm_]
+                    k_all = np.unique(w_ * nzc + z_)
+                    k_edge = np.unique(w_[e_] * nzc + z_[e_])
+                    bad |= np.bincount(k_all // nzc, minlength=len(ci)) != np.bincount(k_edge // nzc, minlength=len(ci))
             fail = np.zeros(m, bool)
             fail[ci[bad]] = True
             reject(fail, Reason.BOUNDARY)
@@ -584,28 +665,36 @@ def collapse(
             undec &= ~blk
         if not selected.any():
             continue
-        # ---- apply / check / revert until a batch passes
+        # ---- apply, check, revert the failures, re-check their neighbours
         sel = selected.copy()
-        for _attempt in range(6):
-            if not sel.any():
+        rec = _apply(st, sel, gid, remove, keep, cand, cg, pc_l, pg, remap)
+        sub = sel.copy()
+        for _attempt in range(8):
+            final_fail, defer = _check(st, mesh, points, rec, sub, remap, indptr, indices, dim, surface, orient, mq)
+            bad = (final_fail >= 0) | defer
+            if not bad.any():
                 break
-            res = _apply_and_check(
-                st, mesh, points, sel, gid, remove, keep, cand, cg, pc_l, pg, remap, indptr, indices,
-                dim, surface, orient, mq,
-            )
-            final_fail, defer, undo = res
-            if not (final_fail >= 0).any() and not defer.any():
-                break
-            undo()
             ff = np.flatnonzero(final_fail >= 0)
-            for r_ in np.unique(final_fail[ff]):
+            for r_ in _codes(final_fail[ff]):
                 g = ff[final_fail[ff] == r_]
                 cm = np.isin(gid, g) & (reason < 0)
                 reason[cm] = r_
                 gfinal[g] = r_
-            sel &= ~((final_fail >= 0) | defer)
+            bad_rows = bad[rec["Aown"]]
+            R_bad = _region(st, rec["old_conn"][bad_rows], indptr, indices)
+            _undo(st, rec, bad, remap)
+            sel &= ~bad
+            # only groups next to a reverted one can see a different neighbourhood
+            sub = np.zeros(nG, bool)
+            ow = rec["cown"][R_bad]
+            sub[ow[ow >= 0]] = True
+            sub &= sel
+            if not sub.any():
+                break
         else:
-            sel[:] = False  # gave up for this round: everything deferred
+            _undo(st, rec, sel.copy(), remap)  # gave up for this round: everything deferred
+            sel[:] = False
+        remap[rec["us"]] = rec["us"]  # identity again for the next round
         if not sel.any():
             continue
         # ---- commit
@@ -642,12 +731,31 @@ def collapse(
     )
 
 
+def _boundary_faces(mesh, st, dim):
+    """dict size -> (F, size) boundary faces (in exactly one cell): the cached
+    topology.face_index when present, else one packed sort per face size."""
+    if "face_index" in mesh.cache:
+        return T.boundary_faces(mesh)
+    fs = _faces_of(st.conn, st.ctype, dim)
+    raw: dict[int, list] = {}
+    for tc in _codes(st.ctype):  # the same order as _faces_of, node order kept
+        rows = np.flatnonzero(st.ctype == tc)
+        for f in C.FACES[_TYPES[int(tc)]]:
+            raw.setdefault(len(f), []).append(st.conn[rows][:, list(f)])
+    out = {}
+    for k, (a, _) in fs.items():
+        (ids,), nu = _ids([a])
+        cnt = np.bincount(ids, minlength=nu)
+        out[k] = np.concatenate(raw[k])[cnt[ids] == 1]
+    return out
+
+
 def _merge_duplicate_facets(st: _State):
     """Drop alive facets whose sorted nodes repeat an earlier alive facet."""
     fa = np.flatnonzero(st.falive)
     if len(fa) < 2:
         return
-    for tc in np.unique(st.ftype[fa]):
+    for tc in _codes(st.ftype[fa]):
         rows = fa[st.ftype[fa] == tc]
         k = int(_NN[int(tc)])
         s = np.sort(st.fconn[rows, :k], axis=1)
@@ -659,14 +767,10 @@ def _merge_duplicate_facets(st: _State):
             st.falive[rows[dupl]] = False
 
 
-def _apply_and_check(st, mesh, points, sel, gid, remove, keep, cand, cg, pc_l, pg, remap, indptr, indices,
-                     dim, surface, orient, mq):
-    """Apply the groups ``sel`` to ``st`` and check them.
-
-    Returns (final_fail (nG,) int16 reason or -1, defer (nG,) bool, undo callable).
-    """
+def _apply(st, sel, gid, remove, keep, cand, cg, pc_l, pg, remap):
+    """Apply the groups ``sel`` (nG,) bool to ``st``; returns the record needed
+    to check and to undo them (remap is left set for the removed points)."""
     N = st.N
-    nG = len(sel)
     csel = cand[sel[cg]]
     us, vs = remove[csel], keep[csel]
     remap[us] = vs
@@ -674,14 +778,16 @@ def _apply_and_check(st, mesh, points, sel, gid, remove, keep, cand, cg, pc_l, p
     owner_pt[us] = gid[csel]
     # affected cells and their owner group
     pm = sel[pg]
-    Acells, ia = np.unique(pc_l[pm], return_index=True)
-    Aown = pg[pm][ia]
+    nc = len(st.alive)
+    cown = np.full(nc, -1, np.int64)
+    cown[pc_l[pm]] = pg[pm]  # stars of different selected groups are disjoint
+    Acells = np.flatnonzero(cown >= 0)
+    Aown = cown[Acells]
     old_conn = st.conn[Acells].copy()
     old_type = st.ctype[Acells].copy()
     kind = np.empty(len(Acells), np.int8)
     _apply_table(st.conn, st.ctype, Acells, remap, kind, N)
-    van = kind == VANISH
-    st.alive[Acells[van]] = False
+    st.alive[Acells[kind == VANISH]] = False
     # facets touching a removed point
     rm = np.zeros(N + 1, bool)
     rm[us] = True
@@ -693,16 +799,57 @@ def _apply_and_check(st, mesh, points, sel, gid, remove, keep, cand, cg, pc_l, p
         _apply_table(st.fconn, st.ftype, fa, remap, fkind, N)
         st.falive[fa[fkind == VANISH]] = False
     fown = owner_pt[fold_conn].max(axis=1) if len(fa) else np.zeros(0, np.int64)
+    return dict(us=us, ug=gid[csel], cown=cown, Acells=Acells, Aown=Aown, old_conn=old_conn,
+                old_type=old_type, kind=kind, fa=fa, fold_conn=fold_conn, fold_type=fold_type,
+                fkind=fkind, fown=fown)
 
-    def undo():
-        st.conn[Acells] = old_conn
-        st.ctype[Acells] = old_type
-        st.alive[Acells] = True
-        if len(fa):
-            st.fconn[fa] = fold_conn
-            st.ftype[fa] = fold_type
-            st.falive[fa] = True
 
+def _undo(st, rec, groups, remap):
+    """Revert the groups ``groups`` (nG,) bool of an applied record."""
+    a = groups[rec["Aown"]]
+    c = rec["Acells"][a]
+    st.conn[c] = rec["old_conn"][a]
+    st.ctype[c] = rec["old_type"][a]
+    st.alive[c] = True
+    rec["cown"][c] = -1
+    f = groups[rec["fown"]] if len(rec["fa"]) else np.zeros(0, bool)
+    if f.any():
+        st.fconn[rec["fa"][f]] = rec["fold_conn"][f]
+        st.ftype[rec["fa"][f]] = rec["fold_type"][f]
+        st.falive[rec["fa"][f]] = True
+    u = rec["us"][groups[rec["ug"]]]
+    remap[u] = u
+    for k in ("Acells", "Aown", "old_conn", "old_type", "kind"):
+        rec[k] = rec[k][~a]
+    for k in ("fa", "fold_conn", "fold_type", "fkind", "fown"):
+        rec[k] = rec[k][~f]
+
+
+def _region(st, old_conn, indptr, indices):
+    """Current cells containing a point of the given old cells (sorted global ids)."""
+    N = st.N
+    P = _uniq_idx(old_conn.ravel(), N + 1)
+    P = P[P < N]
+    inP = np.zeros(N + 1, bool)
+    inP[P] = True
+    extra = st.removed_ids[inP[st.cur[st.removed_ids]]] if len(st.removed_ids) else st.removed_ids
+    qpos, _ = _expand_rows(indptr, np.concatenate([P, extra]))
+    return _uniq_idx(indices[qpos], len(st.alive))
+
+
+def _check(st, mesh, points, rec, sub, remap, indptr, indices, dim, surface, orient, mq):
+    """Check the applied groups ``sub`` (nG,) bool of ``rec`` against the current state.
+
+    Returns (final_fail (nG,) int16 reason or -1, defer (nG,) bool).
+    """
+    N = st.N
+    nG = len(sub)
+    a = sub[rec["Aown"]]
+    Acells, Aown = rec["Acells"][a], rec["Aown"][a]
+    old_conn, old_type, kind = rec["old_conn"][a], rec["old_type"][a], rec["kind"][a]
+    van = kind == VANISH
+    f = sub[rec["fown"]] if len(rec["fa"]) else np.zeros(0, bool)
+    fa, fkind, fown = rec["fa"][f], rec["fkind"][f], rec["fown"][f]
     final = np.full(nG, -1, np.int16)
     defer = np.zeros(nG, bool)
 
@@ -740,14 +887,7 @@ def _apply_and_check(st, mesh, points, sel, gid, remove, keep, cand, cg, pc_l, p
     if len(fa):
         fail(fown[fkind == ILLEGAL], Reason.BOUNDARY)
     # 2. neighbourhood R: current cells containing a point of the old stars
-    P = np.unique(old_conn)
-    P = P[P < N]
-    inP = np.zeros(N + 1, bool)
-    inP[P] = True
-    extra = st.removed_ids[inP[st.cur[st.removed_ids]]] if len(st.removed_ids) else st.removed_ids
-    Q = np.concatenate([P, extra])
-    qpos, _ = _expand_rows(indptr, Q)
-    R = np.unique(indices[qpos])
+    R = _region(st, old_conn, indptr, indices)
     inA = np.zeros(len(st.alive), bool)
     inA[Acells] = True
     rest = R[~inA[R] & st.alive[R]]
@@ -757,7 +897,7 @@ def _apply_and_check(st, mesh, points, sel, gid, remove, keep, cand, cg, pc_l, p
     # 3a. duplicate cells (before the face checks: cheaper, more specific)
     nn_new = (st.conn[Acells[newA_ok]] < N).sum(axis=1)
     nn_rest = (st.conn[rest] < N).sum(axis=1)
-    for k in np.unique(nn_new):
+    for k in _codes(nn_new):
         a = np.flatnonzero(nn_new == k)
         b = np.flatnonzero(nn_rest == k)
         sa = np.sort(st.conn[Acells[newA_ok][a], :k], axis=1)
@@ -781,7 +921,7 @@ def _apply_and_check(st, mesh, points, sel, gid, remove, keep, cand, cg, pc_l, p
     ffac: dict[int, tuple] = {}
     if len(fa):
         alive_f = st.falive[fa] & (fkind != ILLEGAL)
-        for tc in np.unique(st.ftype[fa[alive_f]]):
+        for tc in _codes(st.ftype[fa[alive_f]]):
             k = int(_NN[int(tc)])
             rows = np.flatnonzero(alive_f & (st.ftype[fa] == tc))
             ffac[k] = (np.sort(st.fconn[fa[rows], :k], axis=1), fown[rows])
@@ -830,33 +970,57 @@ def _apply_and_check(st, mesh, points, sel, gid, remove, keep, cand, cg, pc_l, p
         ntype = st.ctype[ca]
         inv = np.zeros(len(ca), bool)
         low = np.zeros(len(ca), bool)
-        for tc in np.unique(ntype):
+        sgn = orient if mesh.gdim == 2 else 1.0
+        for tc in _codes(ntype):
             t = _TYPES[int(tc)]
             k = C.NUM_NODES[t]
             loc = np.flatnonzero(ntype == tc)
             conn = st.conn[ca[loc], :k]
-            inv[loc] = G.inverted_mask(points, t, conn, orient)
-            sj = G.scaled_jacobian(points, t, conn)
-            if mesh.gdim == 2:
-                sj = sj * orient
+            inv_t, sj = _inverted_and_sj(points, t, conn, orient)
+            sj = sj * sgn
+            inv[loc] = inv_t
             if surface:
                 nrm_new = _mean_normal(points, conn)
-            for to in np.unique(ot[loc]):
+            # the old cell's value only matters where the new one is below the floor
+            need = (sj < mq) | surface
+            for to in _codes(ot[loc[need]]):
                 t0 = _TYPES[int(to)]
                 k0 = C.NUM_NODES[t0]
-                l2 = loc[ot[loc] == to]
-                c0 = oc[l2, :k0]
-                sj0 = G.scaled_jacobian(points, t0, c0)
-                if mesh.gdim == 2:
-                    sj0 = sj0 * orient
-                low[l2] = sj[np.searchsorted(loc, l2)] < np.minimum(mq, sj0)
+                j = np.flatnonzero(need & (ot[loc] == to))
+                c0 = oc[loc[j], :k0]
+                sj0 = G.scaled_jacobian(points, t0, c0) * sgn
+                low[loc[j]] = sj[j] < np.minimum(mq, sj0)
                 if surface:
                     n0 = _mean_normal(points, c0)
-                    inv[l2] |= (nrm_new[np.searchsorted(loc, l2)] * n0).sum(axis=1) <= 0
+                    inv[loc[j]] |= (nrm_new[j] * n0).sum(axis=1) <= 0
         fail(Aown[chk][inv], Reason.INVERTED)
         fail(Aown[chk][low & ~inv], Reason.LOW_QUALITY)
-    remap[us] = us  # restore the identity for the next call
-    return final, defer, undo
+    return final, defer
+
+
+def _inverted_and_sj(points, cell_type, conn, orient):
+    """(inverted (n,) bool, scaled Jacobian (n,)) with one corner-determinant pass;
+    the same definitions as geometry.inverted_mask / geometry.scaled_jacobian."""
+    cn = C.CORNERS[cell_type]
+    p = points[conn]
+    kk = p[:, cn[:, 0]]
+    vecs = [p[:, cn[:, j]] - kk for j in range(1, cn.shape[1])]
+    if C.CELL_DIM[cell_type] == 2 and points.shape[1] == 2:
+        d = vecs[0][..., 0] * vecs[1][..., 1] - vecs[0][..., 1] * vecs[1][..., 0]
+    else:
+        d = G.corner_dets(points, cell_type, conn)
+    inv = (d * orient <= 0).any(axis=1)
+    if C.CELL_DIM[cell_type] == 3 and cell_type != "tetra":
+        inv |= (G.sub_tet_volumes(points, cell_type, conn) <= 0).any(axis=1)
+    den = np.ones(d.shape)
+    for w in vecs:
+        den = den * np.sqrt((w * w).sum(-1))
+    sj = d / np.maximum(den, 1e-300)
+    if cell_type == "triangle":
+        sj = sj * (2.0 / np.sqrt(3.0))
+    elif cell_type == "tetra":
+        sj = sj * np.sqrt(2.0)
+    return inv, sj.min(axis=1)
 
 
 def _mean_normal(points, conn):

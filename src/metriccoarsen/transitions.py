@@ -44,13 +44,13 @@ Rows worth knowing (local numbering of :mod:`metriccoarsen.cells`)::
     quad, diagonal 0~2            -> ILLEGAL (folded, and not an edge)
     tetra, any edge               -> VANISH (a triangle)
 
-    wedge, lateral edge 0-3       -> pyramid, base 1,4,5,2, apex 0=3
+    wedge, lateral edge 0-3       -> pyramid, base 1,2,5,4, apex 0=3
         5              5
        /|\\            /|\\
       3-+-4   ->     / | 4
       | 2 |         0=3-+-|
       |/ \\|           \\ 2 |
-      0---1             \\|/ 1   (the quad face 1,4,5,2 is the base)
+      0---1             \\|/ 1   (the quad face 1,4,5,2 is the base, listed 1,2,5,4)
     wedge, lateral edges 0-3, 1-4 -> tetra (0=3, 1=4, 2, 5)
     wedge, all lateral edges      -> VANISH (flat on triangle 0,1,2)
     wedge, triangle edge 0-1      -> ILLEGAL: the quads 0,3,4,1 and 1,4,5,2
