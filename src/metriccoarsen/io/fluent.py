@@ -126,6 +126,10 @@ for _i, _ch in enumerate(b"ABCDEF"):
     _HEX[_ch] = 10 + _i
 for _ch in b" \t\r\n\f\v":
     _HEX[_ch] = -2
+# gather tables for digit accumulation: a bad character is -1 (all bits set), which
+# keeps the accumulated token negative (sign bit survives the <= 14 later shifts by 4)
+_LUT32 = np.where(_HEX >= 0, _HEX, -1).astype(np.int32)
+_LUT64 = _LUT32.astype(np.int64)
 
 
 # --------------------------------------------------------------------- low level
@@ -605,7 +609,7 @@ def _build_cells(src, pts, F, S, c0, c1, ncell, cz, cdecl, dim, where):
     iface = np.concatenate([np.flatnonzero(m0), np.flatnonzero(m1)])
     irev = np.concatenate([np.ones(int(m0.sum()), bool), np.zeros(int(m1.sum()), bool)])
     isz = S[iface]
-    order = np.lexsort((isz, icell))  # by cell, triangles (and lines) before quads
+    order = np.argsort(icell * 8 + isz, kind="stable")  # by cell, triangles (and lines) before quads
     icell, iface, irev, isz = icell[order], iface[order], irev[order], isz[order]
     start = np.searchsorted(icell, np.arange(ncell + 1))
     cnt = [np.bincount(icell[isz == k], minlength=ncell) for k in (2, 3, 4)]
