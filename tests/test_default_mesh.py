@@ -372,22 +372,33 @@ def test_structured_hybrid(dim):
 
 
 # ------------------------------------------------------------------ demo command
-def test_demo_command_writes_default_mesh(tmp_path):
+def test_demo_command_coarsens_default_mesh(tmp_path):
+    import json
+
+    import metriccoarsen as mc
+
     out = tmp_path / "demo"
     r = run_cli("demo", out)
     assert r.returncode == 0, r.stderr
-    f = out / "default.vtu"
+    f = out / "default.su2"
     assert f.is_file() and f.stat().st_size > 10_000
     assert "inverted cells: 0" in r.stdout
     assert "zone 'airfoil': boundary" in r.stdout
-    import meshio
-
-    mm = meshio.read(f)
     ref = naca0012()
-    counts = {c.type: len(c.data) for c in mm.cells}
-    assert counts.get("triangle") == ref.cell_counts()["triangle"]
-    assert counts.get("quad") == ref.cell_counts()["quad"]
-    assert len(mm.points) == ref.n_points
+    fine = mc.read(f)
+    assert fine.cell_counts() == ref.cell_counts() and fine.n_points == ref.n_points
+    rep = json.loads((out / "report.json").read_text())
+    assert len(rep["levels"]) == 3
+    prev = fine.n_cells
+    for k in (1, 2, 3):
+        lv = mc.read(out / f"default_L{k}.su2")
+        assert lv.n_cells < prev
+        assert rep["levels"][k - 1]["cells"] == lv.cell_counts()
+        assert rep["levels"][k - 1]["inverted_cells"] == 0
+        assert {z.name for z in lv.zones} == {"fluid", "airfoil", "farfield"}
+        png = out / f"default_L{k}.png"
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        prev = lv.n_cells
 
 
 def test_chord_scales_lengths():

@@ -16,6 +16,20 @@ import numpy as np
 from . import cells as C
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product over the last axis, one component at a time (about 4x
+    faster than ``np.cross`` on large (n, c, 3) arrays here)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+
+
 def corner_dets(points: np.ndarray, cell_type: str, conn: np.ndarray) -> np.ndarray:
     """Corner Jacobian determinants.
 
@@ -32,11 +46,11 @@ def corner_dets(points: np.ndarray, cell_type: str, conn: np.ndarray) -> np.ndar
     if C.CELL_DIM[cell_type] == 2:
         if points.shape[1] == 2:
             return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-        nrm = np.cross(a, b)  # (n, c, 3)
+        nrm = _cross(a, b)  # (n, c, 3)
         mean = nrm.sum(axis=1, keepdims=True)
-        return (nrm * mean).sum(-1) / np.maximum(np.linalg.norm(mean, axis=-1), 1e-300)
+        return _dot(nrm, mean) / np.maximum(np.sqrt(_dot(mean, mean)), 1e-300)
     c = p[:, cn[:, 3]] - k
-    return np.einsum("nci,nci->nc", np.cross(a, b), c)
+    return _dot(_cross(a, b), c)
 
 
 def signed_measure(points: np.ndarray, cell_type: str, conn: np.ndarray) -> np.ndarray:
@@ -52,14 +66,14 @@ def signed_measure(points: np.ndarray, cell_type: str, conn: np.ndarray) -> np.n
         if points.shape[1] == 2:
             return 0.5 * (p[..., 0] * q[..., 1] - p[..., 1] * q[..., 0]).sum(axis=1)
         c = p.mean(axis=1, keepdims=True)
-        return 0.5 * np.linalg.norm(np.cross(p - c, q - c).sum(axis=1), axis=-1)
+        return 0.5 * np.linalg.norm(_cross(p - c, q - c).sum(axis=1), axis=-1)
     vol = np.zeros(len(conn))
     for face in C.FACES[cell_type]:
         f = p[:, list(face)]  # (n, m, 3)
         m = f.mean(axis=1, keepdims=True)
         g = np.roll(f, -1, axis=1)
         # tet (origin-free form): sum over fan triangles (m, f_i, f_i+1) of m . (f_i x f_i+1) / 6
-        vol += np.einsum("nmi,nmi->n", np.broadcast_to(m, f.shape), np.cross(f, g)) / 6.0
+        vol += _dot(m, _cross(f, g)).sum(axis=1) / 6.0
     return vol
 
 
@@ -81,7 +95,7 @@ def sub_tet_volumes(points: np.ndarray, cell_type: str, conn: np.ndarray) -> np.
         a = f - m[:, None]
         b = g - m[:, None]
         c = (cc - m)[:, None]
-        out.append(-np.einsum("nmi,nmi->nm", np.cross(a, b), np.broadcast_to(c, a.shape)) / 6.0)
+        out.append(-_dot(_cross(a, b), c) / 6.0)
     return np.concatenate(out, axis=1)
 
 
@@ -99,12 +113,16 @@ def scaled_jacobian(points: np.ndarray, cell_type: str, conn: np.ndarray) -> np.
     triangles and tets the value is normalised so that the equilateral cell
     gives 1.
     """
+    return _scaled_from_dets(points, cell_type, conn, corner_dets(points, cell_type, conn))
+
+
+def _scaled_from_dets(points, cell_type, conn, dets):
     cn = C.CORNERS[cell_type]
     p = points[conn]
     k = p[:, cn[:, 0]]
     lens = [np.linalg.norm(p[:, cn[:, j]] - k, axis=-1) for j in range(1, cn.shape[1])]
     denom = np.prod(lens, axis=0)
-    sj = corner_dets(points, cell_type, conn) / np.maximum(denom, 1e-300)
+    sj = dets / np.maximum(denom, 1e-300)
     if cell_type == "triangle":
         sj = sj * (2.0 / np.sqrt(3.0))
     elif cell_type == "tetra":
@@ -158,12 +176,10 @@ def quality_summary(mesh, orientation: float | None = None) -> dict:
     for b in mesh.cells:
         if not len(b):
             continue
-        inv += int(inverted_mask(mesh.points, b.type, b.data, orientation).sum())
-        sj = scaled_jacobian(mesh.points, b.type, b.data)
-        if mesh.gdim == 2:
-            sj = sj * orientation
-        msj = min(msj, float(sj.min()))
-        mar = max(mar, float(aspect_ratio(mesh.points, b.type, b.data).max()))
+        i, sj, ar = _block_quality(mesh.points, b.type, b.data, orientation if mesh.gdim == 2 else 1.0)
+        inv += i
+        msj = min(msj, sj)
+        mar = max(mar, ar)
     return {"inverted_cells": inv, "min_scaled_jacobian": msj, "max_aspect_ratio": mar}
 
 
@@ -208,3 +224,59 @@ def reorient_mirrored(mesh, orientation: float | None = None):
                 n += int(flip.sum())
         blocks.append(CellBlock(b.type, d))
     return (mesh.replace(cells=tuple(blocks)) if n else mesh), n
+
+
+def _block_quality(points, cell_type, conn, orientation, chunk=131072):
+    """(inverted count, min scaled Jacobian, max aspect ratio) of one block,
+    computed in chunks with per-corner / per-face loops over small (n, 3)
+    arrays (the quality pass of ``info`` on 1M 3D cells in a few seconds)."""
+    cn = C.CORNERS[cell_type]
+    dim = C.CELL_DIM[cell_type]
+    E = C.EDGES[cell_type]
+    scale = 2.0 / np.sqrt(3.0) if cell_type == "triangle" else (np.sqrt(2.0) if cell_type == "tetra" else 1.0)
+    inv, msj, mar = 0, np.inf, 0.0
+    planar = points.shape[1] == 2
+    for s in range(0, len(conn), chunk):
+        c = conn[s:s + chunk]
+        P = [points[c[:, j]] for j in range(c.shape[1])]  # k arrays (m, g)
+        n = len(c)
+        bad = np.zeros(n, bool)
+        sj = np.full(n, np.inf)
+        if dim == 2 and not planar:
+            dets = corner_dets(points, cell_type, c)
+            bad = (dets <= 0).any(axis=1)
+            sj = _scaled_from_dets(points, cell_type, c, dets)
+        else:
+            for row in cn:
+                k = P[row[0]]
+                a = P[row[1]] - k
+                b = P[row[2]] - k
+                if dim == 2:
+                    d = (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]) * orientation
+                    den = np.sqrt((a * a).sum(1) * (b * b).sum(1))
+                else:
+                    e = P[row[3]] - k
+                    d = (_cross(a, b) * e).sum(1) * orientation
+                    den = np.sqrt((a * a).sum(1) * (b * b).sum(1) * (e * e).sum(1))
+                bad |= d <= 0
+                np.minimum(sj, d / np.maximum(den, 1e-300), out=sj)
+            sj = sj * scale
+            if dim == 3 and cell_type != "tetra":
+                cc = sum(P) / len(P)
+                for face in C.FACES[cell_type]:
+                    m = sum(P[j] for j in face) / len(face)
+                    w = cc - m
+                    for i in range(len(face)):
+                        a = P[face[i]] - m
+                        b = P[face[(i + 1) % len(face)]] - m
+                        bad |= (_cross(a, b) * w).sum(1) >= 0
+        lmin = np.full(n, np.inf)
+        lmax = np.zeros(n)
+        for i, j in E:
+            L = np.sqrt(((P[j] - P[i]) ** 2).sum(1))
+            np.minimum(lmin, L, out=lmin)
+            np.maximum(lmax, L, out=lmax)
+        inv += int(bad.sum())
+        msj = min(msj, float(sj.min()))
+        mar = max(mar, float((lmax / np.maximum(lmin, 1e-300)).max()))
+    return inv, msj, mar

@@ -82,6 +82,10 @@ def write(mesh, path, *, format: str | None = None) -> None:
     os.close(fd)
     try:
         mod.write(mesh, tmp)
+        # mkstemp makes the file 0600: give it the permissions a plain open() would
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
