@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import re
-import warnings
 
 import numpy as np
 import pytest
@@ -67,7 +66,6 @@ def expected_counts(path):
             for c in (c0, c1):
                 if c:
                     nfaces[c] = nfaces.get(c, []) + [len(nn)]
-    sig = {(3,): "triangle", (4,): "quad"} if dim == 2 else {}
     by_type = {}
     for c, sizes in nfaces.items():
         s = sorted(sizes)
@@ -84,7 +82,7 @@ def expected_counts(path):
         n = 0 if bc == 2 else last - first + 1
         zones[names[zid][1]] = {"kind": "boundary", "faces": n}
         bfaces += n
-    return dim, len(nodes), by_type, bfaces, zones, names, sig
+    return dim, len(nodes), by_type, bfaces, zones, names
 
 
 def divergence_measure(path):
@@ -119,7 +117,7 @@ def total_measure(mesh):
 @pytest.mark.parametrize("rel", [ELBOW, SPHERE])
 def test_real_file_counts_match_raw_headers(rel):
     p = shared_mesh(rel)
-    dim, npts, by_type, bfaces, zones, names, _ = expected_counts(p)
+    dim, npts, by_type, bfaces, zones, names = expected_counts(p)
     m = fluent.read(p)
     assert m.dim == dim
     assert m.n_points == npts
@@ -162,7 +160,7 @@ def test_sphere_specifics():
 @pytest.mark.parametrize("rel", [ELBOW, SPHERE])
 def test_info_cli_matches(rel):
     p = shared_mesh(rel)
-    dim, npts, by_type, bfaces, zones, _, _ = expected_counts(p)
+    dim, npts, by_type, bfaces, zones, _ = expected_counts(p)
     r = run_cli("info", p, "--json")
     assert r.returncode == 0, r.stderr
     d = json.loads(r.stdout)

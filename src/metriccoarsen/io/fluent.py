@@ -768,6 +768,17 @@ def write(mesh: HybridMesh, path) -> None:
     zone, untagged boundary faces in ``default_boundary``; (45 ...) names and
     types (``Zone.meta['fluent_type']``, else ``wall`` / ``fluid``). Face lines
     are ``n0 .. c0 c1`` with the normal pointing into c0 (c1 = 0 on the boundary).
+
+    Details: zone ids are kept when all are positive (else all are shifted to
+    start at 1); the node zone and new zones take the next free ids. Cells are
+    numbered zone by zone (stable), so a multi-zone mesh may come back with
+    cells reordered inside a type block. Tagged facets keep their order and
+    orientation (a facet shared by two cells, e.g. a baffle, keeps both cells);
+    all interior faces go into the first interior zone (further interior zones
+    are dropped). Names are written with whitespace and parentheses replaced by
+    ``_``. 2D meshes are made counter-clockwise first; a surface mesh (2D cells
+    in non-planar 3D) raises InvalidMeshError, as does a face shared by more
+    than two cells or a tagged facet that is no cell face.
     """
     path = str(path)
     dim = mesh.dim
