@@ -43,10 +43,6 @@ from . import curvature as K
 from ._topo import dihedral_feature_edges, edge_table, face_normals, in_sorted, min_angles_deg, pack, unit
 
 
-import os
-_DEBUG = bool(os.environ.get("MC_SURFACE_DEBUG"))
-
-
 @dataclass(frozen=True)
 class TriOptions:
     target_faces: int
@@ -234,9 +230,6 @@ def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges
         if len(cand) == 0:
             info["stalled"] = True
             break
-        if _DEBUG:
-            print("pass", it, "F", F, "need", need, "finite", int(fin.sum()), "pool", npool, "link ok", len(cand),
-                  "free", int(free.sum()), "curve", int(curve.sum()), "lock", int(lock.sum()), "floor", floor, "maxn", maxn)
         rank = np.empty(len(ea), np.int64)
         rank[cand] = np.arange(len(cand))
         accepted = _luby_rounds(cand, rank, U, V, T, n, o.luby_rounds)
