@@ -522,3 +522,16 @@ def test_periodic_section_warns(tmp_path):
     with pytest.warns(UserWarning, match="periodic"):
         m = fluent.read(p)
     assert m.cell_counts() == {"tetra": 1}
+
+
+def test_inverted_cells_written_mirrored(tmp_path):
+    m = all_types_mesh()
+    hexa = m.block("hexahedron")[:, [0, 3, 2, 1, 4, 7, 6, 5]]  # mirrored: negative volume
+    blocks = [(b.type, hexa if b.type == "hexahedron" else b.data) for b in m.cells]
+    bad = m.replace(cells=blocks)
+    assert quality_summary(bad)["inverted_cells"] == 1
+    with pytest.warns(UserWarning, match="1 of 4 cells have a negative signed volume"):
+        fluent.write(bad, tmp_path / "inv.msh")
+    m2 = fluent.read(tmp_path / "inv.msh")
+    assert quality_summary(m2)["inverted_cells"] == 0
+    assert signed_measure(m2.points, "hexahedron", m2.block("hexahedron"))[0] == pytest.approx(1.0)

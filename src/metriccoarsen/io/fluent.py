@@ -108,6 +108,16 @@ BC_NAME: dict[int, str] = {}
 for _n, _c in BC_CODE.items():
     BC_NAME.setdefault(_c, _n)
 
+#: node permutation that mirrors a cell (reverses its orientation), VTK order
+_MIRROR = {
+    "triangle": [0, 2, 1],
+    "quad": [0, 3, 2, 1],
+    "tetra": [0, 2, 1, 3],
+    "pyramid": [0, 3, 2, 1, 4],
+    "wedge": [0, 2, 1, 3, 5, 4],
+    "hexahedron": [0, 3, 2, 1, 4, 7, 6, 5],
+}
+
 #: face counts (line, triangle, quad) of each cell type
 _SIGNATURE = {
     "triangle": (3, 0, 0),
@@ -776,7 +786,8 @@ def write(mesh: HybridMesh, path) -> None:
     orientation (a facet shared by two cells, e.g. a baffle, keeps both cells);
     all interior faces go into the first interior zone (further interior zones
     are dropped). Names are written with whitespace and parentheses replaced by
-    ``_``. 2D meshes are made counter-clockwise first; a surface mesh (2D cells
+    ``_``. Cells with a negative signed area/volume are written mirrored
+(a warning in 3D or when only some 2D cells are clockwise); a surface mesh (2D cells
     in non-planar 3D) raises InvalidMeshError, as does a face shared by more
     than two cells or a tagged facet that is no cell face.
     """
@@ -788,11 +799,27 @@ def write(mesh: HybridMesh, path) -> None:
             if mesh.is_surface:
                 raise InvalidMeshError(f"{path}: Fluent files cannot hold a surface mesh (2D cells in 3D)")
             pts = pts[:, :2]
-    from ..geometry import mesh_orientation
+    from ..geometry import signed_measure
 
-    blocks = list(mesh.cells)
-    if dim == 2 and mesh_orientation(mesh) < 0:  # Fluent needs counter-clockwise cells
-        blocks = [CellBlock(b.type, b.data[:, ::-1]) for b in blocks]
+    # Fluent's face orientation cannot express a mirrored cell: write cells with a
+    # negative signed area/volume in their mirrored node order (2D: clockwise ->
+    # counter-clockwise)
+    blocks, nflip, ntot = [], 0, 0
+    for b in mesh.cells:
+        neg = signed_measure(pts, b.type, b.data) < 0
+        d = b.data
+        if neg.any():
+            d = d.copy()
+            d[neg] = d[neg][:, _MIRROR[b.type]]
+        nflip += int(neg.sum())
+        ntot += len(d)
+        blocks.append(CellBlock(b.type, d))
+    if nflip and (dim == 3 or nflip < ntot):
+        warnings.warn(
+            f"{path}: {nflip} of {ntot} cells have a negative signed {'volume' if dim == 3 else 'area'}; "
+            "they are written mirrored (Fluent faces cannot express inverted cells)",
+            stacklevel=3,
+        )
     # ---- zone ids: keep the mesh's where positive
     ids = [z.id for z in mesh.zones]
     shift = 0 if not ids or min(ids) >= 1 else 1 - min(ids)
