@@ -229,3 +229,52 @@ def test_cli_compare_writes_json(tmp_path):
     assert r.returncode == 0, r.stderr
     rows = json.loads((tmp_path / "o" / "compare.json").read_text())
     assert len(rows) == 1 and rows[0]["faces"] == 320 and rows[0]["hausdorff_max"] < 1e-12
+
+
+# ------------------------------------------------------------------ volume: MMG
+def test_metric_edge_length_analytic():
+    from metriccoarsen.compare.volume import metric_edge_lengths
+
+    P = np.array([[0, 0, 0], [2, 0, 0], [0, 3, 0]], float)
+    M = np.tile(np.diag([0.25, 1.0, 1.0]), (3, 1, 1))  # unit length = 2 along x
+    L = metric_edge_lengths(P, np.array([[0, 1], [0, 2]]), M)
+    np.testing.assert_allclose(L, [1.0, 3.0])
+
+
+def test_mmg_vs_metriccoarsen_on_cube_cylinder():
+    from conftest import shared_mesh
+    from metriccoarsen.compare.volume import compare_volume, mmg_missing
+
+    if mmg_missing():
+        pytest.skip(mmg_missing())
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        mesh = mc.read(str(shared_mesh("ugawg/cube-cylinder__cube-cylinder.meshb")))
+    res = compare_volume(mesh, name="cube-cylinder", repeats=1)
+    assert res["input"]["cells"] == 952 and res["input"]["cells_by_type"] == {"tetra": 952}
+    by = {r["tool"]: r for r in res["rows"]}
+    assert set(by) == {"metriccoarsen", "mmg"}, res["notes"]
+    for r in by.values():
+        assert set(r["cells_by_type"]) == {"tetra"} and r["cells"] > 0
+        assert r["inverted_cells"] == 0 and r["min_scaled_jacobian"] > 0
+        assert 0 < r["unit_edges"] <= 1
+        assert r["unit_edges"] + r["short_edges"] + r["long_edges"] == pytest.approx(1.0)
+        assert r["time_s"] > 0
+    assert by["metriccoarsen"]["cells"] < 952  # coarser than the input
+    assert by["mmg"]["dropped"] == {}
+
+
+def test_mmg_keeps_quads_of_a_2d_hybrid():
+    from metriccoarsen.compare.volume import compare_volume, mmg_missing
+    from metriccoarsen.default_mesh import structured_hybrid
+
+    if mmg_missing():
+        pytest.skip(mmg_missing())
+    mesh = structured_hybrid(3000, dim=2)
+    nq = len(mesh.block("quad"))
+    res = compare_volume(mesh, name="hyb2d", repeats=1)
+    by = {r["tool"]: r for r in res["rows"]}
+    assert by["mmg"]["cells_by_type"]["quad"] == nq  # MMG2D keeps quads frozen
+    assert by["mmg"]["cells_by_type"]["triangle"] < len(mesh.block("triangle"))
