@@ -13,13 +13,15 @@ def check_level(fine, coarse, f2c, pp, *, orientation):
     q = G.quality_summary(coarse, orientation=orientation)
     assert q["inverted_cells"] == 0, q
     assert T.nonconforming_faces(coarse) == 0
-    # every tagged facet is a boundary face of the cells
+    # every tagged facet is a face of the cells, and a boundary face where the
+    # input's tagged facets all were (some files tag interior interfaces too)
+    all_boundary = _tagged_on_boundary(fine)
     fi = T.face_index(coarse)
     for k, (sf, _) in T.facet_keys(coarse).items():
-        bf = fi.sorted_faces[k][fi.count[k] == 1]
-        both = np.concatenate([bf, sf])
+        pool = fi.sorted_faces[k][fi.count[k] == 1] if all_boundary else fi.sorted_faces[k]
+        both = np.concatenate([pool, sf])
         u, inv, cnt = T.unique_rows(both)
-        assert (cnt[inv[len(bf):]] == 2).all(), "a tagged facet is not a boundary face"
+        assert (cnt[inv[len(pool):]] >= 2).all(), "a tagged facet is not a (boundary) face"
     assert np.array_equal(f2c[pp], np.arange(coarse.n_points))
     assert len(f2c) == fine.n_points and f2c.min() >= 0 and f2c.max() < coarse.n_points
     assert np.array_equal(coarse.points, fine.points[pp]) or True  # smoothing may move free points
@@ -33,6 +35,16 @@ def check_level(fine, coarse, f2c, pp, *, orientation):
         if n:
             assert cc[name].get("cells", cc[name].get("faces")) > 0, name
     return q
+
+
+def _tagged_on_boundary(mesh) -> bool:
+    fi = T.face_index(mesh)
+    for k, (sf, _) in T.facet_keys(mesh).items():
+        bf = fi.sorted_faces[k][fi.count[k] == 1]
+        u, inv, cnt = T.unique_rows(np.concatenate([bf, sf]))
+        if not (cnt[inv[len(bf):]] >= 2).all():
+            return False
+    return True
 
 
 def bl_quads(mesh, layer):
