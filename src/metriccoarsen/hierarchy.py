@@ -302,7 +302,9 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
 
     # 4. smoothing of free interior points
     if opts.smooth > 0:
-        free = ~cur_arr(aniso) & (cur_arr(layer) <= 0) & ~cur_arr(protect0)
+        # only points of the unstructured part move (all their cells triangles or
+        # tetrahedra): structured rows and extruded layers keep their planes
+        free = ~cur_arr(aniso) & (cur_arr(layer) <= 0) & ~cur_arr(protect0) & _simplex_only(cur)
         cur, _ = smooth_mesh(cur, free=free, passes=opts.smooth, metric=None, orientation=orientation)
 
     rep = mesh_info(cur, orientation=orientation)
@@ -310,6 +312,15 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
     rep["stages"] = stage_counts
     rep["analysis_s"] = round(time.perf_counter() - t0, 4)
     return cur, f2c, pp, rep, None
+
+
+def _simplex_only(mesh) -> np.ndarray:
+    """(N,) bool: points all of whose cells are triangles or tetrahedra."""
+    ok = np.ones(mesh.n_points, bool)
+    for b in mesh.cells:
+        if b.type not in ("triangle", "tetra") and len(b):
+            ok[b.data.ravel()] = False
+    return ok
 
 
 def _moved_mask(mask, f2c, n_new):
