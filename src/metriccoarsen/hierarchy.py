@@ -158,7 +158,6 @@ def coarsen(mesh, *, levels: int = 1, cf: float = 2.0, beta: float | None = None
             )
             break
         cur = coarse
-        analysis = None
     if flipped:
         input_info["reoriented_cells"] = flipped
     return CoarsenResult(meshes, reports, parents, f2cs, input_info)
@@ -308,10 +307,12 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
         cur, _ = smooth_mesh(cur, free=free, passes=opts.smooth, metric=None, orientation=orientation)
 
     rep = mesh_info(cur, orientation=orientation)
-    rep.update(level_report(mesh, cur, a, f2c, pp, orientation=orientation, protect=protect0))
+    ac = analyse(cur, cf=opts.cf, hshock=opts.hshock, aniso_threshold=opts.aniso_threshold,
+                 class_edges=a.class_edges)
+    rep.update(level_report(mesh, cur, a, f2c, pp, orientation=orientation, protect=protect0,
+                            coarse_analysis=ac))
     rep["stages"] = stage_counts
-    rep["analysis_s"] = round(time.perf_counter() - t0, 4)
-    return cur, f2c, pp, rep, None
+    return cur, f2c, pp, rep, ac
 
 
 def _simplex_only(mesh) -> np.ndarray:
@@ -350,7 +351,7 @@ def total_measure(mesh) -> float:
     return float(sum(abs(G.signed_measure(mesh.points, b.type, b.data)).sum() for b in mesh.cells if len(b)))
 
 
-def level_report(fine, coarse, a, f2c, pp, *, orientation, protect) -> dict:
+def level_report(fine, coarse, a, f2c, pp, *, orientation, protect, coarse_analysis) -> dict:
     """The level keys of the report besides ``info``'s: anisotropic points,
     layers, the classes table (paper Table 2), lost volume, boundary figures."""
     n_fine = fine.n_points
@@ -358,15 +359,10 @@ def level_report(fine, coarse, a, f2c, pp, *, orientation, protect) -> dict:
     removed[pp] = False
     cls = np.asarray(a.aniso_class)
     ncls = int(cls.max()) if len(cls) else 0
-    # classes on the coarse mesh: by the coarse points' own stretching (re-analysed cheaply
-    # from the coarse mesh's metric)
-    try:
-        from .analysis import analyse
-
-        ac = analyse(coarse)
-        ccls = np.asarray(ac.aniso_class)
-    except Exception:  # pragma: no cover - report must not fail the run
-        ccls = cls[pp]
+    # classes on the coarse mesh: the coarse points' own stretching, binned with
+    # the fine level's class edges (the analysis of the coarse mesh, which the
+    # next level reuses)
+    ccls = np.asarray(coarse_analysis.aniso_class)
     table = []
     fine_n = [int((cls == k).sum()) for k in range(1, ncls + 1)]
     rem_n = [int((removed & (cls == k)).sum()) for k in range(1, ncls + 1)]
