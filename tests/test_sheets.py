@@ -119,8 +119,9 @@ def test_edge_classes_of_a_block(shape):
     # the two labelings are the same partition
     pairs = np.unique(np.c_[cls, inv.ravel()], axis=0)
     assert len(pairs) == nx + ny + nz
-    assert np.bincount(cls).tolist() == np.bincount(inv.ravel()).tolist() or sorted(np.bincount(cls)) == sorted(
-        np.bincount(inv.ravel()))
+    # sizes: an x-class has (ny + 1)(nz + 1) edges, etc.
+    sizes = sorted(np.bincount(cls).tolist())
+    assert sizes == sorted([(ny + 1) * (nz + 1)] * nx + [(nx + 1) * (nz + 1)] * ny + [(nx + 1) * (ny + 1)] * nz)
 
 
 def test_edge_classes_quads_and_singletons():
@@ -336,5 +337,9 @@ def test_real_meshes(rel):
     assert G.quality_summary(out)["inverted_cells"] == 0
     assert T.nonconforming_faces(out) == 0
     assert m.n_cells / out.n_cells >= 1.5
-    assert set(out.cell_counts()) <= set(m.cell_counts()) | {"tetra"}
+    assert set(out.cell_counts()) <= set(m.cell_counts())  # no cell type appears
     assert volume(out) == pytest.approx(volume(m), rel=1e-2)
+    # every pass accepted most of what it proposed in the first pass
+    assert r.passes[0]["accepted_sheets"] >= 0.5 * r.passes[0]["n_proposed"]
+    for name, info in out.zone_counts().items():
+        assert info.get("faces", info.get("cells")) > 0, name

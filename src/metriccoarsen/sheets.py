@@ -132,7 +132,28 @@ def _quad_faces(mesh, *, types=None) -> np.ndarray:
     return F[keep] if not keep.all() else F
 
 
-def _side_links(E: np.ndarray, n: int, Q: np.ndarray, eligible: np.ndarray | None = None):
+def _face_edge_ids(E: np.ndarray, n: int, Q: np.ndarray) -> np.ndarray:
+    """(F, 4) edge ids of the quad faces' edges f0-f1, f1-f2, f2-f3, f3-f0 (-1: none)."""
+    if not len(Q):
+        return np.zeros((0, 4), np.int64)
+    ids = _edge_lookup(E, n, Q.ravel(), np.roll(Q, -1, axis=1).ravel())
+    return ids.reshape(len(Q), 4)
+
+
+def _quad_topology(mesh):
+    """Cached (Q (F, 4) quad faces, (F, 4) their edge ids, (2E,) end components
+    over all quad faces)."""
+    key = "sheets.quad_topology"
+    if key not in mesh.cache:
+        E = T.edges(mesh)
+        Q = _quad_faces(mesh)
+        qe = _face_edge_ids(E, mesh.n_points, Q)
+        r, c, _ = _side_links(E, mesh.n_points, Q, qe=qe)
+        mesh.cache[key] = (Q, qe, _end_components(len(E), r, c))
+    return mesh.cache[key]
+
+
+def _side_links(E: np.ndarray, n: int, Q: np.ndarray, eligible: np.ndarray | None = None, *, qe=None):
     """End-node links across the quad faces ``Q`` (F, 4).
 
     Returns (rows, cols) int64 arrays of links between edge-end nodes
@@ -140,10 +161,9 @@ def _side_links(E: np.ndarray, n: int, Q: np.ndarray, eligible: np.ndarray | Non
     per face (``f0-f1`` and ``f1-f2``; used for crossings), for the faces kept.
     """
     f0, f1, f2, f3 = (Q[:, i] for i in range(4))
-    e01 = _edge_lookup(E, n, f0, f1)
-    e12 = _edge_lookup(E, n, f1, f2)
-    e23 = _edge_lookup(E, n, f2, f3)
-    e30 = _edge_lookup(E, n, f3, f0)
+    if qe is None:
+        qe = _face_edge_ids(E, n, Q)
+    e01, e12, e23, e30 = (qe[:, i] for i in range(4))
     ok = (e01 >= 0) & (e12 >= 0) & (e23 >= 0) & (e30 >= 0)
     rows, cols = [], []
     # pair 1: f0-f1 opposite f2-f3 (f0 ~ f3, f1 ~ f2); pair 2: f1-f2 opposite f3-f0 (f1 ~ f0, f2 ~ f3)
@@ -188,10 +208,7 @@ def edge_classes(mesh) -> np.ndarray:
     """
 
     def build():
-        E = T.edges(mesh)
-        Q = _quad_faces(mesh)
-        r, c, _ = _side_links(E, mesh.n_points, Q)
-        lab = _end_components(len(E), r, c)
+        _, _, lab = _quad_topology(mesh)
         ids, _, _ = _classes_from_ends(lab)
         return ids
 
@@ -509,11 +526,8 @@ def plan_sheets(mesh, *, active=None, max_fraction: float = 0.5, metric=None, se
     cls = edge_classes(mesh)
     # classes that have a quad face: their edges' ends are linked
     has_q = np.zeros(nE, bool)
-    Qall = _quad_faces(mesh)
-    if len(Qall):
-        for i in range(4):
-            eid = _edge_lookup(E, n, Qall[:, i], Qall[:, (i + 1) % 4])
-            has_q[eid[eid >= 0]] = True
+    Qall, qe_all, lab_all = _quad_topology(mesh)
+    has_q[qe_all[qe_all >= 0]] = True
     n_classes = int(len(np.unique(cls[has_q])))
     # 1. structured edges: in no tetrahedron, pyramid or triangle, in a quad face
     elig = has_q.copy()
@@ -528,8 +542,13 @@ def plan_sheets(mesh, *, active=None, max_fraction: float = 0.5, metric=None, se
     ape_e = np.concatenate(ape_e) if ape_e else np.zeros(0, np.int64)
     ape_c = np.concatenate(ape_c) if ape_c else np.zeros(0, np.int64)
     Q = Qall
-    r, c, cross = _side_links(E, n, Q, elig)
-    lab = _end_components(nE, r, c)
+    if (elig == has_q).all():
+        lab = lab_all  # nothing dropped: the pieces are the classes
+        ok4 = (qe_all >= 0).all(axis=1)
+        cross = qe_all[ok4][:, :2]
+    else:
+        r, c, cross = _side_links(E, n, Q, elig, qe=qe_all)
+        lab = _end_components(nE, r, c)
     piece_all, _, moeb_e = _classes_from_ends(lab)
     # renumber the pieces of eligible edges 0..P-1
     ue, piece = np.unique(piece_all[elig], return_inverse=True)
@@ -559,14 +578,23 @@ def plan_sheets(mesh, *, active=None, max_fraction: float = 0.5, metric=None, se
     # a point on both sides of one piece
     kA = piece * n + a_pt
     kB = piece * n + b_pt
-    both = np.isin(kA, kB)
-    bad[piece[both]] = True
+    # (piece, point) keys met twice: a point on both sides (bad piece) or used by
+    # two edges of one side (that side cannot be removed); usually none, so one
+    # sort finds them and only they are looked at further
+    Ks = np.sort(np.r_[kA, kB])
+    dk = np.unique(Ks[1:][Ks[1:] == Ks[:-1]])
+    multiA = np.zeros(len(pe), bool)
+    multiB = np.zeros(len(pe), bool)
+    if len(dk):
+        iA = np.flatnonzero(np.isin(kA, dk))
+        iB = np.flatnonzero(np.isin(kB, dk))
+        both = np.intersect1d(kA[iA], kB[iB])
+        bad[np.asarray(both // n, np.int64)] = True
+        uA, cA = np.unique(kA[iA], return_counts=True)
+        uB, cB = np.unique(kB[iB], return_counts=True)
+        multiA[iA] = np.isin(kA[iA], uA[cA > 1])
+        multiB[iB] = np.isin(kB[iB], uB[cB > 1])
     n_moebius = int(bad.sum())
-    # a point used twice on one side cannot be removed from that side
-    uA, invA, cntA = np.unique(kA, return_inverse=True, return_counts=True)
-    uB, invB, cntB = np.unique(kB, return_inverse=True, return_counts=True)
-    multiA = cntA[invA.ravel()] > 1
-    multiB = cntB[invB.ravel()] > 1
     # inactive
     inact = np.zeros(P, bool)
     inact[piece[~(active[a_pt] & active[b_pt])]] = True
