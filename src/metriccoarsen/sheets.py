@@ -37,7 +37,10 @@ Policy (:func:`plan_sheets`):
    into connected pieces through the quad faces of quads, wedges and
    hexahedra; a piece whose cells are then only partly collapsed is left to the
    mechanism's verdict (a hexahedron with two co-facial parallel edges
-   collapsed becomes a wedge, others are ILLEGAL and reject the piece);
+   collapsed becomes a wedge, others are ILLEGAL and reject the piece).
+   Exception: a *pyramid slot* (a hexahedron split into six pyramids around
+   a centre point used by no other cell) is crossed like a hexahedron, its
+   centre merging into the slot's smallest kept corner (all six vanish);
 2. a piece is proposed only when every edge has both ends ``active``, no point
    is on both sides, and one side can be removed as a whole: a removed point
    must not be protected (a corner, a zone-junction or feature-curve end),
@@ -53,7 +56,8 @@ Policy (:func:`plan_sheets`):
    other) by Luby rounds over the piece graph; priorities first favour every
    other sheet of each parallel family (parity of the breadth-first level in
    the graph of *parallel* neighbours, those that touch without crossing,
-   rooted at a family's end), then sheets short in ``metric``, then a seeded
+   rooted at a family's end), then sheets with short edges (in ``metric``,
+   or Euclidean without one: the finest direction first), then a seeded
    hash. Crossing sheets are adjacent, so one call proposes (mostly) one
    direction; :func:`collapse_sheets` runs a few passes to coarsen all
    directions (about 8x fewer hexahedra in a block, 4x fewer quads).
