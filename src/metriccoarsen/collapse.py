@@ -421,6 +421,98 @@ def _apply_table(conn, ctype, rows_idx, remap, kind_out, nk_out):
             ctype[cc] = t2
 
 
+
+def _local_ids(a: np.ndarray, n: int):
+    """Compact ids of the values of an index array with values in [0, n):
+    (sorted distinct values (d,), (len(a),) position of each entry among them)."""
+    mark = np.zeros(n, bool)
+    mark[a] = True
+    lut = np.cumsum(mark) - 1
+    return np.flatnonzero(mark), lut[a]
+
+
+def _csr_order(keys: np.ndarray, n: int):
+    """Rows of a key array as CSR: (ptr (n + 1,), order) with
+    ``order[ptr[k]:ptr[k + 1]]`` the positions of the entries equal to k."""
+    order = np.argsort(keys, kind="stable")
+    ptr = np.zeros(n + 1, np.int64)
+    np.cumsum(np.bincount(keys, minlength=n), out=ptr[1:])
+    return ptr, order
+
+
+def _independent_groups(nG, grank, pq, pc, cg, cu, conn, n_pts):
+    """Luby rounds over the groups of one collapse round (module docstring, step 2).
+
+    nG : number of groups; grank : (nG,) int64 distinct ranks (higher wins);
+    pq, pc : (P,) candidate (position in the live list, non-decreasing) and
+    global cell of each (candidate, star cell) pair; cg, cu : (Q,) group and
+    removed point of each live candidate; conn : (n_cells, W) current
+    connectivity padded with the sentinel ``n_pts - 1``.
+    Returns (nG,) bool, the selected groups.
+
+    Two groups are neighbours when their stars share a cell (a cell containing
+    a removed point of each). That also covers one group keeping or removing
+    another's removed point: the kept point lies on a star cell of its own
+    candidate (the pair is an edge of a live cell) and a live candidate's
+    removed point has absorbed nothing, so that cell is in its star too. An
+    iteration selects the undecided groups with no undecided neighbour of
+    higher rank and blocks their undecided neighbours, at most 64 iterations.
+    Only the first iteration looks at every group: afterwards a group can only
+    start winning when a higher neighbour was just blocked, so each iteration
+    re-examines the lower neighbours of the groups blocked in the previous one
+    (the work is about linear in the pairs however many iterations it takes).
+    """
+    Q = len(cg)
+    ag, Cg = _local_ids(cg, nG)
+    nA = len(ag)
+    rk = grank[ag]
+    Pg = Cg[pq]
+    # iteration 1: every live group, through the pairs
+    cellmax = np.full(len(conn), -1, np.int64)
+    rp = rk[Pg]
+    np.maximum.at(cellmax, pc, rp)
+    lose = np.zeros(nA, bool)
+    lose[Pg[cellmax[pc] != rp]] = True
+    W = np.flatnonzero(~lose)
+    # group -> candidates -> pairs -> cell nodes -> candidates removing them -> groups
+    qptr = np.searchsorted(pq, np.arange(Q + 1))
+    gptr, gorder = _csr_order(Cg, nA)
+    rptr, rorder = _csr_order(cu, n_pts)
+    w = conn.shape[1]
+
+    def neighbours(X):
+        """(source group, neighbour group) tuples of the groups X (local ids)."""
+        qpos, w1 = _expand_rows(gptr, X)
+        q = gorder[qpos]
+        ppos, w2 = _expand_rows(qptr, q)
+        src = X[w1[w2]]
+        nodes = conn[pc[ppos]].ravel()
+        rpos, w3 = _expand_rows(rptr, nodes)
+        return np.repeat(src, w)[w3], Cg[rorder[rpos]]
+
+    U = np.ones(nA, bool)
+    sel = np.zeros(nA, bool)
+    for it in range(64):
+        if not len(W):
+            break
+        sel[W] = True
+        U[W] = False
+        _, h = neighbours(W)
+        B = _uniq_idx(h[U[h]], nA)
+        U[B] = False
+        if it == 63 or not U.any():
+            break
+        s_, h = neighbours(B)
+        X = _uniq_idx(h[U[h] & (rk[h] < rk[s_])], nA)
+        s_, h = neighbours(X)
+        lose = np.zeros(nA, bool)
+        lose[s_[U[h] & (rk[h] > rk[s_])]] = True
+        W = X[~lose[X]]
+    out = np.zeros(nG, bool)
+    out[ag[sel]] = True
+    return out
+
+
 def collapse(
     mesh: HybridMesh,
     remove,
@@ -622,47 +714,8 @@ def collapse(
             continue
         pg = gid[ci[which_l]]  # group of each (candidate, cell) pair
         cg = gid[cand]
-        gact = np.zeros(nG, bool)
-        gact[cg] = True
-        selected = np.zeros(nG, bool)
-        cell_taken = np.zeros(len(st.alive), bool)
-        rem_taken = np.zeros(N + 1, bool)
-        keep_taken = np.zeros(N + 1, bool)
-        undec = gact.copy()
-        for _ in range(64):
-            pm = undec[pg]
-            cm = undec[cg]
-            if not cm.any():
-                break
-            cellmax = np.full(len(st.alive), -1, np.int64)
-            np.maximum.at(cellmax, pc_l[pm], grank[pg[pm]])
-            remmax = np.full(N + 1, -1, np.int64)
-            keepmax = np.full(N + 1, -1, np.int64)
-            np.maximum.at(remmax, remove[cand[cm]], grank[cg[cm]])
-            np.maximum.at(keepmax, keep[cand[cm]], grank[cg[cm]])
-            lose = np.zeros(nG, bool)
-            lp = pm & (cellmax[pc_l] != grank[pg])
-            lose[pg[lp]] = True
-            r = grank[cg]
-            lc = cm & ((keepmax[remove[cand]] > r) | (remmax[keep[cand]] > r) | (remmax[remove[cand]] > r))
-            lose[cg[lc]] = True
-            win = undec & ~lose
-            if not win.any():
-                break
-            selected |= win
-            wp = win[pg]
-            cell_taken[pc_l[wp]] = True
-            wc = win[cg]
-            rem_taken[remove[cand[wc]]] = True
-            keep_taken[keep[cand[wc]]] = True
-            undec &= ~win
-            # block the neighbours of the winners
-            blk = np.zeros(nG, bool)
-            bp = undec[pg] & cell_taken[pc_l]
-            blk[pg[bp]] = True
-            bc = undec[cg] & (keep_taken[remove[cand]] | rem_taken[remove[cand]] | rem_taken[keep[cand]])
-            blk[cg[bc]] = True
-            undec &= ~blk
+        pq = (np.cumsum(live_c) - 1)[which_l]  # pair -> position in cand
+        selected = _independent_groups(nG, grank, pq, pc_l, cg, remove[cand], st.conn, N + 1)
         if not selected.any():
             continue
         # ---- apply, check, revert the failures, re-check their neighbours
