@@ -119,6 +119,10 @@ def meshing_decimation_metric_coarsening(ms, targetfacenum: int = 0, targetperc:
     if "color" in res.point_data:
         kw["v_color_matrix"] = np.clip(res.point_data["color"], 0.0, 1.0)
     if len(quad):
+        # start every quad at its smallest point: PyMeshLab splits along (0, 2), so doubled
+        # quads split alike whatever their rotation or orientation
+        r = np.argmin(quad, axis=1)
+        quad = quad[np.arange(len(quad))[:, None], (r[:, None] + np.arange(4)) % 4]
         lst = [np.asarray(f, np.uint32) for f in quad] + [np.asarray(f, np.uint32) for f in tri]
         out = pymeshlab.Mesh(res.points, lst, **kw)
     else:

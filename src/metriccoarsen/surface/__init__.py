@@ -33,6 +33,7 @@ import numpy as np
 from ..errors import InvalidMeshError, ParameterError
 from .attributes import transfer_point_data
 from .coarsen import TriOptions, coarsen_triangles
+from .chords import coarsen_quads
 from .quads import recombine, split_quads
 from .quality import summary
 
@@ -121,6 +122,41 @@ def normalize_faces(faces, n_points: int) -> dict:
     return out
 
 
+def _finish_on_triangles(P, Q4, T3, Ft, fedges, locked, opts, progress):
+    """Triangulate -> coarsen triangles -> recombine (the fallback when quad operators
+    stall); the triangle target is raised until the face count lands on ``Ft``."""
+    cur_P = P
+    cur_T = np.concatenate([T3, split_quads(P, Q4)]) if len(Q4) else T3
+    cur_fe, cur_lock = fedges, locked
+    m_all = np.arange(len(P))
+    par_all = np.arange(len(P))
+    passes = collapses = 0
+    tri_target = min(len(cur_T), 2 * Ft - len(T3))
+    out = {"triangle": T3, "quad": Q4}
+    info = {"stalled": False}
+    for step in range(6):
+        prog = None
+        if progress is not None:
+            prog = lambda x, s=step: progress(min(1.0, 0.9 + 0.1 * (s + x) / (s + 2)))  # noqa: E731
+        Pn, Tn, m, par, info = coarsen_triangles(cur_P, cur_T, options=opts(tri_target),
+                                                 extra_feature_edges=cur_fe, locked=cur_lock, progress=prog)
+        m_all = np.where(m_all >= 0, m[np.maximum(m_all, 0)], -1)
+        par_all = par_all[par]
+        passes += info["passes"]
+        collapses += info["collapses"]
+        fk = info["feature_edges"]
+        keys = np.unique(np.minimum(fk[:, 0], fk[:, 1]) * len(Pn) + np.maximum(fk[:, 0], fk[:, 1]))
+        out = recombine(Pn, Tn, feature_keys=keys)
+        nf = len(out["triangle"]) + len(out["quad"])
+        cur_P, cur_T, cur_fe, cur_lock = Pn, Tn, fk, info["locked"]
+        if nf <= 1.03 * Ft or info["stalled"] or len(Tn) <= Ft:
+            break
+        r = 1.0 - nf / len(Tn)
+        tri_target = max(Ft, int(round(Ft / max(1.0 - r, 0.5))))
+        tri_target = min(tri_target, len(Tn) - 2)
+    return cur_P, out, m_all, par_all, cur_fe, dict(info, passes=passes, collapses=collapses)
+
+
 def _check(name, value, lo, hi, *, lo_open=False):
     ok = np.isfinite(value) and (value > lo if lo_open else value >= lo) and value <= hi
     if not ok:
@@ -205,34 +241,23 @@ def coarsen_surface(points, faces, *, target_ratio=0.5, target_faces=None, geom_
     passes = collapses = 0
     stalled = False
     if has_quads and keep_quads:
-        cur_P, cur_T = P, tris
-        cur_fe, cur_lock = fe, None
-        tri_target = min(len(cur_T), 2 * Ft)
-        info0 = None
-        for step in range(6):
-            prog = None
-            if progress is not None:
-                prog = lambda x, s=step: progress(min(1.0, (s + x) / (s + 2)))  # noqa: E731
-            Pn, Tn, m, par, info = coarsen_triangles(cur_P, cur_T, options=opts(tri_target),
-                                                     extra_feature_edges=cur_fe, locked=cur_lock, progress=prog)
-            info0 = info0 or info
-            f2c = np.where(f2c >= 0, m[np.maximum(f2c, 0)], -1)
-            parent = parent[par]
-            passes += info["passes"]
-            collapses += info["collapses"]
-            fk = info["feature_edges"]
-            keys = np.unique(np.minimum(fk[:, 0], fk[:, 1]) * len(Pn) + np.maximum(fk[:, 0], fk[:, 1]))
-            out = recombine(Pn, Tn, feature_keys=keys)
-            nf = len(out["triangle"]) + len(out["quad"])
-            cur_P, cur_T, cur_fe, cur_lock = Pn, Tn, fk, info["locked"]
-            if nf <= 1.03 * Ft or info["stalled"] or len(Tn) <= Ft:
-                stalled = info["stalled"] and nf > 1.05 * Ft
-                break
-            r = 1.0 - nf / len(Tn)  # faces saved by pairing, per triangle
-            tri_target = max(Ft, int(round(Ft / max(1.0 - r, 0.5))))
-            tri_target = min(tri_target, len(Tn) - 2)
-        Pc, faces_out, feat_out = cur_P, out, cur_fe
-        info = dict(info0, feature_edges_out=len(cur_fe))
+        Pc, Q4, T3, f2c, parent, info = coarsen_quads(
+            P, fd["quad"], fd["triangle"], target_faces=Ft, tol=tol, preserve_boundary=preserve_boundary,
+            preserve_features=preserve_features, feature_angle=float(feature_angle), extra_feature_edges=fe,
+            progress=(lambda x: progress(0.9 * x)) if progress is not None else None)
+        passes, collapses = info["passes"], info["collapses"]
+        faces_out = {"triangle": T3, "quad": Q4}
+        feat_out = info["feature_edges"]
+        if len(Q4) + len(T3) > 1.05 * Ft:
+            # the quad operators stalled (features): finish on triangles, then recombine
+            Pc, faces_out, m2, par2, feat_out, inf2 = _finish_on_triangles(
+                Pc, Q4, T3, Ft, feat_out, info["locked"], opts, progress)
+            f2c = np.where(f2c >= 0, m2[np.maximum(f2c, 0)], -1)
+            parent = parent[par2]
+            passes += inf2["passes"]
+            collapses += inf2["collapses"]
+            info = dict(info, stalled=inf2["stalled"])
+        stalled = info["stalled"] and len(faces_out["quad"]) + len(faces_out["triangle"]) > 1.05 * Ft
     else:
         Pc, Tc, f2c, parent, info = coarsen_triangles(P, tris, options=opts(Ft), extra_feature_edges=fe,
                                                       progress=progress)

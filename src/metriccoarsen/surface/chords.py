@@ -1,0 +1,718 @@
+"""Quad-preserving coarsening: poly-chord collapses and quad-diagonal collapses.
+
+A *chord* is a maximal sequence of quads joined through opposite edges (Daniels
+et al. 2008; Bommes et al. 2013). Its *rungs* are the edges it crosses (local
+edges ``d`` and ``d + 2`` of each of its quads, ``d`` the chord's direction in
+that quad). Collapsing every rung of a chord at once (each rung's two points
+merge) makes the chord's quads vanish and leaves every other quad a quad; a
+triangle on a terminal rung vanishes too. A *diagonal collapse* merges two
+opposite corners of one quad: that quad vanishes, its neighbours stay quads.
+
+One pass (all vectorised; Python loops only over passes, Luby rounds and the
+prune iterations of the dry run):
+
+1. polygon edge table (quads + triangles), feature classes of the points
+   (free / curve / corner, as in :mod:`.coarsen`);
+2. chords = connected components of the (quad, direction) graph
+   (``scipy.sparse.csgraph``); a chord is *invalid* when it crosses itself, a
+   point lies on two of its rungs, a rung is non-manifold or a rung cannot be
+   placed (corner-corner; a curve point leaving its curve);
+3. rung placement: free-free -> best of {a, b, midpoint, QEM optimum}; a
+   constrained point keeps its position; curve-curve only along a feature edge;
+   cost of a chord = largest rung quadric error (normalised by tol^2 x mean face
+   area) + ``shape_weight`` x mean squared rung length over the target size;
+4. independent set of chords that share no point: Luby rounds on the
+   (chord, point) incidences with the rank of the cost (ties broken by a fixed
+   hash); winners are trimmed in rank order so the face count does not
+   overshoot the target;
+5. group validation (dry run): merge, then faces that are not meant to vanish
+   must keep all their points, no edge may get more than two faces, no two faces
+   may have the same points, no interior point may be left with two edges, no
+   face normal may turn by more than ``max_normal_deg``, no quad may become
+   non-convex; every group touching a bad face is dropped and the rest is
+   checked again;
+6. when the remaining face count to remove is below the smallest chord (or no
+   chord is valid), the same machinery runs on quad diagonals (one face each).
+
+Reductions use sorting + ``reduceat``/``bincount`` rather than ``ufunc.at``
+(slow on numpy 1.26, which Blender bundles).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from ._topo import in_sorted, pack, unit
+
+_HASH = np.uint64(0x9E3779B97F4A7C15)
+
+
+def _hash01(i: np.ndarray) -> np.ndarray:
+    """Deterministic pseudo-random numbers in [0, 1) from integer ids (M,) -> (M,) float64."""
+    x = (np.asarray(i, np.uint64) + np.uint64(1)) * _HASH
+    x ^= x >> np.uint64(29)
+    x *= np.uint64(0xBF58476D1CE4E5B9)
+    x ^= x >> np.uint64(32)
+    return (x >> np.uint64(11)).astype(np.float64) / float(1 << 53)
+
+
+def group_min(keys: np.ndarray, vals: np.ndarray, n: int, fill) -> np.ndarray:
+    """(n,) minimum of ``vals`` per key (``fill`` where a key has none), by sorting."""
+    out = np.full(n, fill, dtype=np.asarray(vals).dtype)
+    if len(keys) == 0:
+        return out
+    o = np.argsort(keys, kind="stable")
+    k = keys[o]
+    st = np.flatnonzero(np.r_[True, k[1:] != k[:-1]])
+    out[k[st]] = np.minimum.reduceat(vals[o], st)
+    return out
+
+
+def quadrics(points, quads, tris, fa=None, fb=None, fface_normal=None):
+    """Garland-Heckbert quadrics (n, 4, 4) from the face planes (quads through their
+    two triangles (0,1,2), (0,2,3)), area weighted, plus planes through feature
+    edges ``fa-fb`` perpendicular to the surface (normal ``fface_normal`` (K, 3)),
+    accumulated with ``bincount``."""
+    n = len(points)
+    t = [tris]
+    if len(quads):
+        t += [quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]]
+    T = np.concatenate(t)
+    p0, p1, p2 = points[T[:, 0]], points[T[:, 1]], points[T[:, 2]]
+    nn = np.cross(p1 - p0, p2 - p0)
+    area = 0.5 * np.linalg.norm(nn, axis=1)
+    nu = unit(nn)
+    planes = [np.c_[nu, -np.einsum("ij,ij->i", nu, p0)]]
+    w = [area]
+    idx = [T]
+    if fa is not None and len(fa):
+        e = points[fb] - points[fa]
+        cn = unit(np.cross(e, fface_normal))
+        l2 = np.einsum("ij,ij->i", e, e)
+        we = l2 * 10.0 * max(float(area.mean()), 1e-300) / max(float(l2.mean()), 1e-300)
+        planes.append(np.c_[cn, -np.einsum("ij,ij->i", cn, points[fa])])
+        w.append(we)
+        idx.append(np.c_[fa, fb])
+    Q = np.zeros((n, 4, 4))
+    for pl, ww, ix in zip(planes, w, idx):
+        for i in range(4):
+            for j in range(i, 4):
+                v = ww * pl[:, i] * pl[:, j]
+                acc = np.zeros(n)
+                for c in range(ix.shape[1]):
+                    acc += np.bincount(ix[:, c], weights=v, minlength=n)
+                Q[:, i, j] += acc
+                if j != i:
+                    Q[:, j, i] += acc
+    return Q
+
+
+def _qerr(Q, x):
+    h = np.concatenate([x, np.ones((len(x), 1))], axis=1)
+    return np.maximum(np.einsum("mi,mij,mj->m", h, Q, h), 0.0)
+
+
+def _qopt(Q, fallback):
+    A = Q[:, :3, :3]
+    b = Q[:, :3, 3]
+    det = np.linalg.det(A)
+    scale = np.einsum("mii->m", A) ** 3 + 1e-300
+    ok = np.abs(det) > 1e-9 * scale
+    x = fallback.copy()
+    if ok.any():
+        x[ok] = np.linalg.solve(A[ok], -b[ok][:, :, None])[:, :, 0]
+    return x, ok
+
+
+class _Edges:
+    """Polygon edge table of quads (F4, 4) + triangles (F3, 3) on n points.
+
+    Half-edge h < 4 F4 is local edge h % 4 (points k, k+1) of quad h // 4; the
+    others are local edge (h - 4 F4) % 3 of triangle (h - 4 F4) // 3.
+    Attributes: a, b (E,) with a < b; keys (E,) sorted; cnt (E,); he (H,) edge of
+    each half-edge; h0, h1 (E,) first two half-edges of each edge (-1: none)."""
+
+    def __init__(self, quads, tris, n):
+        qa = quads.ravel()
+        qb = np.roll(quads, -1, axis=1).ravel()
+        ta = tris.ravel()
+        tb = np.roll(tris, -1, axis=1).ravel()
+        A = np.concatenate([qa, ta])
+        B = np.concatenate([qb, tb])
+        k = pack(A, B, n)
+        o = np.argsort(k, kind="stable")
+        ks = k[o]
+        first = np.r_[True, ks[1:] != ks[:-1]]
+        st = np.flatnonzero(first)
+        eid = np.cumsum(first) - 1
+        he = np.empty(len(k), np.int64)
+        he[o] = eid
+        self.keys = ks[st]
+        self.a, self.b = self.keys // n, self.keys % n
+        self.cnt = np.diff(np.r_[st, len(ks)])
+        self.he = he
+        self.h0 = o[st]
+        self.h1 = np.where(self.cnt >= 2, o[np.minimum(st + 1, len(o) - 1)], -1)
+        self.nq = len(quads)
+
+
+def _classes(E: _Edges, fkeys, lock, n, dangling_moves=True):
+    feat = in_sorted(E.keys, fkeys) | (E.cnt == 1)
+    fval = np.bincount(E.a[feat], minlength=n) + np.bincount(E.b[feat], minlength=n)
+    free = (fval == 0) & ~lock
+    curve = ((fval == 2) | ((fval == 1) & dangling_moves)) & ~lock
+    return feat, free, curve
+
+
+def _place(a, b, is_feat_edge, free, curve, P, Q):
+    """Placement of merges a-b (M,): keep (M,) point kept, gone (M,) point removed,
+    x (M, 3) position, err (M,) quadric error (inf: not allowed)."""
+    fa, fb = free[a], free[b]
+    ca, cb = curve[a], curve[b]
+    Qs = Q[a] + Q[b]
+    pa, pb = P[a], P[b]
+    mid = 0.5 * (pa + pb)
+    both = fa & fb
+    # keep a: b must be free, or b a curve point moving along a feature edge onto a
+    keep_a_ok = both | (fb & ~fa) | (cb & is_feat_edge & ~fa)
+    keep_b_ok = both | (fa & ~fb) | (ca & is_feat_edge & ~fb)
+    INF = np.inf
+    e_a = np.where(keep_a_ok, _qerr(Qs, pa), INF)
+    e_b = np.where(keep_b_ok, _qerr(Qs, pb), INF)
+    e_m = np.where(both, _qerr(Qs, mid), INF)
+    xo, okq = _qopt(Qs, mid)
+    L = np.linalg.norm(pb - pa, axis=1)
+    okq &= both & (np.linalg.norm(xo - mid, axis=1) < 0.75 * L)
+    e_o = np.where(okq, _qerr(Qs, xo), INF)
+    allc = np.stack([e_a, e_b, e_m, e_o], axis=1)
+    ch = np.argmin(allc, axis=1)
+    err = allc[np.arange(len(a)), ch]
+    x = np.where((ch == 0)[:, None], pa, np.where((ch == 1)[:, None], pb, np.where((ch == 2)[:, None], mid, xo)))
+    keep = np.where(ch == 0, a, b)
+    gone = np.where(ch == 0, b, a)
+    return keep, gone, x, err
+
+
+def _newell(Pq):
+    """Normals (M, 3) (not unit) of polygons Pq (M, k, 3)."""
+    d1 = Pq[:, 2] - Pq[:, 0]
+    d2 = Pq[:, 3] - Pq[:, 1] if Pq.shape[1] == 4 else Pq[:, 2] - Pq[:, 1]
+    if Pq.shape[1] == 3:
+        d2 = Pq[:, 2] - Pq[:, 1]
+        d1 = Pq[:, 1] - Pq[:, 0]
+    return np.cross(d1, d2)
+
+
+def _folded(Pq, nrm):
+    """(M,) quads Pq (M, 4, 3) whose two triangulations both fold against nrm (M, 3)
+    (a bow-tie or a strongly reflex corner); a mildly non-convex quad passes."""
+    def up(i, j, k):
+        return np.einsum("mi,mi->m", np.cross(Pq[:, j] - Pq[:, i], Pq[:, k] - Pq[:, i]), nrm) > 0
+    s02 = up(0, 1, 2) & up(0, 2, 3)
+    s13 = up(1, 2, 3) & up(1, 3, 0)
+    return ~(s02 | s13)
+
+
+def _corner_ok(Pq, nrm):
+    """(M, 4) convex-corner mask of quads Pq (M, 4, 3) relative to normals nrm."""
+    prev = np.roll(Pq, 1, axis=1) - Pq
+    nxt = np.roll(Pq, -1, axis=1) - Pq
+    c = np.cross(nxt, prev)
+    return np.einsum("mki,mi->mk", c, nrm) > 0
+
+
+class QuadState:
+    """Mutable state of the quad coarsener (arrays replaced, never modified in place
+    by callers)."""
+
+    def __init__(self, P, quads, tris, fedges, lock, Q):
+        self.P, self.quads, self.tris, self.fedges, self.lock, self.Q = P, quads, tris, fedges, lock, Q
+        self.n = len(P)
+        self.f2c = np.arange(len(P))
+        self.orig = np.arange(len(P))
+
+    @property
+    def n_faces(self):
+        return len(self.quads) + len(self.tris)
+
+
+def _apply_merges(st: QuadState, keep, gone, x):
+    """Merged faces (without compaction): returns remap (n,), quads', tris', P'."""
+    remap = np.arange(st.n)
+    remap[gone] = keep
+    P = st.P.copy()
+    P[keep] = x
+    return remap, remap[st.quads], remap[st.tris], P
+
+
+def _distinct(F):
+    """(M,) number of distinct entries per row of F (M, k)."""
+    s = np.sort(F, axis=1)
+    return 1 + (s[:, 1:] != s[:, :-1]).sum(axis=1)
+
+
+def _validate(st: QuadState, groups, keep, gone, x, vanish_q, vanish_t, maxn_deg, n_groups):
+    """Dry-run validation of merge groups (keep/gone/x per merge, groups (M,) group id),
+    with vanish_q/vanish_t the (F4,)/(F3,) group id of faces meant to vanish (-1 none).
+    Returns a (n_groups,) bool mask of accepted groups."""
+    ok = np.ones(n_groups, bool)
+    n = st.n
+    cosmax = np.cos(np.radians(maxn_deg))
+    # old normals
+    Pq_old = st.P[st.quads]
+    nq_old = unit(_newell(Pq_old)) if len(st.quads) else np.zeros((0, 3))
+    Pt_old = st.P[st.tris]
+    nt_old = unit(_newell(Pt_old)) if len(st.tris) else np.zeros((0, 3))
+    for _ in range(8):
+        sel = ok[groups]
+        if not sel.any():
+            break
+        k, g, xx = keep[sel], gone[sel], x[sel]
+        gid = np.full(n, -1)
+        gid[k] = groups[sel]
+        gid[g] = groups[sel]
+        remap, Q4, T3, P = _apply_merges(st, k, g, xx)
+        vq = (vanish_q >= 0) & ok[np.maximum(vanish_q, 0)]
+        vt = (vanish_t >= 0) & ok[np.maximum(vanish_t, 0)]
+        dq = _distinct(Q4) if len(Q4) else np.zeros(0, np.int64)
+        dt = _distinct(T3) if len(T3) else np.zeros(0, np.int64)
+        bad_q = np.where(vq, dq > 3, dq < 4)
+        bad_t = np.where(vt, dt > 2, dt < 3)
+        # surviving faces
+        sq = ~vq & ~bad_q
+        st3 = ~vt & ~bad_t
+        touched_q = (gid[st.quads] >= 0).any(axis=1) & sq
+        touched_t = (gid[st.tris] >= 0).any(axis=1) & st3
+        if touched_q.any():
+            Pn = P[Q4[touched_q]]
+            nn = _newell(Pn)
+            nl = np.linalg.norm(nn, axis=1)
+            cosn = np.einsum("ij,ij->i", nn, nq_old[touched_q]) / np.maximum(nl, 1e-300)
+            b = (cosn < cosmax) | (nl <= 1e-12 * np.einsum("mki,mki->m", Pn - Pn.mean(1, keepdims=True),
+                                                           Pn - Pn.mean(1, keepdims=True))) | _folded(Pn, nn)
+            bad_q[np.flatnonzero(touched_q)[b]] = True
+        if touched_t.any():
+            Pn = P[T3[touched_t]]
+            nn = _newell(Pn)
+            nl = np.linalg.norm(nn, axis=1)
+            cosn = np.einsum("ij,ij->i", nn, nt_old[touched_t]) / np.maximum(nl, 1e-300)
+            b = cosn < cosmax
+            bad_t[np.flatnonzero(touched_t)[b]] = True
+        # topology of the surviving faces: non-manifold edges, duplicate faces, valence 2
+        keepq = Q4[~vq]
+        keept = T3[~vt]
+        keepq_ok = ~bad_q[~vq]
+        keept_ok = ~bad_t[~vt]
+        # only faces with distinct points enter the edge table
+        E = _Edges(keepq[keepq_ok], keept[keept_ok], n)
+        badv = np.zeros(n, bool)
+        nm = E.cnt > 2
+        badv[E.a[nm]] = True
+        badv[E.b[nm]] = True
+        deg = np.bincount(E.a, minlength=n) + np.bincount(E.b, minlength=n)
+        bord = np.zeros(n, bool)
+        bord[E.a[E.cnt == 1]] = True
+        bord[E.b[E.cnt == 1]] = True
+        used = deg > 0
+        badv |= used & (deg <= 2) & ~bord & (gid >= 0)
+        # a touched quad whose diagonal is also an edge (would triangulate non-manifold)
+        tq = np.flatnonzero(touched_q & ~bad_q)
+        if len(tq):
+            Qt = Q4[tq]
+            dg = in_sorted(pack(Qt[:, 0], Qt[:, 2], n), E.keys) | in_sorted(pack(Qt[:, 1], Qt[:, 3], n), E.keys)
+            kq = keepq[keepq_ok]
+            dk = np.sort(np.concatenate([pack(kq[:, 0], kq[:, 2], n), pack(kq[:, 1], kq[:, 3], n)]))
+            dd = np.unique(dk[1:][dk[1:] == dk[:-1]])
+            dg |= in_sorted(pack(Qt[:, 0], Qt[:, 2], n), dd) | in_sorted(pack(Qt[:, 1], Qt[:, 3], n), dd)
+            bad_q[tq[dg]] = True
+        # duplicate faces (same point set)
+        allf = np.concatenate([np.sort(keepq[keepq_ok], axis=1),
+                               np.c_[np.sort(keept[keept_ok], axis=1), np.full(int(keept_ok.sum()), -1)]])
+        if len(allf):
+            kk = allf[np.lexsort(allf.T[::-1])]
+            dup = np.flatnonzero((kk[1:] == kk[:-1]).all(axis=1))
+            badv[kk[dup].ravel()[kk[dup].ravel() >= 0]] = True
+        # blame
+        blame = np.concatenate([gid[st.quads[bad_q]].ravel(), gid[st.tris[bad_t]].ravel(),
+                                gid[np.flatnonzero(badv)], gid[st.quads[bad_q]].ravel()])
+        # faces of bad points (after remap): blame groups of any point of those faces
+        if badv.any():
+            fq = badv[Q4].any(axis=1)
+            ft = badv[T3].any(axis=1)
+            blame = np.concatenate([blame, gid[st.quads[fq]].ravel(), gid[st.tris[ft]].ravel()])
+        blame = blame[blame >= 0]
+        if len(blame) == 0:
+            return ok
+        ok[np.unique(blame)] = False
+    ok[:] = False
+    return ok
+
+
+def _luby(members, owner, rank, n_items, n_points, rounds=10, weight=None, need=None):
+    """Independent items sharing no point. members (L,) point of each incidence,
+    owner (L,) item of each incidence, rank (n_items,) int64 (INT_MAX: not a
+    candidate). Stops early once the accepted ``weight`` reaches ``need``.
+    Returns accepted item ids sorted by rank."""
+    BIG = np.iinfo(np.int64).max
+    alive = rank < BIG
+    acc = []
+    o = np.argsort(members, kind="stable")
+    m_s, own_s = members[o], owner[o]
+    st = np.flatnonzero(np.r_[True, m_s[1:] != m_s[:-1]])
+    seg = np.repeat(np.arange(len(st)), np.diff(np.r_[st, len(m_s)]))
+    for _ in range(rounds):
+        if not alive.any():
+            break
+        r = np.where(alive[own_s], rank[own_s], BIG)
+        vmin = np.minimum.reduceat(r, st)
+        # item wins if its rank equals the min at all of its points
+        lose = np.zeros(n_items, bool)
+        lose[own_s[vmin[seg] != r]] = True
+        win = alive & ~lose
+        if not win.any():
+            break
+        acc.append(np.flatnonzero(win))
+        if need is not None and sum(int(weight[a].sum()) for a in acc) >= need:
+            break
+        # block: items sharing a point with a winner
+        wp = np.zeros(len(st), bool)
+        wp[seg[win[own_s]]] = True
+        dead = np.zeros(n_items, bool)
+        dead[own_s[wp[seg]]] = True
+        alive &= ~dead
+    if not acc:
+        return np.zeros(0, np.int64)
+    a = np.concatenate(acc)
+    return a[np.argsort(rank[a], kind="stable")]
+
+
+def chord_pass(st: QuadState, need, *, qscale, h2, shape_weight, maxn_deg, min_size=1):
+    """One pass of poly-chord collapses; returns (faces removed, groups accepted,
+    smallest valid chord size or 0)."""
+    n = st.n
+    quads, tris = st.quads, st.tris
+    F4 = len(quads)
+    if F4 == 0:
+        return 0, 0, 0
+    E = _Edges(quads, tris, n)
+    feat, free, curve = _classes(E, st.fkeys, st.lock, n)
+    H4 = 4 * F4
+    # chord graph: node 2q + d; interior edges with two quad half-edges connect nodes
+    two = (E.cnt == 2) & (E.h0 < H4) & (E.h1 < H4) & (E.h1 >= 0)
+    h0, h1 = E.h0[two], E.h1[two]
+    na = 2 * (h0 // 4) + (h0 % 4) % 2
+    nb = 2 * (h1 // 4) + (h1 % 4) % 2
+    NN = 2 * F4
+    G = sp.coo_matrix((np.ones(len(na)), (na, nb)), shape=(NN, NN)).tocsr()
+    nc, lab = connected_components(G, directed=False)
+    size = np.bincount(lab, minlength=nc)
+    bad = np.zeros(nc, bool)
+    bad[lab[0::2][lab[0::2] == lab[1::2]]] = True  # self-crossing
+    # rungs: edges of local index d, d+2 of node (q, d)
+    qid = np.repeat(np.arange(F4), 2)
+    d = np.tile([0, 1], F4)
+    he_q = E.he[:H4].reshape(F4, 4)
+    r1 = he_q[qid, d]
+    r2 = he_q[qid, d + 2]
+    rung = np.concatenate([r1, r2])
+    rl = np.concatenate([lab, lab])
+    chord_of_edge = np.full(len(E.keys), -1)
+    chord_of_edge[rung] = rl
+    re = np.flatnonzero(chord_of_edge >= 0)
+    rc = chord_of_edge[re]
+    bad[rc[E.cnt[re] > 2]] = True
+    # a point on two rungs of the same chord
+    pts = np.concatenate([E.a[re], E.b[re]])
+    pc = np.concatenate([rc, rc])
+    kk = np.sort(pc * n + pts)
+    dupk = kk[1:][kk[1:] == kk[:-1]]
+    bad[dupk // n] = True
+    # placement allowed? (cheap); the cost uses the quadric error at the midpoint
+    ra, rb = E.a[re], E.b[re]
+    fa_, fb_ = free[ra], free[rb]
+    allowed = (fa_ | fb_) | (feat[re] & (curve[ra] | curve[rb]))
+    bad[rc[~allowed]] = True
+    # terminal triangles (vanish with the chord)
+    tri_h = E.he[H4:].reshape(-1, 3) if len(tris) else np.zeros((0, 3), np.int64)
+    tri_ch = chord_of_edge[tri_h] if len(tris) else np.zeros((0, 3), np.int64)
+    tri_vanish = tri_ch.max(axis=1) if len(tris) else np.zeros(0, np.int64)
+    # a triangle on rungs of two chords, or two rungs of one: drop those chords
+    if len(tris):
+        nr = (tri_ch >= 0).sum(axis=1)
+        mixed = (nr >= 2)
+        bad[tri_ch[mixed][tri_ch[mixed] >= 0]] = True
+    removed = size + np.bincount(tri_vanish[tri_vanish >= 0], minlength=nc)
+    # cost
+    pa, pb = st.P[ra], st.P[rb]
+    L2 = ((pa - pb) ** 2).sum(axis=1) / h2
+    h = np.concatenate([np.where(fa_[:, None] & fb_[:, None], 0.5 * (pa + pb), np.where(fa_[:, None], pb, pa)),
+                        np.ones((len(ra), 1))], axis=1)
+    err = (np.einsum("mi,mij,mj->m", h, st.Q[ra], h) + np.einsum("mi,mij,mj->m", h, st.Q[rb], h))
+    emax = -group_min(rc, -np.maximum(err, 0.0), nc, 0.0)
+    lmean = np.bincount(rc, weights=L2, minlength=nc) / np.maximum(np.bincount(rc, minlength=nc), 1)
+    cost = emax / qscale + shape_weight * lmean
+    valid = ~bad & (removed >= min_size)
+    if not valid.any():
+        return 0, 0, 0
+    smallest = int(removed[valid].min())
+    cand = valid & (removed <= need)
+    if not cand.any():
+        return 0, 0, smallest
+    BIG = np.iinfo(np.int64).max
+    pri = cost * (1.0 + 1e-3 * _hash01(np.arange(nc)))
+    ci = np.flatnonzero(cand)
+    rank = np.full(nc, BIG)
+    rank[ci[np.argsort(pri[ci], kind="stable")]] = np.arange(len(ci))
+    # (chord, point) incidences: points of the chord's quads
+    inc = np.unique(np.repeat(lab, 4) * n + quads[qid].ravel())
+    acc = _luby(inc % n, inc // n, rank, nc, n, weight=removed, need=need)
+    if len(acc) == 0:
+        return 0, 0, smallest
+    cs = np.cumsum(removed[acc])
+    acc = acc[cs <= need]
+    if len(acc) == 0:
+        return 0, 0, smallest
+    accm = np.zeros(nc, bool)
+    accm[acc] = True
+    sel = np.flatnonzero(accm[rc])
+    keep, gone, x, perr = _place(ra[sel], rb[sel], feat[re[sel]], free, curve, st.P, st.Q)
+    fin = np.isfinite(perr)
+    accm[rc[sel[~fin]]] = False
+    keep, gone, x, sel = keep[fin], gone[fin], x[fin], sel[fin]
+    sel = sel[accm[rc[sel]]] if len(sel) else sel
+    vq = np.full(F4, -1)
+    vq[qid] = np.where(accm[lab], lab, -1)  # both directions: last write wins, fine (one accepted at most)
+    qlab = lab.reshape(F4, 2)
+    vq = np.where(accm[qlab[:, 0]], qlab[:, 0], np.where(accm[qlab[:, 1]], qlab[:, 1], -1))
+    vt = np.where((tri_vanish >= 0) & accm[np.maximum(tri_vanish, 0)], tri_vanish, -1) if len(tris) \
+        else np.zeros(0, np.int64)
+    m2 = accm[rc[sel]]
+    keep, gone, x, sel = keep[m2], gone[m2], x[m2], sel[m2]
+    okg = _validate(st, rc[sel], keep, gone, x, vq, vt, maxn_deg, nc)
+    okg &= accm
+    if not okg.any():
+        return 0, 0, smallest
+    s2 = okg[rc[sel]]
+    return _commit(st, keep[s2], gone[s2], x[s2]), int(okg.sum()), smallest
+
+
+def diagonal_pass(st: QuadState, need, *, qscale, h2, shape_weight, maxn_deg):
+    """One pass of independent quad-diagonal collapses (each removes one quad)."""
+    n = st.n
+    quads = st.quads
+    F4 = len(quads)
+    if F4 == 0 or need <= 0:
+        return 0, 0
+    E = _Edges(quads, st.tris, n)
+    feat, free, curve = _classes(E, st.fkeys, st.lock, n)
+    best = None
+    for (i, j) in ((0, 2), (1, 3)):
+        a, b = quads[:, i], quads[:, j]
+        keep, gone, x, err = _place(a, b, np.zeros(F4, bool), free, curve, st.P, st.Q)
+        L2 = ((st.P[a] - st.P[b]) ** 2).sum(axis=1) / h2
+        cost = err / qscale + shape_weight * L2
+        if best is None:
+            best = [keep, gone, x, cost]
+        else:
+            m = cost < best[3]
+            best = [np.where(m, keep, best[0]), np.where(m, gone, best[1]), np.where(m[:, None], x, best[2]),
+                    np.where(m, cost, best[3])]
+    keep, gone, x, cost = best
+    fin = np.isfinite(cost)
+    if not fin.any():
+        return 0, 0
+    BIG = np.iinfo(np.int64).max
+    ci = np.flatnonzero(fin)
+    pri = cost[ci] * (1.0 + 1e-3 * _hash01(ci))
+    # only the cheapest few times `need` compete
+    npool = min(len(ci), max(4 * need, 16))
+    if npool < len(ci):
+        part = np.argpartition(pri, npool - 1)[:npool]
+        ci, pri = ci[part], pri[part]
+    rank = np.full(F4, BIG)
+    rank[ci[np.argsort(pri, kind="stable")]] = np.arange(len(ci))
+    acc = _luby(quads.ravel(), np.repeat(np.arange(F4), 4), rank, F4, n)
+    acc = acc[:need]
+    if len(acc) == 0:
+        return 0, 0
+    vq = np.full(F4, -1)
+    vq[acc] = acc
+    vt = np.full(len(st.tris), -1)
+    okg = _validate(st, acc, keep[acc], gone[acc], x[acc], vq, vt, maxn_deg, F4)
+    a2 = acc[okg[acc]]
+    if len(a2) == 0:
+        return 0, 0
+    return _commit(st, keep[a2], gone[a2], x[a2]), len(a2)
+
+
+def _commit(st: QuadState, keep, gone, x):
+    """Apply merges, drop vanished faces, compact points; returns faces removed."""
+    before = st.n_faces
+    remap, Q4, T3, P = _apply_merges(st, keep, gone, x)
+    Qd = st.Q.copy()
+    Qd[keep] += st.Q[gone]
+    dq = _distinct(Q4) if len(Q4) else np.zeros(0, np.int64)
+    dt = _distinct(T3) if len(T3) else np.zeros(0, np.int64)
+    Q4 = Q4[dq == 4]
+    T3 = T3[dt == 3]
+    fe = remap[st.fedges]
+    fe = fe[fe[:, 0] != fe[:, 1]]
+    alive = np.zeros(st.n, bool)
+    alive[Q4.ravel()] = True
+    alive[T3.ravel()] = True
+    comp = np.where(alive, np.cumsum(alive) - 1, -1)
+    st.f2c = np.where(st.f2c >= 0, comp[remap[np.maximum(st.f2c, 0)]], -1)
+    st.quads, st.tris = comp[Q4], comp[T3]
+    fe = comp[fe]
+    st.fedges = fe[(fe >= 0).all(axis=1)]
+    st.P, st.Q, st.lock, st.orig = P[alive], Qd[alive], st.lock[alive], st.orig[alive]
+    st.n = len(st.P)
+    st.fkeys = np.unique(pack(st.fedges[:, 0], st.fedges[:, 1], st.n)) if len(st.fedges) else np.zeros(0, np.int64)
+    return before - st.n_faces
+
+
+def _sharp_turns(P, fa, fb, fval, turn_deg):
+    """(n,) mask of curve points (two feature edges) where the curve turns by more
+    than ``turn_deg`` degrees (e.g. the corners of a square border)."""
+    n = len(P)
+    ends = np.concatenate([fa, fb])
+    other = np.concatenate([fb, fa])
+    o = np.argsort(ends, kind="stable")
+    e_s, o_s = ends[o], other[o]
+    two = fval[e_s] == 2
+    e_s, o_s = e_s[two], o_s[two]
+    out = np.zeros(n, bool)
+    if len(e_s) == 0:
+        return out
+    p, q1, q2 = e_s[0::2], o_s[0::2], o_s[1::2]
+    u = unit(P[q1] - P[p])
+    v = unit(P[q2] - P[p])
+    # turn = 180 deg - angle between the two edges
+    out[p] = np.einsum("ij,ij->i", u, v) > -np.cos(np.radians(turn_deg))
+    return out
+
+
+def _pair_triangles(st: QuadState, need):
+    """Merge up to ``need`` pairs of adjacent triangles (non-feature shared edge, good
+    shape) into quads (:func:`.quads.recombine`); returns the faces removed."""
+    from .quads import recombine
+
+    n = st.n
+    # recombine works on the triangles alone: edges shared with quads look like borders
+    out = recombine(st.P, st.tris, feature_keys=st.fkeys)
+    q = out["quad"]
+    if len(q) == 0:
+        return 0
+    q = q[:need]
+    used = np.zeros(n, bool)
+    # triangles of the chosen quads: both of their triangles are in the quad's point set
+    key_q = np.sort(q, axis=1)
+    tri = st.tris
+    inq = np.zeros(len(tri), bool)
+    for a, b, c in ((0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3)):
+        k = np.sort(key_q[:, [a, b, c]], axis=1)
+        kk = np.unique(k[:, 0] * n * n + k[:, 1] * n + k[:, 2])
+        ts = np.sort(tri, axis=1)
+        inq |= in_sorted(ts[:, 0] * n * n + ts[:, 1] * n + ts[:, 2], kk)
+    if inq.sum() != 2 * len(q):
+        return 0
+    del used
+    st.tris = tri[~inq]
+    st.quads = np.concatenate([st.quads, q])
+    return len(q)
+
+
+def coarsen_quads(points, quads, tris, *, target_faces, tol, preserve_boundary=True, preserve_features=True,
+                  feature_angle=60.0, extra_feature_edges=None, max_normal_deg=60.0, shape_weight=0.05,
+                  max_passes=200, corner_turn_deg=60.0, progress=None):
+    """Coarsen a quad-dominant surface with chord and diagonal collapses.
+
+    Parameters
+    ----------
+    points : (N, 3) float64; quads : (F4, 4) int64; tris : (F3, 3) int64
+    target_faces : int; tol : float, absolute geometric tolerance (length)
+    extra_feature_edges : (K, 2) int64 or None, edges kept as curves
+
+    Returns
+    -------
+    points (n, 3), quads (f4, 4), tris (f3, 3), fine_to_coarse (N,) int64,
+    point_parent (n,) int64, info dict (passes, collapses, chords, diagonals,
+    feature_edges_in, feature_edges (K', 2), locked (n,) bool, stalled)
+    """
+    P = np.array(points, np.float64, copy=True)
+    quads = np.asarray(quads, np.int64).reshape(-1, 4)
+    tris = np.asarray(tris, np.int64).reshape(-1, 3)
+    n = len(P)
+    E = _Edges(quads, tris, n)
+    H4 = 4 * len(quads)
+    nq = unit(_newell(P[quads])) if len(quads) else np.zeros((0, 3))
+    nt = unit(_newell(P[tris])) if len(tris) else np.zeros((0, 3))
+    fn = np.concatenate([nq, nt])
+
+    def face_of(h):
+        return np.where(h < H4, h // 4, len(quads) + (h - H4) // 3)
+
+    feat = np.zeros(len(E.keys), bool)
+    bord = E.cnt == 1
+    feat |= bord  # borders are always curves (they must not fold); preserve_boundary adds planes
+    if preserve_features:
+        two = E.cnt == 2
+        f0, f1 = face_of(E.h0[two]), face_of(E.h1[two])
+        dih = np.einsum("ij,ij->i", fn[f0], fn[f1]) < np.cos(np.radians(feature_angle))
+        feat[np.flatnonzero(two)[dih]] = True
+    if extra_feature_edges is not None and len(extra_feature_edges):
+        xk = np.asarray(extra_feature_edges, np.int64)
+        feat |= in_sorted(E.keys, np.unique(pack(xk[:, 0], xk[:, 1], n)))
+    lock = np.zeros(n, bool)
+    nm = E.cnt > 2
+    lock[E.a[nm]] = True
+    lock[E.b[nm]] = True
+    fa, fb = E.a[feat], E.b[feat]
+    fval = np.bincount(fa, minlength=n) + np.bincount(fb, minlength=n)
+    lock |= fval > 2  # junctions; the free end of a crease may slide along it
+    lock |= _sharp_turns(P, fa, fb, fval, corner_turn_deg)
+    planes = feat if preserve_boundary else feat & ~bord
+    Q = quadrics(P, quads, tris, E.a[planes], E.b[planes], fn[face_of(E.h0[planes])])
+    st = QuadState(P, quads, tris, np.stack([fa, fb], axis=1), lock, Q)
+    st.fkeys = E.keys[feat]
+    F0 = st.n_faces
+    tp = [quads[:, [0, 1, 2]], quads[:, [0, 2, 3]], tris]
+    T = np.concatenate(tp)
+    area = 0.5 * np.linalg.norm(np.cross(P[T[:, 1]] - P[T[:, 0]], P[T[:, 2]] - P[T[:, 0]]), axis=1)
+    mean_face = float(area.sum()) / max(F0, 1)
+    qscale = tol**2 * max(mean_face, 1e-300)
+    h2 = max(mean_face * F0 / max(target_faces, 1), 1e-300)
+    info = dict(passes=0, collapses=0, chords=0, diagonals=0, feature_edges_in=int(feat.sum()),
+                corners=int(lock.sum()), stalled=False)
+    maxn = max_normal_deg
+    relaxed = 0
+    for it in range(max_passes):
+        need = st.n_faces - target_faces
+        if need <= 0:
+            break
+        rem, ng, smallest = chord_pass(st, need, qscale=qscale, h2=h2, shape_weight=shape_weight, maxn_deg=maxn)
+        if rem:
+            info["chords"] += ng
+        else:
+            rem, ng = diagonal_pass(st, need, qscale=qscale, h2=h2, shape_weight=shape_weight, maxn_deg=maxn)
+            info["diagonals"] += ng
+        if rem == 0 and relaxed >= 2 and len(st.tris) >= 2:
+            rem = _pair_triangles(st, need)
+            info["paired"] = info.get("paired", 0) + rem
+            ng = rem
+        if rem == 0:
+            if relaxed < 2:
+                relaxed += 1
+                maxn = min(maxn + 15.0, 85.0)
+                continue
+            info["stalled"] = True
+            break
+        info["passes"] = it + 1
+        info["collapses"] += ng
+        if progress is not None:
+            progress(min(1.0, (F0 - st.n_faces) / max(F0 - target_faces, 1)))
+    info["feature_edges"] = st.fedges
+    info["locked"] = st.lock
+    return st.P, st.quads, st.tris, st.f2c, st.orig, info
