@@ -212,3 +212,14 @@ def test_hybridmesh_entry_point():
     assert abs(out.n_cells - 6473) <= 0.05 * 6473
     assert len(f2c) == m.n_points and len(parent) == out.n_points
     assert rep["faces_after"] == out.n_cells
+
+
+def test_quad_grid_chords_keep_all_quads_and_corners():
+    P, Q = grid(40, quads=True)
+    res = coarsen_surface(P, Q, target_ratio=0.25)
+    assert abs(res.stats["faces_after"] - 400) <= 20
+    assert res.stats["quad_fraction"] >= 0.95
+    assert nonmanifold_edges(res.faces) == 0
+    for cx, cy in ((0, 0), (1, 0), (0, 1), (1, 1)):
+        assert np.min(np.linalg.norm(res.points[:, :2] - [cx, cy], axis=1)) < 1e-12
+    assert euler(res.points, res.faces) == 1
