@@ -283,6 +283,17 @@ def naca0012(
 
     quad = np.concatenate(quads)
     wall_lines = np.column_stack([i1, i0])  # clockwise around the airfoil: domain on the left
+    far_lines = np.asarray(far_lines)
+    # drop points no cell uses (gmsh returns the far-field circle's centre, which
+    # lies inside the airfoil), renumbering every connectivity array
+    used = np.zeros(len(pts), bool)
+    used[tri.ravel()] = True
+    used[quad.ravel()] = True
+    if not used.all():
+        new_id = np.cumsum(used) - 1
+        pts = pts[used]
+        tri, quad = new_id[tri], new_id[quad]
+        wall_lines, far_lines = new_id[wall_lines], new_id[far_lines]
     zones = (
         Zone("fluid", "cell", 0, meta={"generator": "naca0012", "layers": layers, "wall_points": n_wall,
                                       "wake_rows": wake_rows, "wake_stations": wake_stations,

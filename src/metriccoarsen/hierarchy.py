@@ -32,6 +32,12 @@ from . import topology as T
 from .errors import ParameterError
 
 
+#: an edge class is collapsed as a sheet when its mean length in the coarsened
+#: metric is below this (an edge of the target size has length 1; with C_cf = 2
+#: the fine edges measure about 0.5, the ones already coarsened about 1)
+SHEET_MAX_LENGTH = 0.75
+
+
 @dataclass(frozen=True)
 class CoarsenOptions:
     """Validated options of :func:`coarsen` (see its docstring)."""
@@ -191,6 +197,7 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
     from .analysis import analyse
     from .collapse import collapse
     from . import selection as S
+    from . import sheets as SH
     from .report import mesh_info
     from .smoothing import smooth as smooth_mesh
 
@@ -232,26 +239,58 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
 
     # 1. chords / sheets of the layered regions (boundary layer and wake)
     if not opts.isotropic and (layer > 0).any():
-        for attempt in range(2):
-            c = S.chord_candidates(cur, cur_arr(layer), cur_arr(hdir0))
-            c = S.prune_candidates(cur, c, orientation=orientation, min_quality=0.0)
-            if attempt == 1:
-                # second try: split the refused chords into single collapses
-                c = type(c)(c.remove, c.keep, np.arange(len(c), dtype=np.int64), c.priority, c.kind)
-            # inside a boundary layer cells are thin by design: a chord is held
-            # to validity (no inverted cell, conforming, boundary kept), not to
-            # the Euclidean quality floor, which every stretched cell fails
-            res = run(c, f"chords{attempt}", cur_arr(protect0), min_quality=0.0)
-            if res is None or np.asarray(res.accepted).all():
-                break
-            # the accepted chords removed their layer: recompute layers of survivors
-            layer_c = cur_arr(layer)
-            if not ((layer_c > 0) & (layer_c % 2 == 0)).any():
-                break
+        # (refused chords are not retried as single collapses: those turn the
+        # layer's quads into triangles and hexahedra into pyramids; whatever
+        # structured part they leave is taken by the sheet stage below)
+        c = S.chord_candidates(cur, cur_arr(layer), cur_arr(hdir0))
+        c = S.prune_candidates(cur, c, orientation=orientation, min_quality=0.0)
+        # inside a boundary layer cells are thin by design: a chord is held
+        # to validity (no inverted cell, conforming, boundary kept), not to
+        # the Euclidean quality floor, which every stretched cell fails
+        run(c, "chords", cur_arr(protect0), min_quality=0.0)
 
-    # 2. anisotropic points outside the layers: along their smallest size
+    # layered regions whose chords went are done for this level; the others
+    # (layers the chords could not take) fall to the anisotropic stage
+    layered0 = layer > 0
+    e0 = T.edges(mesh)
+    el = e0[layered0[e0[:, 0]] & layered0[e0[:, 1]]]
+    import scipy.sparse as _sp
+    from scipy.sparse.csgraph import connected_components as _cc
+
+    _, comp0 = _cc(_sp.csr_matrix((np.ones(len(el)), (el[:, 0], el[:, 1])), shape=(n0, n0)), directed=False)
+    removed0 = np.ones(n0, bool)
+    removed0[pp] = False
+    done0 = layered0 & np.isin(comp0, np.unique(comp0[removed0 & layered0]))
+    todo_layer = np.where(done0, layer, -1)  # layer index of points still to be handled by layers
+
+    # 2. structured parts outside the done layers: whole sheets (3D) / chords
+    # (2D) whose edges are short in the coarsened metric (the spacing
+    # criterion, applied to an edge class at a time). This removes every other
+    # z-layer of an extruded mesh whose thinnest size is z (the paper's Tables
+    # 9 and 13), every other column of an extruded triangle mesh, and every
+    # other sheet of an isotropic hex block, keeping cell types. Edges of the
+    # done layers along their thin direction are left out, so a boundary layer
+    # is not semi-coarsened twice in one level. One direction family per pass.
+    for sweep in range(2 * mesh.dim):
+        e = T.edges(cur)
+        hd = cur_arr(hdir0)
+        dn = cur_arr(todo_layer) > 0
+        d = hd.shape[1]
+        v = (cur.points[e[:, 1]] - cur.points[e[:, 0]])[:, :d]
+        v /= np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-300)
+        mask = np.ones(len(e), bool)
+        for j in (0, 1):
+            mask &= ~(dn[e[:, j]] & (np.abs((v * hd[e[:, j]]).sum(1)) >= 0.7))
+        c = SH.sheet_candidates(cur, active=None, metric=cur_arr(a.coarse_metric), max_length=SHEET_MAX_LENGTH,
+                                seed=opts.seed + sweep, protect=SH.sheet_protect(cur), edge_mask=mask)
+        res = run(c, f"sheets{sweep}", SH.sheet_protect(cur), min_quality=0.0 if not opts.isotropic else opts.min_quality)
+        if res is None or not np.asarray(res.accepted).any():
+            break
+
+    # 3. unstructured anisotropic points outside the layers: single collapses
+    # along their smallest size
     if not opts.isotropic:
-        act = cur_arr(aniso) & (cur_arr(layer) <= 0)
+        act = cur_arr(aniso) & (cur_arr(todo_layer) <= 0) & ~_structured_only(cur)
         if act.any():
             e = T.edges(cur)
             Mc = cur_arr(a.coarse_metric)
@@ -262,11 +301,11 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
                                  priority=pr, kind=1, e=e)
             run(c, "anisotropic", cur_arr(protect0))
 
-    # 3. isotropic points: spacing criterion, maximal independent set. The
+    # 4. unstructured isotropic points: spacing criterion, maximal independent set. The
     # set is chosen once; the collapses the validity checks refused get up to
     # two more tries on the updated mesh (nearest, then second-nearest kept
     # neighbour), with the kept set frozen so no extra points go.
-    act = ~cur_arr(aniso) & (cur_arr(layer) <= 0)
+    act = ~cur_arr(aniso) & (cur_arr(layer) <= 0) & ~_structured_only(cur)
     if act.any():
         e = T.edges(cur)
         Mc = cur_arr(a.coarse_metric)
@@ -299,7 +338,7 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
                              np.full(len(rem), 2, np.int8))
             res = run(c, f"isotropic_retry{rank}", cur_arr(protect0))
 
-    # 4. smoothing of free interior points
+    # 5. smoothing of free interior points
     if opts.smooth > 0:
         # only points of the unstructured part move (all their cells triangles or
         # tetrahedra): structured rows and extruded layers keep their planes
@@ -313,6 +352,41 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
                             coarse_analysis=ac))
     rep["stages"] = stage_counts
     return cur, f2c, pp, rep, ac
+
+
+def _structured_only(mesh) -> np.ndarray:
+    """(N,) bool: points all of whose cells are quads, hexahedra or wedges (the
+    inside of structured regions, coarsened by sheets, never by single collapses)."""
+    ok = np.ones(mesh.n_points, bool)
+    for b in mesh.cells:
+        if b.type not in ("quad", "hexahedron", "wedge") and len(b):
+            ok[b.data.ravel()] = False
+    return ok
+
+
+def _aligned_sheets(mesh, *, aniso, hdir, metric, seed, min_aligned=0.5, cos_min=0.8):
+    """Sheets that run along the thin direction of the anisotropic points.
+
+    An edge class (:func:`metriccoarsen.sheets.edge_classes`) qualifies when at
+    least ``min_aligned`` of its edges have an anisotropic end whose
+    smallest-size direction is within acos(cos_min) of the edge; only those
+    classes may be collapsed (a z-sheet of an extruded mesh runs through the
+    boundary layer too, where z is not the thin direction: the whole layer
+    goes, as in the paper's Table 9). Returns Candidates (possibly empty)."""
+    from . import sheets as SH
+
+    e = T.edges(mesh)
+    cls = SH.edge_classes(mesh)
+    d = hdir.shape[1]
+    v = (mesh.points[e[:, 1]] - mesh.points[e[:, 0]])[:, :d]
+    v /= np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-300)
+    al = np.zeros(len(e), bool)
+    for j in (0, 1):
+        al |= aniso[e[:, j]] & (np.abs((v * hdir[e[:, j]]).sum(1)) >= cos_min)
+    frac = np.bincount(cls, weights=al.astype(float)) / np.maximum(np.bincount(cls), 1)
+    mask = (frac >= min_aligned)[cls]
+    return SH.sheet_candidates(mesh, active=None, metric=metric, seed=seed, protect=SH.sheet_protect(mesh),
+                               edge_mask=mask)
 
 
 def _simplex_only(mesh) -> np.ndarray:

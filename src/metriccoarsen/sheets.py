@@ -493,6 +493,8 @@ def _check_opts(mesh, active, max_fraction, metric, protect, max_length):
 
 def _first_per_group(g: np.ndarray, *keys) -> np.ndarray:
     """Index of the first element of every group value in ``g`` under lexsort by keys."""
+    if len(g) == 0:
+        return np.zeros(0, np.int64)
     order = np.lexsort(tuple(keys[::-1]) + (g,)) if keys else np.argsort(g, kind="stable")
     s = g[order]
     first = np.r_[True, s[1:] != s[:-1]]
@@ -501,7 +503,7 @@ def _first_per_group(g: np.ndarray, *keys) -> np.ndarray:
 
 def plan_sheets(mesh, *, active=None, max_fraction: float = 0.5, metric=None, seed: int = 0,
                 protect=None, max_length: float | None = None, feature_angle: float = 45.0,
-                turning_angle: float = 30.0) -> SheetPlan:
+                turning_angle: float = 30.0, edge_mask=None) -> SheetPlan:
     """Choose sheet (3D) / chord (2D) collapses of the structured region.
 
     Parameters (keyword-only after ``mesh``)
@@ -517,6 +519,9 @@ def plan_sheets(mesh, *, active=None, max_fraction: float = 0.5, metric=None, se
     max_length : float, optional (needs ``metric``): pieces whose mean metric
         edge length exceeds it are not proposed.
     feature_angle, turning_angle : degrees, see :func:`sheet_protect`.
+    edge_mask : (E,) bool, optional, over ``topology.edges(mesh)``: only these
+        edges may be collapsed (e.g. the classes that run along the thin
+        direction); the others are treated like edges of unstructured cells.
 
     Returns a :class:`SheetPlan` (candidates for
     ``collapse(mesh, c.remove, c.keep, group=c.group, priority=c.priority,
@@ -535,6 +540,11 @@ def plan_sheets(mesh, *, active=None, max_fraction: float = 0.5, metric=None, se
     n_classes = int(len(np.unique(cls[has_q])))
     # 1. structured edges: in no tetrahedron, pyramid or triangle, in a quad face
     elig = has_q.copy()
+    if edge_mask is not None:
+        edge_mask = np.asarray(edge_mask, bool)
+        if edge_mask.shape != (nE,):
+            raise ParameterError(f"edge_mask must have shape ({nE},) (one flag per edge), got {edge_mask.shape}")
+        elig &= edge_mask
     slot = _pyramid_slots(mesh)
     ape_e, ape_c = [], []
     for b, ce, sl in zip(mesh.cells, ei.cell_edges, slot):
@@ -748,11 +758,11 @@ def plan_sheets(mesh, *, active=None, max_fraction: float = 0.5, metric=None, se
 
 
 def sheet_candidates(mesh, *, active=None, max_fraction: float = 0.5, metric=None, seed: int = 0,
-                     protect=None, max_length: float | None = None) -> Candidates:
+                     protect=None, max_length: float | None = None, edge_mask=None) -> Candidates:
     """The candidates of :func:`plan_sheets` (one group per chosen sheet piece;
     ``remove[i] -> keep[i]`` for every edge of the piece, all towards one side)."""
     return plan_sheets(mesh, active=active, max_fraction=max_fraction, metric=metric, seed=seed,
-                       protect=protect, max_length=max_length).candidates
+                       protect=protect, max_length=max_length, edge_mask=edge_mask).candidates
 
 
 # --------------------------------------------------------------------------- driver

@@ -30,7 +30,8 @@ def smooth(mesh, *, free: np.ndarray, passes: int = 1, relax: float = 0.5, metri
         return mesh, np.zeros(mesh.n_points, bool)
     if orientation is None:
         orientation = G.mesh_orientation(mesh)
-    free = free & ~T.boundary_points(mesh)
+    # points of no cell have no neighbours to average: they stay
+    free = free & ~T.boundary_points(mesh) & (np.diff(T.point_cells(mesh).indptr) > 0)
     e = T.edges(mesh)
     n = mesh.n_points
     pts = mesh.points.copy()
