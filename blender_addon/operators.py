@@ -113,6 +113,7 @@ class MESH_OT_metric_coarsen(bpy.types.Operator):
                                          parent_face=parent)
               for name, a in d["uv"].items()}
         W = bridge.read_vertex_groups(obj, len(d["points"]))
+        group_names = [g.name for g in obj.vertex_groups]  # stored on the mesh since Blender 3.0
         if W is not None:
             cnt = np.bincount(f2c, minlength=len(pp)).astype(np.float32)
             Wc = np.zeros((len(pp), W.shape[1]), np.float32)
@@ -124,6 +125,9 @@ class MESH_OT_metric_coarsen(bpy.types.Operator):
             new.materials.append(mat)
         old = obj.data
         obj.data = new
+        for name in group_names:
+            if obj.vertex_groups.get(name) is None:
+                obj.vertex_groups.new(name=name)
         bridge.write_vertex_groups(obj, W)
         if old.users == 0:
             bpy.data.meshes.remove(old)
