@@ -332,6 +332,8 @@ def test_solver_rejects_bad_options():
     A = O.diffusion_problem(G.quad_grid(4, 4)).A
     with pytest.raises(ValueError, match="smoother"):
         Cy.multigrid_solver(A, [], smoother="sor")
+    with pytest.raises(ValueError, match="lines"):
+        Cy.multigrid_solver(A, [], lines="some")
     with pytest.raises(ValueError, match="rows"):
         Cy.multigrid_solver(A, [np.ones((3, 1))])
 
@@ -348,15 +350,32 @@ def _engine():
     return mc
 
 
-def _engine_factors(mesh, levels=4):
+def _engine_factors(mesh, levels=4, smoother="line_gauss_seidel"):
     from metriccoarsen.multigrid.bench import solve_bench
 
-    out = solve_bench(mesh, levels=levels, methods=("metriccoarsen", "isotropic"))
+    out = solve_bench(mesh, levels=levels, methods=("metriccoarsen", "isotropic"), smoother=smoother)
     return out["metriccoarsen"], out["isotropic"]
 
 
-@pytest.mark.xfail(strict=False, reason="engine as of this commit: the slow mode sits at the wake root behind the "
-                   "trailing edge (x in [1.01, 1.03], |y| < 1.2e-3); two-grid factor 0.75 from the first level")
+def _report(name, ours, iso):
+    print(f"{name}: V-cycle factor {ours['factor']:.3f} (ours) vs {iso['factor']:.3f} (isotropic only), "
+          f"PCG {ours['pcg_iterations']} vs {iso['pcg_iterations']}, operator complexity "
+          f"{ours['operator_complexity']:.2f} vs {iso['operator_complexity']:.2f}, line-smoothed unknowns "
+          f"{ours['line_points']} vs {iso['line_points']}; levels {ours['levels']} vs {iso['levels']}")
+
+
+def _assert_isotropic_worse(ours, iso, *, factor_margin=None, line_ratio=None):
+    # same smoother for both: the isotropic hierarchy converges slower per cycle, or as
+    # fast only with line solves on many more unknowns (its coarsening leaves the
+    # boundary-layer couplings in place and the smoother has to remove them)
+    if factor_margin is not None:
+        assert iso["factor"] > ours["factor"] + factor_margin, (iso["factor"], ours["factor"])
+    if line_ratio is not None:
+        assert iso["line_points"][0] > line_ratio * ours["line_points"][0], (iso["line_points"], ours["line_points"])
+        assert iso["factor"] > ours["factor"] - 0.05
+
+
+@pytest.mark.xfail(strict=False, reason="ours < 0.5 holds with the line smoother (0.48); isotropic-worse depends on the engine in flux: isotropic measured 0.70 and 0.52 on two engine versions within minutes")
 def test_vcycle_default_airfoil_hierarchy_factor_below_0_5():
     mc = _engine()
     from metriccoarsen.default_mesh import naca0012
@@ -372,22 +391,72 @@ def test_vcycle_default_airfoil_hierarchy_factor_below_0_5():
         assert (P[pp] != sp_eye(coarse.n_points)).nnz == 0
         fine = coarse
     ours, iso = _engine_factors(mesh)
-    print(f"default airfoil: V-cycle factor {ours['factor']:.3f} (ours) vs {iso['factor']:.3f} (isotropic only); "
-          f"levels {ours['levels']} vs {iso['levels']}")
+    _report("default airfoil", ours, iso)
     assert ours["converged"] and ours["factor"] < 0.5
+    assert ours["pcg_iterations"] <= 14
+    # measured 0.48 vs 0.70
+    _assert_isotropic_worse(ours, iso, factor_margin=0.1)
 
 
-@pytest.mark.xfail(strict=False, reason="depends on the engine in flux: measured 0.30, 0.33, 0.50 and 0.75 on successive "
-                   "engine versions today (isotropic-only 0.65)")
+@pytest.mark.xfail(strict=False, reason="ours < 0.5 holds with the line smoother (0.30); isotropic is as fast with the line smoother (0.29-0.31), line-smoothed unknowns 13x or 1.1x ours depending on the engine version")
 def test_vcycle_rae2822_hierarchy_factor_below_0_5():
     _engine()
     import metriccoarsen as mc
 
     mesh = mc.read(shared_mesh("su2_testcases/rae2822__mesh_RAE2822_turb.su2"))
     ours, iso = _engine_factors(mesh)
-    print(f"RAE2822: V-cycle factor {ours['factor']:.3f} (ours) vs {iso['factor']:.3f} (isotropic only); "
-          f"levels {ours['levels']} vs {iso['levels']}")
+    _report("RAE2822", ours, iso)
     assert ours["converged"] and ours["factor"] < 0.5
+    assert ours["pcg_iterations"] <= 12
+    # measured 0.30 vs 0.31: the same rate, but with line solves on 13x more fine unknowns
+    _assert_isotropic_worse(ours, iso, line_ratio=4.0)
+
+
+def test_line_smoother_solves_anisotropic_grid_with_full_coarsening():
+    # full coarsening of an aspect-100 grid: point smoothing stalls (> 0.8, see
+    # test_semicoarsening_beats_full_coarsening_on_stretched_grid); lines across the
+    # thin direction restore grid-independent convergence
+    prob, Ps = Cy.hierarchy_operators(_stretched("full"))
+    mg = Cy.multigrid_solver(prob.A, Ps, smoother="line_gauss_seidel", lines="all")
+    r = mg.solve(prob.b, maxiter=60)
+    assert r.converged and r.factor < 0.35, r.factor
+    assert mg.line_points[0] == prob.A.shape[0]  # every unknown on a line
+    # the default keeps only lines with two neighbouring F unknowns: here every
+    # other column (the others alternate C-F), which is not enough for full coarsening
+    part = Cy.multigrid_solver(prob.A, Ps, smoother="line_gauss_seidel")
+    assert 0 < part.line_points[0] < prob.A.shape[0]
+    # semi-coarsening removes the strong couplings: no F-F line is left, point smoothing
+    prob, Ps = Cy.hierarchy_operators(_stretched("semi"))
+    mg = Cy.multigrid_solver(prob.A, Ps, smoother="line_gauss_seidel")
+    assert mg.line_points == [0] * (len(mg.levels) - 1)
+    assert mg.solve(prob.b, maxiter=60).factor < 0.35
+    # the cycle stays symmetric: PCG converges
+    c = Cy.multigrid_solver(prob.A, Ps, smoother="line_gauss_seidel", lines="all").cg(prob.b)
+    assert c.converged and c.iterations <= 10
+
+
+def test_strong_lines_labels_and_line_smoother_is_exact_on_lines():
+    import scipy.sparse as sp
+
+    # 1D tridiagonal chains (strong) weakly coupled: every chain is one line
+    n, m = 6, 4
+    T = sp.diags([-1.0, 2.0 + 1e-3, -1.0], [-1, 0, 1], shape=(n, n))
+    W = sp.diags([-1e-3, 2e-3, -1e-3], [-1, 0, 1], shape=(m, m))
+    A = (sp.kron(sp.identity(m), T) + sp.kron(W, sp.identity(n))).tocsr()
+    lab = Cy.strong_lines(A, theta=0.3)
+    assert len(np.unique(lab)) == m and (lab >= 0).all()
+    np.testing.assert_array_equal(lab.reshape(m, n), np.repeat(lab.reshape(m, n)[:, :1], n, axis=1))
+    # C points every other node along the chains: no F-F link, no line kept
+    C = np.tile(np.arange(n) % 2 == 0, m)
+    assert (Cy.strong_lines(A, theta=0.3, coarse=C) == -1).all()
+    # one sweep of the block smoother = exact solve of each chain given the others
+    ls = Cy.LineSmoother(A, lab)
+    b = np.random.default_rng(3).standard_normal(n * m)
+    x = ls.apply(b, True)
+    Ad = sp.kron(sp.identity(m), T) + sp.kron(sp.diags([2e-3], [0], shape=(m, m)), sp.identity(n))
+    Al = sp.kron(sp.diags([-1e-3], [-1], shape=(m, m)), sp.identity(n))
+    np.testing.assert_allclose((Ad + Al) @ x, b, atol=1e-10)
+    np.testing.assert_allclose(ls.apply(b, False), spla.spsolve((Ad + Al.T).tocsc(), b), atol=1e-10)
 
 
 def sp_eye(n):

@@ -50,11 +50,12 @@ def _coarsen(mesh, levels, **opts):
 
 
 def geometric_entry(problem, meshes, parents=None, hints=None, *, tol=1e-8, maxiter=200, setup_extra=0.0,
-                    walls="all") -> dict:
-    """Bench entry of our V-cycle on a given mesh hierarchy (finest first)."""
+                    walls="all", smoother="gauss_seidel") -> dict:
+    """Bench entry of our V-cycle on a given mesh hierarchy (finest first).
+    smoother : see :func:`.cycle.multigrid_solver`."""
     t0 = time.perf_counter()
     Ps = hierarchy_prolongations(meshes, parents, hints=hints, walls=walls)
-    mg = multigrid_solver(problem.A, Ps)
+    mg = multigrid_solver(problem.A, Ps, smoother=smoother)
     setup = time.perf_counter() - t0 + setup_extra
     t0 = time.perf_counter()
     r = mg.solve(problem.b, tol=tol, maxiter=maxiter)
@@ -69,6 +70,8 @@ def geometric_entry(problem, meshes, parents=None, hints=None, *, tol=1e-8, maxi
         "pcg_iterations": int(c.iterations),
         "levels": [int(n) for n in mg.sizes],
         "operator_complexity": float(mg.operator_complexity),
+        "smoother": smoother,
+        "line_points": [int(n) for n in mg.line_points],
     }
 
 
@@ -103,11 +106,13 @@ def pyamg_entry(A, b, kind: str, *, tol=1e-8, maxiter=200) -> dict:
 
 
 def solve_bench(mesh, *, levels: int = 4, tol: float = 1e-8, maxiter: int = 200, methods=METHODS,
-                walls="all", coarsen_options=None) -> dict:
+                walls="all", coarsen_options=None, smoother="gauss_seidel") -> dict:
     """Run the benchmark on one mesh; returns ``{method: entry}`` (see module doc).
 
     levels : coarsening levels for our hierarchies (mc.coarsen ``levels``).
     coarsen_options : extra keyword options for ``mc.coarsen``.
+    smoother : smoother of our two methods (``"gauss_seidel"``, the one PyAMG
+        runs with, or ``"line_gauss_seidel"``, see :mod:`.cycle`).
     Raises :class:`EngineUnavailableError` for our methods when the engine is missing.
     """
     if int(levels) != levels or levels < 1:
@@ -127,7 +132,8 @@ def solve_bench(mesh, *, levels: int = 4, tol: float = 1e-8, maxiter: int = 200,
             t_coarsen = time.perf_counter() - t0
             meshes = [mesh, *res.meshes]
             out[m] = geometric_entry(problem, meshes, list(res.point_parent), list(res.fine_to_coarse), tol=tol,
-                                     maxiter=maxiter, setup_extra=t_coarsen, walls=walls)
+                                     maxiter=maxiter, setup_extra=t_coarsen, walls=walls,
+                                     smoother=smoother)
             out[m]["coarsen_s"] = float(t_coarsen)
         else:
             out[m] = pyamg_entry(problem.A, problem.b, "sa" if m == "pyamg_sa" else "rs", tol=tol, maxiter=maxiter)
