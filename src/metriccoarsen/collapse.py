@@ -142,6 +142,10 @@ def _splitmix64(x: np.ndarray) -> np.ndarray:
     return z ^ (z >> np.uint64(31))
 
 
+_HASH_K = np.array([0x9E3779B97F4A7C15, 0xC2B2AE3D27D4EB4F, 0x165667B19E3779F9, 0xD6E8FEB86659FD93,
+                    0xFF51AFD7ED558CCD, 0xC4CEB9FE1A85EC53, 0x27D4EB2F165667C5, 0x94D049BB133111EB], np.uint64)
+
+
 def _codes(a: np.ndarray) -> np.ndarray:
     """Distinct values of a small non-negative int array (type codes), sorted."""
     if len(a) == 0:
@@ -258,11 +262,14 @@ def _ids(parts: list[np.ndarray]):
     else:
         inv = None
         if k > 2:
-            # order-independent hash of the (sorted) row, packed with the index; exact
-            # check of every run of equal hashes, unique_rows only on a collision
-            h = np.zeros(n, np.uint64)
-            for j in range(k):
-                h += _splitmix64(allr[:, j] + np.int64(j) * np.int64(0x5BD1E995))
+            # hash of the (sorted) row, packed with the index; exact check of
+            # every run of equal hashes, unique_rows only on the colliding runs
+            # (a linear combination with odd 64-bit constants, then one splitmix
+            # finaliser; collisions cost time, never exactness)
+            h = allr[:, 0].astype(np.uint64) * _HASH_K[0]
+            for j in range(1, k):
+                h += allr[:, j].astype(np.uint64) * _HASH_K[j]
+            h = _splitmix64(h)
             hb = 63 - ibits
             hk = (h >> np.uint64(64 - hb)).astype(np.int64)
             packed = (hk << ibits) | np.arange(n, dtype=np.int64)
@@ -273,11 +280,26 @@ def _ids(parts: list[np.ndarray]):
             new[0] = True
             np.not_equal(skey[1:], skey[:-1], out=new[1:])
             gid = np.cumsum(new) - 1
-            firstpos = pos[new][gid]
-            if (allr[pos] == allr[firstpos]).all():
-                inv = np.empty(n, np.int64)
-                inv[pos] = gid
-                nu = int(gid[-1]) + 1
+            inv = np.empty(n, np.int64)
+            inv[pos] = gid
+            nu = int(gid[-1]) + 1
+            # every row that is not the first of its run must equal that first row
+            d = np.flatnonzero(~new)
+            pd, pf = pos[d], pos[new][gid[d]]
+            same = np.ones(len(d), bool)
+            for j in range(k):
+                c = allr[:, j]
+                same &= c[pd] == c[pf]
+            if not same.all():
+                # a few runs of equal (truncated) hashes hold different rows
+                # (about n^2 / 2^(64 - ibits) of them): resolve only those rows
+                # exactly; their old ids stay unused
+                bad_run = np.zeros(nu, bool)
+                bad_run[gid[d[~same]]] = True
+                rows = pos[bad_run[gid]]
+                _, sub, cnt = T.unique_rows(allr[rows])
+                inv[rows] = nu + sub
+                nu += len(cnt)
         if inv is None:
             _, inv, _ = T.unique_rows(allr)
             nu = int(inv.max()) + 1
@@ -433,22 +455,21 @@ def _local_ids(a: np.ndarray, n: int):
 
 def _csr_order(keys: np.ndarray, n: int):
     """Rows of a key array as CSR: (ptr (n + 1,), order) with
-    ``order[ptr[k]:ptr[k + 1]]`` the positions of the entries equal to k."""
-    order = np.argsort(keys, kind="stable")
+    ``order[ptr[k]:ptr[k + 1]]`` the positions of the entries equal to k (in no
+    particular order within a row)."""
+    order = np.argsort(keys)
     ptr = np.zeros(n + 1, np.int64)
     np.cumsum(np.bincount(keys, minlength=n), out=ptr[1:])
     return ptr, order
 
 
-def _independent_groups(nG, grank, pq, pc, cg, cu, conn, n_pts):
+def _independent_groups(nG, grank, pq, pc, cg, n_cells):
     """Luby rounds over the groups of one collapse round (module docstring, step 2).
 
     nG : number of groups; grank : (nG,) int64 distinct ranks (higher wins);
-    pq, pc : (P,) candidate (position in the live list, non-decreasing) and
-    global cell of each (candidate, star cell) pair; cg, cu : (Q,) group and
-    removed point of each live candidate; conn : (n_cells, W) current
-    connectivity padded with the sentinel ``n_pts - 1``.
-    Returns (nG,) bool, the selected groups.
+    pq, pc : (P,) candidate (position in the live list) and global cell of
+    each (candidate, star cell) pair; cg : (Q,) group of each live candidate;
+    n_cells : number of cells. Returns (nG,) bool, the selected groups.
 
     Two groups are neighbours when their stars share a cell (a cell containing
     a removed point of each). That also covers one group keeping or removing
@@ -462,33 +483,36 @@ def _independent_groups(nG, grank, pq, pc, cg, cu, conn, n_pts):
     re-examines the lower neighbours of the groups blocked in the previous one
     (the work is about linear in the pairs however many iterations it takes).
     """
-    Q = len(cg)
     ag, Cg = _local_ids(cg, nG)
     nA = len(ag)
     rk = grank[ag]
     Pg = Cg[pq]
     # iteration 1: every live group, through the pairs
-    cellmax = np.full(len(conn), -1, np.int64)
+    cellmax = np.full(n_cells, -1, np.int64)
     rp = rk[Pg]
     np.maximum.at(cellmax, pc, rp)
     lose = np.zeros(nA, bool)
     lose[Pg[cellmax[pc] != rp]] = True
     W = np.flatnonzero(~lose)
-    # group -> candidates -> pairs -> cell nodes -> candidates removing them -> groups
-    qptr = np.searchsorted(pq, np.arange(Q + 1))
-    gptr, gorder = _csr_order(Cg, nA)
-    rptr, rorder = _csr_order(cu, n_pts)
-    w = conn.shape[1]
+    # neighbour lists through shared star cells: group -> its cells (pairs in
+    # group order) and cell -> the groups on it (pairs in cell order)
+    if len(Pg) < 2 or (Pg[1:] >= Pg[:-1]).all():
+        g_cells = pc
+    else:
+        g_cells = pc[np.argsort(Pg)]
+    g_ptr = np.zeros(nA + 1, np.int64)
+    np.cumsum(np.bincount(Pg, minlength=nA), out=g_ptr[1:])
+    cl, Pc = _local_ids(pc, n_cells)
+    g_cells = np.searchsorted(cl, g_cells)  # local cell ids
+    c_ptr, c_order = _csr_order(Pc, len(cl))
+    c_groups = Pg[c_order]
 
     def neighbours(X):
-        """(source group, neighbour group) tuples of the groups X (local ids)."""
-        qpos, w1 = _expand_rows(gptr, X)
-        q = gorder[qpos]
-        ppos, w2 = _expand_rows(qptr, q)
-        src = X[w1[w2]]
-        nodes = conn[pc[ppos]].ravel()
-        rpos, w3 = _expand_rows(rptr, nodes)
-        return np.repeat(src, w)[w3], Cg[rorder[rpos]]
+        """(source group, neighbour group) tuples of the groups X (local ids),
+        with repeats (one per shared cell and candidate)."""
+        pos, w1 = _expand_rows(g_ptr, X)
+        pos2, w2 = _expand_rows(c_ptr, g_cells[pos])
+        return X[w1[w2]], c_groups[pos2]
 
     U = np.ones(nA, bool)
     sel = np.zeros(nA, bool)
@@ -715,7 +739,7 @@ def collapse(
         pg = gid[ci[which_l]]  # group of each (candidate, cell) pair
         cg = gid[cand]
         pq = (np.cumsum(live_c) - 1)[which_l]  # pair -> position in cand
-        selected = _independent_groups(nG, grank, pq, pc_l, cg, remove[cand], st.conn, N + 1)
+        selected = _independent_groups(nG, grank, pq, pc_l, cg, len(st.alive))
         if not selected.any():
             continue
         # ---- apply, check, revert the failures, re-check their neighbours
