@@ -427,3 +427,23 @@ def test_row_ids_hash_path_matches_unique_rows():
     # same partition of the rows into classes
     pairs = np.unique(np.c_[ids, inv], axis=0)
     assert len(pairs) == nu
+
+
+@pytest.mark.parametrize("k", [3, 4])
+def test_row_ids_hash_collisions_resolved_exactly(monkeypatch, k):
+    """Equal hashes of different rows (forced: every row hashes alike, or only
+    some do) still give exact, dense ids."""
+    from metriccoarsen import collapse as CM
+
+    rng = np.random.default_rng(1)
+    base = np.sort(rng.integers(0, 10**9, (60, k)), axis=1)
+    rows = base[rng.integers(0, 60, 500)]
+    _, inv, _ = T.unique_rows(rows)
+    n_distinct = len(np.unique(inv))
+    for K in (np.zeros(8, np.uint64), np.r_[np.zeros(k - 1), np.ones(9 - k)].astype(np.uint64)):
+        monkeypatch.setattr(CM, "_HASH_K", K)
+        (a, b), nu = CM._ids([rows[:123], rows[123:]])
+        ids = np.r_[a, b]
+        assert nu == n_distinct
+        assert set(ids.tolist()) == set(range(nu))
+        assert len(np.unique(np.c_[ids, inv], axis=0)) == nu

@@ -283,23 +283,27 @@ def _ids(parts: list[np.ndarray]):
             inv = np.empty(n, np.int64)
             inv[pos] = gid
             nu = int(gid[-1]) + 1
-            # every row that is not the first of its run must equal that first row
-            d = np.flatnonzero(~new)
-            pd, pf = pos[d], pos[new][gid[d]]
-            same = np.ones(len(d), bool)
+            # every row that is not the first of its run must equal the row
+            # before it (one gather of whole rows in sorted order, then
+            # sequential compares)
+            srt = np.take(allr, pos, axis=0)
+            diff = np.zeros(n - 1, bool)
             for j in range(k):
-                c = allr[:, j]
-                same &= c[pd] == c[pf]
-            if not same.all():
+                diff |= srt[1:, j] != srt[:-1, j]
+            d = np.flatnonzero(diff & ~new[1:]) + 1  # repeated hash, other row
+            if len(d):
                 # a few runs of equal (truncated) hashes hold different rows
                 # (about n^2 / 2^(64 - ibits) of them): resolve only those rows
-                # exactly; their old ids stay unused
+                # exactly, then renumber the ids densely
                 bad_run = np.zeros(nu, bool)
-                bad_run[gid[d[~same]]] = True
+                bad_run[gid[d]] = True
                 rows = pos[bad_run[gid]]
                 _, sub, cnt = T.unique_rows(allr[rows])
                 inv[rows] = nu + sub
-                nu += len(cnt)
+                used = np.zeros(nu + len(cnt), bool)
+                used[inv] = True
+                inv = (np.cumsum(used) - 1)[inv]
+                nu = int(used.sum())
         if inv is None:
             _, inv, _ = T.unique_rows(allr)
             nu = int(inv.max()) + 1
@@ -487,23 +491,22 @@ def _independent_groups(nG, grank, pq, pc, cg, n_cells):
     nA = len(ag)
     rk = grank[ag]
     Pg = Cg[pq]
+    cl, Pc = _local_ids(pc, n_cells)  # star cells, local ids
     # iteration 1: every live group, through the pairs
-    cellmax = np.full(n_cells, -1, np.int64)
+    cellmax = np.full(len(cl), -1, np.int64)
     rp = rk[Pg]
-    np.maximum.at(cellmax, pc, rp)
+    np.maximum.at(cellmax, Pc, rp)
     lose = np.zeros(nA, bool)
-    lose[Pg[cellmax[pc] != rp]] = True
+    lose[Pg[cellmax[Pc] != rp]] = True
     W = np.flatnonzero(~lose)
     # neighbour lists through shared star cells: group -> its cells (pairs in
     # group order) and cell -> the groups on it (pairs in cell order)
     if len(Pg) < 2 or (Pg[1:] >= Pg[:-1]).all():
-        g_cells = pc
+        g_cells = Pc
     else:
-        g_cells = pc[np.argsort(Pg)]
+        g_cells = Pc[np.argsort(Pg)]
     g_ptr = np.zeros(nA + 1, np.int64)
     np.cumsum(np.bincount(Pg, minlength=nA), out=g_ptr[1:])
-    cl, Pc = _local_ids(pc, n_cells)
-    g_cells = np.searchsorted(cl, g_cells)  # local cell ids
     c_ptr, c_order = _csr_order(Pc, len(cl))
     c_groups = Pg[c_order]
 
@@ -810,9 +813,16 @@ def collapse(
 
 def _boundary_faces(mesh, st, dim):
     """dict size -> (F, size) boundary faces (in exactly one cell): the cached
-    topology.face_index when present, else one packed sort per face size."""
+    topology.face_index when present, in 2D the cached topology.edge_index
+    (faces are the cell edges; rows as sorted pairs, which is all the caller
+    needs: the boundary points and edges), else one packed sort per face size."""
     if "face_index" in mesh.cache:
         return T.boundary_faces(mesh)
+    if dim == 2 and "edge_index" in mesh.cache:
+        ei = T.edge_index(mesh)
+        ce = np.concatenate([c.ravel() for c in ei.cell_edges])
+        cnt = np.bincount(ce, minlength=len(ei.edges))
+        return {2: ei.edges[cnt == 1]}
     fs = _faces_of(st.conn, st.ctype, dim)
     raw: dict[int, list] = {}
     for tc in _codes(st.ctype):  # the same order as _faces_of, node order kept
