@@ -196,7 +196,7 @@ def _faces_of(conn: np.ndarray, ctype: np.ndarray, dim: int):
     for tc in _codes(ctype):
         t = _TYPES[int(tc)]
         rows = np.flatnonzero(ctype == tc)
-        sub = conn[rows]
+        sub = np.take(conn, rows, axis=0)
         for f in C.FACES[t]:
             out.setdefault(len(f), ([], []))
             out[len(f)][0].append(sub[:, list(f)])
@@ -427,7 +427,7 @@ def _apply_table(conn, ctype, rows_idx, remap, kind_out, nk_out):
         k = C.NUM_NODES[t]
         loc = np.flatnonzero(sub_t == tc)
         ci = rows_idx[loc]
-        r = remap[conn[ci, :k]]
+        r = remap[np.take(conn, ci, axis=0)[:, :k]]
         tab = transition_table(t)
         row = tab.lookup(r)
         kd = tab.kind[row]
@@ -675,7 +675,7 @@ def collapse(
         pc = indices[pos]
         okc = st.alive[pc]
         pc, which = pc[okc], which[okc]
-        cc = st.conn[pc]
+        cc = np.take(st.conn, pc, axis=0)
         pu = (cc == u[which, None]).argmax(axis=1)
         hasv = cc == v[which, None]
         pv = hasv.argmax(axis=1)
@@ -870,7 +870,7 @@ def _apply(st, sel, gid, remove, keep, cand, cg, pc_l, pg, remap):
     cown[pc_l[pm]] = pg[pm]  # stars of different selected groups are disjoint
     Acells = np.flatnonzero(cown >= 0)
     Aown = cown[Acells]
-    old_conn = st.conn[Acells].copy()
+    old_conn = np.take(st.conn, Acells, axis=0)
     old_type = st.ctype[Acells].copy()
     kind = np.empty(len(Acells), np.int8)
     _apply_table(st.conn, st.ctype, Acells, remap, kind, N)
@@ -982,24 +982,32 @@ def _check(st, mesh, points, rec, sub, remap, indptr, indices, dim, surface, ori
     newA_ok = ~van & (kind != ILLEGAL)
     Aown_new = Aown[newA_ok]
     # 3a. duplicate cells (before the face checks: cheaper, more specific)
-    nn_new = (st.conn[Acells[newA_ok]] < N).sum(axis=1)
-    nn_rest = (st.conn[rest] < N).sum(axis=1)
+    conn_new = np.take(st.conn, Acells[newA_ok], axis=0)
+    conn_rest = np.take(st.conn, rest, axis=0)
+    nn_new = (conn_new < N).sum(axis=1)
+    nn_rest = (conn_rest < N).sum(axis=1)
     for k in _codes(nn_new):
         a = np.flatnonzero(nn_new == k)
         b = np.flatnonzero(nn_rest == k)
-        sa = np.sort(st.conn[Acells[newA_ok][a], :k], axis=1)
-        sb = np.sort(st.conn[rest[b], :k], axis=1)
+        sa = np.sort(conn_new[a, :k], axis=1)
+        sb = np.sort(conn_rest[b, :k], axis=1)
         (ia_, ib_), nu = _ids([sa, sb])
         cnt = np.bincount(np.r_[ia_, ib_], minlength=nu)
         bad = np.unique(ia_[cnt[ia_] > 1])
         fail_ids(bad, [(ia_, Aown_new[a])], Reason.DUPLICATE_CELL)
     fo = _faces_of(old_conn, old_type, dim)
-    fr = _faces_of(st.conn[rest], st.ctype[rest], dim)
-    fn = _faces_of(st.conn[Acells[newA_ok]], st.ctype[Acells[newA_ok]], dim)
+    fr = _faces_of(conn_rest, st.ctype[rest], dim)
+    fn = _faces_of(conn_new, st.ctype[Acells[newA_ok]], dim)
     # remapped old faces (may shrink: a quad face with a merged edge is a triangle)
     fm: dict[int, tuple[list, list]] = {}
     for k, (s, r) in fo.items():
-        for k2, (s2, rows) in _dedup_sorted(np.sort(remap[s], axis=1)).items():
+        if k == 2:  # edges (2D): a merged edge becomes a point and is no face
+            lo, hi = np.minimum(remap[s[:, 0]], remap[s[:, 1]]), np.maximum(remap[s[:, 0]], remap[s[:, 1]])
+            ne = np.flatnonzero(lo != hi)
+            dd = {2: (np.stack([lo[ne], hi[ne]], axis=1), ne)}
+        else:
+            dd = _dedup_sorted(np.sort(remap[s], axis=1))
+        for k2, (s2, rows) in dd.items():
             if k2 >= dim:
                 fm.setdefault(k2, ([], []))
                 fm[k2][0].append(s2)
