@@ -420,7 +420,10 @@ def sheet_protect(mesh, *, feature_angle: float = 45.0, turning_angle: float = 3
     points of feature curves are *not* protected: a sheet moves them along
     their curve (the zone rule of collapse checks the junction edges).
     """
-    return _rules(mesh, protect=None, feature_angle=feature_angle, turning_angle=turning_angle).hard
+    key = ("sheets.protect", float(feature_angle), float(turning_angle))
+    if key not in mesh.cache:  # meshes are immutable: cache per mesh
+        mesh.cache[key] = _rules(mesh, protect=None, feature_angle=feature_angle, turning_angle=turning_angle).hard
+    return mesh.cache[key]
 
 
 # --------------------------------------------------------------------------- policy
