@@ -422,7 +422,9 @@ def sheet_protect(mesh, *, feature_angle: float = 45.0, turning_angle: float = 3
     """
     key = ("sheets.protect", float(feature_angle), float(turning_angle))
     if key not in mesh.cache:  # meshes are immutable: cache per mesh
-        mesh.cache[key] = _rules(mesh, protect=None, feature_angle=feature_angle, turning_angle=turning_angle).hard
+        hard = np.array(_rules(mesh, protect=None, feature_angle=feature_angle, turning_angle=turning_angle).hard)
+        hard.flags.writeable = False
+        mesh.cache[key] = hard
     return mesh.cache[key]
 
 
