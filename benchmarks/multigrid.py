@@ -69,6 +69,9 @@ def main():
              "reduction of 1e-8 (max 200). Same smoother for all methods (1 forward Gauss-Seidel sweep before, 1 backward",
              "after), direct coarsest solve. `factor` = geometric mean residual reduction per cycle; `pcg` = CG iterations",
              "with one V-cycle as preconditioner; setup for ours = analysis + coarsening + prolongation + Galerkin + LU.",
+             "Rows `+ line GS`: the same hierarchies with block Gauss-Seidel on the strong lines (-a_ij >= 0.3 a_ii)",
+             "that hold two neighbouring F unknowns of the level's coarsening (multigrid/cycle.py): the couplings the",
+             "coarsening did not remove (trailing-edge fan, wake root); setup includes finding and factorising the lines.",
              ""]
     for title, build in meshes():
         lines += [f"### {title}", "", "| method | iterations | factor | pcg | setup_s | solve_s | unknowns per level |",
@@ -79,11 +82,15 @@ def main():
             res = solve_bench(mesh, levels=args.levels)
             for m in METHODS:
                 lines.append(fmt(dict(res[m], method=m)))
+            res = solve_bench(mesh, levels=args.levels, methods=("metriccoarsen", "isotropic"),
+                              smoother="line_gauss_seidel")
+            for m in ("metriccoarsen", "isotropic"):
+                lines.append(fmt(dict(res[m], method=f"{m} + line GS (lines on {res[m]['line_points'][0]} fine unknowns)")))
         except Exception as e:  # record and go on: a benchmark table, not a test
             traceback.print_exc()
             lines.append(fmt({"method": "all", "error": f"{type(e).__name__}: {str(e)[:200]}"}))
         lines.append("")
-        print("\n".join(lines[-8:]), flush=True)
+        print("\n".join(lines[-10:]), flush=True)
     s = structured_rows()
     lines += ["### stretched quad grid 128 x 64, aspect ratio 156 (what semi-coarsening delivers)", "",
               "| hierarchy | iterations | factor | pcg | setup_s | solve_s | unknowns per level |", "|---|---|---|---|---|---|---|",
