@@ -242,7 +242,7 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
         # (refused chords are not retried as single collapses: those turn the
         # layer's quads into triangles and hexahedra into pyramids; whatever
         # structured part they leave is taken by the sheet stage below)
-        c = S.chord_candidates(cur, cur_arr(layer), cur_arr(hdir0))
+        c = S.chord_candidates(cur, cur_arr(layer), cur_arr(hdir0), anisotropic=cur_arr(aniso))
         c = S.prune_candidates(cur, c, orientation=orientation, min_quality=0.0)
         # inside a boundary layer cells are thin by design: a chord is held
         # to validity (no inverted cell, conforming, boundary kept), not to

@@ -264,14 +264,19 @@ def feature_points_3d(mesh, *, feature_angle: float = 45.0) -> np.ndarray:
     return m
 
 
-def chord_candidates(mesh, layer: np.ndarray, h_dir: np.ndarray, *, aligned: float = 0.3) -> Candidates:
+def chord_candidates(mesh, layer: np.ndarray, h_dir: np.ndarray, *, aligned: float = 0.3,
+                     anisotropic: np.ndarray | None = None, across: float = 0.5) -> Candidates:
     """Chord/sheet candidates: each point of an even layer ``2k`` merges into its
     neighbour of layer ``2k-1`` whose edge is best aligned with the point's
     smallest-size direction ``h_dir`` (N, d). In a structured layer (quads,
     hexahedra, prisms) that neighbour is unique, the column edge, whatever the
     metric says (at a trailing edge the cells fan out and the metric turns);
     ``aligned`` only drops edges nearly tangent to the layer (|cos| below it).
-    One group per connected piece of each even layer."""
+    Where the points are marked ``anisotropic``, an edge must also run within
+    acos(``across``) of the thin direction: around a sharp trailing edge the
+    rings of an O-type layer turn into streamwise columns whose cells are thin
+    across the wake, and merging those rings would coarsen along the wake
+    instead of across it. One group per connected piece of each even layer."""
     e = T.edges(mesh)
     la, lb = layer[e[:, 0]], layer[e[:, 1]]
     a = np.r_[e[:, 0], e[:, 1]]
@@ -288,6 +293,8 @@ def chord_candidates(mesh, layer: np.ndarray, h_dir: np.ndarray, *, aligned: flo
     cos = np.abs((v * h_dir[a]).sum(1))
     n_lower = np.bincount(a, minlength=mesh.n_points)
     keep_ok = (cos >= aligned) | (n_lower[a] == 1)
+    if anisotropic is not None:
+        keep_ok &= ~np.asarray(anisotropic, bool)[a] | (cos >= across)
     a, b, cos = a[keep_ok], b[keep_ok], cos[keep_ok]
     # among several lower neighbours (stretched triangles, trailing-edge fans)
     # take the nearest one: the radial edge of the row, not a diagonal
