@@ -924,6 +924,25 @@ def _region(st, old_conn, indptr, indices):
     return _uniq_idx(indices[qpos], len(st.alive))
 
 
+def _all_in(mask: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """(n,) bool: every entry of the row of ``a`` (n, k) is set in ``mask``
+    (column by column: faster than ``mask[a].all(axis=1)`` for small k)."""
+    if a.shape[1] == 0:
+        return np.ones(len(a), bool)
+    r = mask[a[:, 0]]
+    for j in range(1, a.shape[1]):
+        r &= mask[a[:, j]]
+    return r
+
+
+def _count_in(mask: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """(n,) int64: entries of the row of ``a`` (n, k) set in ``mask``."""
+    r = np.zeros(len(a), np.int64)
+    for j in range(a.shape[1]):
+        r += mask[a[:, j]]
+    return r
+
+
 def _check(st, mesh, points, rec, sub, remap, indptr, indices, dim, surface, orient, mq):
     """Check the applied groups ``sub`` (nG,) bool of ``rec`` against the current state.
 
@@ -984,20 +1003,46 @@ def _check(st, mesh, points, rec, sub, remap, indptr, indices, dim, surface, ori
     # 3a. duplicate cells (before the face checks: cheaper, more specific)
     conn_new = np.take(st.conn, Acells[newA_ok], axis=0)
     conn_rest = np.take(st.conn, rest, axis=0)
-    nn_new = (conn_new < N).sum(axis=1)
-    nn_rest = (conn_rest < N).sum(axis=1)
-    for k in _codes(nn_new):
-        a = np.flatnonzero(nn_new == k)
-        b = np.flatnonzero(nn_rest == k)
+    # What the checks below can still change is the outcome of the groups not
+    # failed yet (step 1 settled the others: a later reason or deferral of a
+    # failed group changes nothing). A cell, face or facet matters only if it
+    # is one of theirs or equals one of theirs, so it has all its nodes among
+    # P = the old nodes of their changed cells (which include their kept
+    # points) and the nodes of their touched facets. Every list below keeps
+    # exactly its rows inside P: the counts and owners of every id that can
+    # affect an open group are unchanged, the rest is never built.
+    open_ = final[Aown] < 0
+    inP = np.zeros(N + 1, bool)
+    inP[old_conn[open_].ravel()] = True
+    if len(fa):
+        inP[st.fconn[fa[final[fown] < 0]].ravel()] = True
+    inP[N] = True  # the padding sentinel
+    isn = np.ones(N + 1, bool)
+    isn[N] = False
+    nn_new = _count_in(isn, conn_new)
+    nn_rest = _count_in(isn, conn_rest)
+    n_in = _count_in(inP, conn_rest) - (conn_rest.shape[1] - nn_rest)  # padding is in P
+    new_in = _all_in(inP, conn_new)
+    for k in _codes(nn_new[new_in]):
+        a = np.flatnonzero((nn_new == k) & new_in)
+        b = np.flatnonzero((nn_rest == k) & (n_in == k))
         sa = np.sort(conn_new[a, :k], axis=1)
         sb = np.sort(conn_rest[b, :k], axis=1)
         (ia_, ib_), nu = _ids([sa, sb])
         cnt = np.bincount(np.r_[ia_, ib_], minlength=nu)
         bad = np.unique(ia_[cnt[ia_] > 1])
         fail_ids(bad, [(ia_, Aown_new[a])], Reason.DUPLICATE_CELL)
-    fo = _faces_of(old_conn, old_type, dim)
-    fr = _faces_of(conn_rest, st.ctype[rest], dim)
-    fn = _faces_of(conn_new, st.ctype[Acells[newA_ok]], dim)
+    def inside(faces):
+        out = {}
+        for k, (a_, r_) in faces.items():
+            keep_ = _all_in(inP, a_)
+            out[k] = (a_[keep_], r_[keep_])
+        return out
+
+    fo = inside(_faces_of(old_conn, old_type, dim))
+    near = n_in >= dim  # rest cells that can have a face inside P
+    fr = inside(_faces_of(conn_rest[near], st.ctype[rest[near]], dim))
+    fn = inside(_faces_of(conn_new, st.ctype[Acells[newA_ok]], dim))
     # remapped old faces (may shrink: a quad face with a merged edge is a triangle)
     fm: dict[int, tuple[list, list]] = {}
     for k, (s, r) in fo.items():
@@ -1019,7 +1064,9 @@ def _check(st, mesh, points, rec, sub, remap, indptr, indices, dim, surface, ori
         for tc in _codes(st.ftype[fa[alive_f]]):
             k = int(_NN[int(tc)])
             rows = np.flatnonzero(alive_f & (st.ftype[fa] == tc))
-            ffac[k] = (np.sort(st.fconn[fa[rows], :k], axis=1), fown[rows])
+            sf_ = np.sort(st.fconn[fa[rows], :k], axis=1)
+            keep_ = _all_in(inP, sf_)
+            ffac[k] = (sf_[keep_], fown[rows[keep_]])
     sizes = set(fo) | set(fr) | set(fn) | set(fm) | set(ffac)
     empty = lambda k: (np.zeros((0, k), np.int64), np.zeros(0, np.int64))  # noqa: E731
     old_is_bnd: dict[int, np.ndarray] = {}  # per old face size: (F_k,) was a boundary face
