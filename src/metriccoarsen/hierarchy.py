@@ -249,18 +249,18 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
         # the Euclidean quality floor, which every stretched cell fails
         run(c, "chords", cur_arr(protect0), min_quality=0.0)
 
-    # layered regions whose chords went are done for this level; the others
-    # (layers the chords could not take) fall to the anisotropic stage
+    # layered points next to a merged row are done for this level (their thin
+    # direction was coarsened); the others (layers the chords could not take,
+    # e.g. a trailing-edge fan whose rings run along the wake) fall to the
+    # sheet and anisotropic stages below
     layered0 = layer > 0
     e0 = T.edges(mesh)
-    el = e0[layered0[e0[:, 0]] & layered0[e0[:, 1]]]
-    import scipy.sparse as _sp
-    from scipy.sparse.csgraph import connected_components as _cc
-
-    _, comp0 = _cc(_sp.csr_matrix((np.ones(len(el)), (el[:, 0], el[:, 1])), shape=(n0, n0)), directed=False)
     removed0 = np.ones(n0, bool)
     removed0[pp] = False
-    done0 = layered0 & np.isin(comp0, np.unique(comp0[removed0 & layered0]))
+    near = removed0.copy()
+    near[e0[removed0[e0[:, 0]], 1]] = True
+    near[e0[removed0[e0[:, 1]], 0]] = True
+    done0 = layered0 & near
     todo_layer = np.where(done0, layer, -1)  # layer index of points still to be handled by layers
 
     # 2. structured parts outside the done layers: whole sheets (3D) / chords
