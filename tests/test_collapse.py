@@ -447,3 +447,90 @@ def test_row_ids_hash_collisions_resolved_exactly(monkeypatch, k):
         assert nu == n_distinct
         assert set(ids.tolist()) == set(range(nu))
         assert len(np.unique(np.c_[ids, inv], axis=0)) == nu
+
+
+def _luby_reference(nG, grank, pg, pc, cg, cu, cv, n_cells, n_pts, cap=64):
+    """The independent-set rule of collapse() spelled out: every iteration
+    re-examines every undecided group (star cells and the points it removes
+    and keeps), at most 64 iterations."""
+    undec = np.zeros(nG, bool)
+    undec[cg] = True
+    sel = np.zeros(nG, bool)
+    cell_taken = np.zeros(n_cells, bool)
+    rem_taken = np.zeros(n_pts, bool)
+    keep_taken = np.zeros(n_pts, bool)
+    for _ in range(cap):
+        pm, cm = undec[pg], undec[cg]
+        if not cm.any():
+            break
+        cellmax = np.full(n_cells, -1, np.int64)
+        np.maximum.at(cellmax, pc[pm], grank[pg[pm]])
+        remmax = np.full(n_pts, -1, np.int64)
+        keepmax = np.full(n_pts, -1, np.int64)
+        np.maximum.at(remmax, cu[cm], grank[cg[cm]])
+        np.maximum.at(keepmax, cv[cm], grank[cg[cm]])
+        lose = np.zeros(nG, bool)
+        lose[pg[pm & (cellmax[pc] != grank[pg])]] = True
+        r = grank[cg]
+        lose[cg[cm & ((keepmax[cu] > r) | (remmax[cv] > r) | (remmax[cu] > r))]] = True
+        win = undec & ~lose
+        if not win.any():
+            break
+        sel |= win
+        cell_taken[pc[win[pg]]] = True
+        rem_taken[cu[win[cg]]] = True
+        keep_taken[cv[win[cg]]] = True
+        undec &= ~win
+        blk = np.zeros(nG, bool)
+        blk[pg[undec[pg] & cell_taken[pc]]] = True
+        blk[cg[undec[cg] & (keep_taken[cu] | rem_taken[cu] | rem_taken[cv])]] = True
+        undec &= ~blk
+    return sel
+
+
+@pytest.mark.parametrize("case", ["random", "chain", "groups"])
+def test_independent_set_matches_reference_rule(case):
+    """The frontier-based independent set selects exactly the groups of the
+    plain rule, including the 64-iteration cap (the 'chain' ranks need more)."""
+    from metriccoarsen.collapse import _expand_rows, _independent_groups
+
+    rng = np.random.default_rng(7)
+    if case == "chain":
+        # a strip of quads, every bottom point towards its right neighbour:
+        # each star overlaps the next, so the winners advance one cell per iteration
+        m, idx = grid2d(300, 2, tri_frac=0.2, seed=3, zones=False)
+        u, v = idx[:-1, 0], idx[1:, 0]
+    else:
+        m, idx = grid2d(40, 30, tri_frac=0.4, seed=3, zones=False)
+        u, v = random_candidates(m, 0.6, 7)
+    m_c = len(u)
+    if case == "groups":
+        gid = rng.integers(0, m_c // 3, m_c)
+    else:
+        gid = np.arange(m_c)
+    # drop what collapse() rejects before (a point removed twice or removed and kept in a group)
+    n = m.n_points
+    kr, kk = gid * n + u, gid * n + v
+    _, first, cnt = np.unique(kr, return_index=True, return_counts=True)
+    ok = np.isin(kr, kr[first[cnt == 1]]) & ~np.isin(kr, kk)
+    u, v, gid = u[ok], v[ok], gid[ok]
+    _, gid = np.unique(gid, return_inverse=True)
+    nG = int(gid.max()) + 1
+    if case == "chain":
+        # ranks growing along x: one winner front moving across the grid
+        gx = np.zeros(nG)
+        np.maximum.at(gx, gid, m.points[u, 0] * 1000 + m.points[u, 1])
+        grank = np.argsort(np.argsort(gx, kind="stable"), kind="stable").astype(np.int64)
+    else:
+        grank = rng.permutation(nG).astype(np.int64)
+    A = T.point_cells(m)
+    pos, which = _expand_rows(A.indptr.astype(np.int64), u)
+    pc = A.indices[pos].astype(np.int64)
+    got = _independent_groups(nG, grank, which, pc, gid, m.n_cells)
+    ref = _luby_reference(nG, grank, gid[which], pc, gid, u, v, m.n_cells, n)
+    assert got.sum() > 0
+    assert np.array_equal(got, ref)
+    if case == "chain":
+        # the cap matters here: without it more groups would be selected
+        uncapped = _luby_reference(nG, grank, gid[which], pc, gid, u, v, m.n_cells, n, cap=10**6)
+        assert uncapped.sum() > ref.sum()
