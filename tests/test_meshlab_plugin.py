@@ -50,10 +50,12 @@ def test_filter_adds_current_valid_mesh(rel):
     diag = m0.bounding_box().diagonal()
     name = m0.label()
     st = meshing_decimation_metric_coarsening(ms, targetperc=0.5)
-    if rel.endswith("suzanne.obj") and st["faces_after"] > 1.05 * st["target_faces"]:
-        # measured: at featureangle=60 120 of Suzanne's 507 points are crease corners, the
-        # coarsening stalls at 296 faces (target 252); at featureangle=120 it lands on 251
-        pytest.xfail(f"suzanne stalls at {st['faces_after']} faces (target {st['target_faces']})")
+    assert abs(st["faces_after"] - st["target_faces"]) <= 0.05 * st["target_faces"], st
+    if rel.endswith("suzanne.obj") and st["hausdorff_max_rel"] >= 0.02:
+        # measured: the count lands (crease relaxation), but the chord collapses leave a
+        # Hausdorff error of ~0.045 x diagonal, and PyMeshLab's polygon list of Suzanne has a
+        # flap of two overlapping triangle pairs (non-manifold edges) that the output keeps
+        pytest.xfail(f"suzanne hausdorff {st['hausdorff_max_rel']:.3f} >= 0.02")
     assert ms.mesh_number() == 2
     cur = ms.current_mesh()
     assert ms.current_mesh_id() == st["mesh_id"] and cur.label() == f"{name}_coarsened"
@@ -94,8 +96,8 @@ def test_suzanne_stays_quad_dominant():
     st = meshing_decimation_metric_coarsening(ms, targetperc=0.5)
     print(f"\nsuzanne 50%: faces {st['faces_after']} / target {st['target_faces']}, quad fraction {st['quad_fraction']:.3f}")
     assert st["quad_fraction"] > 0.3
-    if st["quad_fraction"] < 0.85:
-        pytest.xfail(f"quad fraction {st['quad_fraction']:.2f} < 0.85 (target figure not reached yet)")
+    assert st["quad_fraction"] >= 0.85
+    assert abs(st["faces_after"] - st["target_faces"]) <= 0.05 * st["target_faces"]
 
 
 @pytest.mark.parametrize("kw,name", [({"targetperc": 0.0}, "targetperc"), ({"targetperc": 2}, "targetperc"),

@@ -223,3 +223,55 @@ def test_quad_grid_chords_keep_all_quads_and_corners():
     for cx, cy in ((0, 0), (1, 0), (0, 1), (1, 1)):
         assert np.min(np.linalg.norm(res.points[:, :2] - [cx, cy], axis=1)) < 1e-12
     assert euler(res.points, res.faces) == 1
+
+
+def _read_obj_polygons(path):
+    V, F = [], []
+    for ln in open(path):
+        s = ln.split()
+        if s and s[0] == "v":
+            V.append([float(x) for x in s[1:4]])
+        elif s and s[0] == "f":
+            F.append([int(x.split("/")[0]) - 1 for x in s[1:]])
+    return np.array(V), F
+
+
+def test_suzanne_default_feature_angle_quad_dominant_on_target():
+    # at 60 deg 237 of Suzanne's 1005 edges are creases: the quad operators relax the
+    # weakest creases (smallest dihedral first) instead of falling back to triangles
+    from metriccoarsen.compare.measures import hausdorff
+
+    P, F = _read_obj_polygons(shared_mesh("common3d/suzanne.obj"))
+    res = coarsen_surface(P, F, target_ratio=0.5)
+    st = res.stats
+    assert st["target_faces"] == 250
+    assert abs(st["faces_after"] - 250) <= 0.05 * 250
+    assert st["quad_fraction"] >= 0.85
+    assert st["nonmanifold_edges"] == 0
+    fin = normalize_faces(F, len(P))
+    # measured: 4 triangles (of the quads split along (0, 2)) face away from the nearest
+    # input faces, in the eye sockets (two walls facing each other); not yet 0
+    assert flipped_faces(res.points, res.faces, P, triangulate(fin)) <= 4
+    hmax, hmean = hausdorff(P, fin, res.points, res.faces, n_samples=20_000)
+    # measured ~0.045 (max) / ~0.004 (mean) of the diagonal; PyMeshLab's QEM at 252
+    # triangles: 0.025, at 484 triangles: 0.013 (the plugin test's 0.02 is not reached)
+    assert hmax < 0.06 and hmean < 0.008
+
+
+def test_doubled_faces_dropped_with_warning():
+    P, T = grid(8)
+    F = np.concatenate([T, T[:2], T[5:6, ::-1]])
+    with pytest.warns(RuntimeWarning, match="dropped 3 doubled"):
+        res = coarsen_surface(P, F, target_ratio=0.5)
+    assert nonmanifold_edges(res.faces) == 0
+    assert res.stats["faces_before"] == len(F)
+
+
+def test_rows_in_exact_for_large_indices():
+    from metriccoarsen.surface.chords import rows_in
+
+    big = 3_000_000  # n^3 packing of (3e6)^3 overflows int64
+    A = np.array([[big, big + 1, big + 2], [1, 2, 3], [big - 1, 5, big + 7], [0, 0, 1]], np.int64)
+    B = np.array([[1, 2, 3], [big, big + 1, big + 2], [big - 1, 5, big + 8]], np.int64)
+    assert rows_in(A, B).tolist() == [True, True, False, False]
+    assert rows_in(A[:0], B).shape == (0,)

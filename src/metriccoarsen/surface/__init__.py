@@ -26,6 +26,7 @@ Method (see :mod:`.coarsen` for the engine, :mod:`.curvature` for the metric):
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -157,6 +158,25 @@ def _finish_on_triangles(P, Q4, T3, Ft, fedges, locked, opts, progress):
     return cur_P, out, m_all, par_all, cur_fe, dict(info, passes=passes, collapses=collapses)
 
 
+def _drop_doubled_faces(fd: dict) -> dict:
+    """Keep one copy of faces that repeat the same point set (a doubled face makes its
+    edges non-manifold and cannot be coarsened); warns with the count dropped."""
+    out = {}
+    dropped = 0
+    for name, f in fd.items():
+        if len(f) < 2:
+            out[name] = f
+            continue
+        _, first = np.unique(np.sort(f, axis=1), axis=0, return_index=True)
+        first = np.sort(first)
+        dropped += len(f) - len(first)
+        out[name] = f[first]
+    if dropped:
+        warnings.warn(f"dropped {dropped} doubled face(s) (same points as another face)", RuntimeWarning,
+                      stacklevel=3)
+    return out
+
+
 def _check(name, value, lo, hi, *, lo_open=False):
     ok = np.isfinite(value) and (value > lo if lo_open else value >= lo) and value <= hi
     if not ok:
@@ -199,6 +219,7 @@ def coarsen_surface(points, faces, *, target_ratio=0.5, target_faces=None, geom_
         raise InvalidMeshError(f"point {i} has a non-finite coordinate {P[i].tolist()}")
     fd = normalize_faces(faces, len(P))
     F0 = len(fd["triangle"]) + len(fd["quad"])
+    fd = _drop_doubled_faces(fd)
     if target_faces is not None:
         if isinstance(target_faces, bool) or not isinstance(target_faces, (int, np.integer)):
             raise ParameterError(f"target_faces must be an int, got {target_faces!r}")

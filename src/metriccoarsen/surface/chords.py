@@ -109,9 +109,32 @@ def quadrics(points, quads, tris, fa=None, fb=None, fface_normal=None):
     return Q
 
 
+def _qform(Q, h):
+    """h^T Q h for Q (M, 4, 4), h (M, 4) -> (M,) (flat products: much faster than a
+    three-operand einsum on numpy 1.26)."""
+    hh = (h[:, :, None] * h[:, None, :]).reshape(len(h), 16)
+    return np.einsum("ij,ij->i", Q.reshape(len(Q), 16), hh)
+
+
+def _qerr_sum(Q, a, b, x):
+    """h^T (Q[a] + Q[b]) h with h = (x, 1): Q (n, 4, 4) symmetric, a, b (M,) int,
+    x (M, 3) -> (M,) float64. Gathers the 10 distinct coefficients as 1-D columns (no
+    (M, 4, 4) temporaries)."""
+    Qf = Q.reshape(len(Q), 16)
+    x0, x1, x2 = (np.ascontiguousarray(x[:, i]) for i in range(3))
+    terms = ((0, x0 * x0, 1.0), (5, x1 * x1, 1.0), (10, x2 * x2, 1.0), (1, x0 * x1, 2.0), (2, x0 * x2, 2.0),
+             (6, x1 * x2, 2.0), (3, x0, 2.0), (7, x1, 2.0), (11, x2, 2.0))
+    c = np.ascontiguousarray(Qf[:, 15])
+    out = c[a] + c[b]
+    for k, t, w in terms:
+        c = np.ascontiguousarray(Qf[:, k])
+        out += (w * (c[a] + c[b])) * t
+    return out
+
+
 def _qerr(Q, x):
     h = np.concatenate([x, np.ones((len(x), 1))], axis=1)
-    return np.maximum(np.einsum("mi,mij,mj->m", h, Q, h), 0.0)
+    return np.maximum(_qform(Q, h), 0.0)
 
 
 def _qopt(Q, fallback):
@@ -205,14 +228,16 @@ def _newell(Pq):
     return np.cross(d1, d2)
 
 
-def _folded(Pq, nrm):
-    """(M,) quads Pq (M, 4, 3) whose two triangulations both fold against nrm (M, 3)
-    (a bow-tie or a strongly reflex corner); a mildly non-convex quad passes."""
+def _folded(Pq, nrm, strict=False):
+    """(M,) quads Pq (M, 4, 3) with a triangulation that folds against nrm (M, 3):
+    ``strict`` flags every non-convex quad (either diagonal split must give
+    two triangles facing ``nrm``: viewers and other tools split along either diagonal),
+    otherwise (default) only quads whose both triangulations fold (bow-ties, strongly reflex)."""
     def up(i, j, k):
         return np.einsum("mi,mi->m", np.cross(Pq[:, j] - Pq[:, i], Pq[:, k] - Pq[:, i]), nrm) > 0
     s02 = up(0, 1, 2) & up(0, 2, 3)
     s13 = up(1, 2, 3) & up(1, 3, 0)
-    return ~(s02 | s13)
+    return ~(s02 & s13) if strict else ~(s02 | s13)
 
 
 def _corner_ok(Pq, nrm):
@@ -232,6 +257,8 @@ class QuadState:
         self.n = len(P)
         self.f2c = np.arange(len(P))
         self.orig = np.arange(len(P))
+        self.hard = np.ones(len(fedges), bool)  # feature edges never relaxed (borders, user)
+        self.lock0 = np.zeros(len(P), bool)  # points locked for good (non-manifold)
 
     @property
     def n_faces(self):
@@ -352,43 +379,49 @@ def _validate(st: QuadState, groups, keep, gone, x, vanish_q, vanish_t, maxn_deg
 
 def _luby(members, owner, rank, n_items, n_points, rounds=10, weight=None, need=None):
     """Independent items sharing no point. members (L,) point of each incidence,
-    owner (L,) item of each incidence, rank (n_items,) int64 (INT_MAX: not a
-    candidate). Stops early once the accepted ``weight`` reaches ``need``.
-    Returns accepted item ids sorted by rank."""
+    owner (L,) item of each incidence (duplicates allowed), rank (n_items,) int64
+    (INT_MAX: not a candidate). Stops early once the accepted ``weight`` reaches
+    ``need``. The incidences of items that are out (won or blocked) are dropped after
+    every round. Returns accepted item ids sorted by rank."""
     BIG = np.iinfo(np.int64).max
     alive = rank < BIG
     acc = []
     o = np.argsort(members, kind="stable")
     m_s, own_s = members[o], owner[o]
-    st = np.flatnonzero(np.r_[True, m_s[1:] != m_s[:-1]])
-    seg = np.repeat(np.arange(len(st)), np.diff(np.r_[st, len(m_s)]))
+    k = alive[own_s]
+    m_s, own_s = m_s[k], own_s[k]
+    got = 0
     for _ in range(rounds):
-        if not alive.any():
+        if len(own_s) == 0:
             break
-        r = np.where(alive[own_s], rank[own_s], BIG)
-        vmin = np.minimum.reduceat(r, st)
+        st = np.flatnonzero(np.r_[True, m_s[1:] != m_s[:-1]])
+        r = rank[own_s]
+        vmin = np.repeat(np.minimum.reduceat(r, st), np.diff(np.r_[st, len(m_s)]))
         # item wins if its rank equals the min at all of its points
         lose = np.zeros(n_items, bool)
-        lose[own_s[vmin[seg] != r]] = True
+        lose[own_s[vmin != r]] = True
         win = alive & ~lose
         if not win.any():
             break
-        acc.append(np.flatnonzero(win))
-        if need is not None and sum(int(weight[a].sum()) for a in acc) >= need:
-            break
+        w = np.flatnonzero(win)
+        acc.append(w)
+        if need is not None:
+            got += int(weight[w].sum())
+            if got >= need:
+                break
         # block: items sharing a point with a winner
-        wp = np.zeros(len(st), bool)
-        wp[seg[win[own_s]]] = True
-        dead = np.zeros(n_items, bool)
-        dead[own_s[wp[seg]]] = True
-        alive &= ~dead
+        wp = np.zeros(n_points, bool)
+        wp[m_s[win[own_s]]] = True
+        alive[own_s[wp[m_s]]] = False
+        k = alive[own_s]
+        m_s, own_s = m_s[k], own_s[k]
     if not acc:
         return np.zeros(0, np.int64)
     a = np.concatenate(acc)
     return a[np.argsort(rank[a], kind="stable")]
 
 
-def chord_pass(st: QuadState, need, *, qscale, h2, shape_weight, maxn_deg, min_size=1):
+def chord_pass(st: QuadState, need, *, qscale, h2, shape_weight, maxn_deg, min_size=1, pool_frac=None):
     """One pass of poly-chord collapses; returns (faces removed, groups accepted,
     smallest valid chord size or 0)."""
     n = st.n
@@ -449,7 +482,7 @@ def chord_pass(st: QuadState, need, *, qscale, h2, shape_weight, maxn_deg, min_s
     L2 = ((pa - pb) ** 2).sum(axis=1) / h2
     h = np.concatenate([np.where(fa_[:, None] & fb_[:, None], 0.5 * (pa + pb), np.where(fa_[:, None], pb, pa)),
                         np.ones((len(ra), 1))], axis=1)
-    err = (np.einsum("mi,mij,mj->m", h, st.Q[ra], h) + np.einsum("mi,mij,mj->m", h, st.Q[rb], h))
+    err = _qerr_sum(st.Q, ra, rb, h[:, :3])
     emax = -group_min(rc, -np.maximum(err, 0.0), nc, 0.0)
     lmean = np.bincount(rc, weights=L2, minlength=nc) / np.maximum(np.bincount(rc, minlength=nc), 1)
     cost = emax / qscale + shape_weight * lmean
@@ -463,11 +496,17 @@ def chord_pass(st: QuadState, need, *, qscale, h2, shape_weight, maxn_deg, min_s
     BIG = np.iinfo(np.int64).max
     pri = cost * (1.0 + 1e-3 * _hash01(np.arange(nc)))
     ci = np.flatnonzero(cand)
+    ci = ci[np.argsort(pri[ci], kind="stable")]
+    if pool_frac is not None:
+        # only the cheapest chords compete (together up to pool_frac x need faces, at
+        # least one): expensive chords wait until the cheap ones are used up
+        cs = np.cumsum(removed[ci])
+        ci = ci[: max(1, int(np.searchsorted(cs, pool_frac * need, side="right")))]
     rank = np.full(nc, BIG)
-    rank[ci[np.argsort(pri[ci], kind="stable")]] = np.arange(len(ci))
+    rank[ci] = np.arange(len(ci))
     # (chord, point) incidences: points of the chord's quads
-    inc = np.unique(np.repeat(lab, 4) * n + quads[qid].ravel())
-    acc = _luby(inc % n, inc // n, rank, nc, n, weight=removed, need=need)
+    # (duplicates are harmless for the independent set; no unique, one sort less)
+    acc = _luby(quads[qid].ravel(), np.repeat(lab, 4), rank, nc, n, weight=removed, need=need)
     if len(acc) == 0:
         return 0, 0, smallest
     cs = np.cumsum(removed[acc])
@@ -547,6 +586,46 @@ def diagonal_pass(st: QuadState, need, *, qscale, h2, shape_weight, maxn_deg):
     return _commit(st, keep[a2], gone[a2], x[a2]), len(a2)
 
 
+def tri_edge_pass(st: QuadState, need, *, qscale, h2, shape_weight, maxn_deg):
+    """One pass of independent collapses of edges between two triangles (each removes
+    both triangles; every quad stays a quad). Returns (faces removed, collapses)."""
+    n = st.n
+    tris = st.tris
+    if len(tris) < 2 or need <= 1:
+        return 0, 0
+    E = _Edges(st.quads, tris, n)
+    feat, free, curve = _classes(E, st.fkeys, st.lock, n)
+    H4 = 4 * len(st.quads)
+    e = np.flatnonzero((E.cnt == 2) & (E.h0 >= H4) & (E.h1 >= H4))
+    if len(e) == 0:
+        return 0, 0
+    keep, gone, x, err = _place(E.a[e], E.b[e], feat[e], free, curve, st.P, st.Q)
+    L2 = ((st.P[E.a[e]] - st.P[E.b[e]]) ** 2).sum(axis=1) / h2
+    cost = err / qscale + shape_weight * L2
+    fin = np.isfinite(cost)
+    if not fin.any():
+        return 0, 0
+    BIG = np.iinfo(np.int64).max
+    ci = np.flatnonzero(fin)
+    rank = np.full(len(e), BIG)
+    rank[ci[np.argsort(cost[ci] * (1.0 + 1e-3 * _hash01(ci)), kind="stable")]] = np.arange(len(ci))
+    t0, t1 = (E.h0[e] - H4) // 3, (E.h1[e] - H4) // 3
+    mem = np.concatenate([tris[t0], tris[t1]], axis=1)
+    acc = _luby(mem.ravel(), np.repeat(np.arange(len(e)), 6), rank, len(e), n)
+    acc = acc[: need // 2]
+    if len(acc) == 0:
+        return 0, 0
+    vt = np.full(len(tris), -1)
+    vt[t0[acc]] = acc
+    vt[t1[acc]] = acc
+    vq = np.full(len(st.quads), -1)
+    okg = _validate(st, acc, keep[acc], gone[acc], x[acc], vq, vt, maxn_deg, len(e))
+    a2 = acc[okg[acc]]
+    if len(a2) == 0:
+        return 0, 0
+    return _commit(st, keep[a2], gone[a2], x[a2]), len(a2)
+
+
 def _commit(st: QuadState, keep, gone, x):
     """Apply merges, drop vanished faces, compact points; returns faces removed."""
     before = st.n_faces
@@ -558,7 +637,9 @@ def _commit(st: QuadState, keep, gone, x):
     Q4 = Q4[dq == 4]
     T3 = T3[dt == 3]
     fe = remap[st.fedges]
-    fe = fe[fe[:, 0] != fe[:, 1]]
+    kf = fe[:, 0] != fe[:, 1]
+    fe = fe[kf]
+    hard = st.hard[kf]
     alive = np.zeros(st.n, bool)
     alive[Q4.ravel()] = True
     alive[T3.ravel()] = True
@@ -566,8 +647,10 @@ def _commit(st: QuadState, keep, gone, x):
     st.f2c = np.where(st.f2c >= 0, comp[remap[np.maximum(st.f2c, 0)]], -1)
     st.quads, st.tris = comp[Q4], comp[T3]
     fe = comp[fe]
-    st.fedges = fe[(fe >= 0).all(axis=1)]
+    kf = (fe >= 0).all(axis=1)
+    st.fedges, st.hard = fe[kf], hard[kf]
     st.P, st.Q, st.lock, st.orig = P[alive], Qd[alive], st.lock[alive], st.orig[alive]
+    st.lock0 = st.lock0[alive]
     st.n = len(st.P)
     st.fkeys = np.unique(pack(st.fedges[:, 0], st.fedges[:, 1], st.n)) if len(st.fedges) else np.zeros(0, np.int64)
     return before - st.n_faces
@@ -594,6 +677,58 @@ def _sharp_turns(P, fa, fb, fval, turn_deg):
     return out
 
 
+def _relax_creases(st: QuadState, angle_deg, corner_turn_deg):
+    """Drop the crease edges (not ``st.hard``) whose dihedral angle on the current
+    mesh is below ``angle_deg``: they become ordinary edges (their constraint planes
+    stay in the quadrics, which keeps the shape), and the corners are recomputed.
+    Returns the number of feature edges dropped."""
+    n = st.n
+    if len(st.fedges) == 0 or st.hard.all():
+        return 0
+    E = _Edges(st.quads, st.tris, n)
+    H4 = 4 * len(st.quads)
+    fn = np.concatenate([unit(_newell(st.P[st.quads])) if len(st.quads) else np.zeros((0, 3)),
+                         unit(_newell(st.P[st.tris])) if len(st.tris) else np.zeros((0, 3))])
+
+    def face_of(h):
+        return np.where(h < H4, h // 4, len(st.quads) + (h - H4) // 3)
+
+    cosd = np.ones(len(E.keys))
+    two = np.flatnonzero((E.cnt == 2) & (E.h1 >= 0))
+    cosd[two] = np.einsum("ij,ij->i", fn[face_of(E.h0[two])], fn[face_of(E.h1[two])])
+    cosd[E.cnt != 2] = -2.0  # borders / non-manifold edges: never relaxed
+    k = pack(st.fedges[:, 0], st.fedges[:, 1], n)
+    i = np.minimum(np.searchsorted(E.keys, k), len(E.keys) - 1)
+    found = E.keys[i] == k
+    weak = ~st.hard & found & (cosd[i] > np.cos(np.radians(angle_deg)))
+    if not weak.any():
+        return 0
+    st.fedges, st.hard = st.fedges[~weak], st.hard[~weak]
+    st.fkeys = np.unique(pack(st.fedges[:, 0], st.fedges[:, 1], n)) if len(st.fedges) else np.zeros(0, np.int64)
+    fa, fb = st.fkeys // n, st.fkeys % n
+    bk = E.keys[E.cnt == 1]
+    fa, fb = np.r_[fa, bk // n], np.r_[fb, bk % n]
+    ku = np.unique(pack(fa, fb, n))
+    fa, fb = ku // n, ku % n
+    fval = np.bincount(fa, minlength=n) + np.bincount(fb, minlength=n)
+    st.lock = st.lock0 | (fval > 2) | _sharp_turns(st.P, fa, fb, fval, corner_turn_deg)
+    return int(weak.sum())
+
+
+def rows_in(A, B):
+    """(M,) bool: which rows of A (M, k) int64 occur as rows of B (K, k) (exact, no
+    packed keys, so no overflow for any point count)."""
+    A = np.asarray(A, np.int64)
+    B = np.asarray(B, np.int64)
+    if len(A) == 0 or len(B) == 0:
+        return np.zeros(len(A), bool)
+    _, inv = np.unique(np.concatenate([A, B]), axis=0, return_inverse=True)
+    inv = np.asarray(inv).ravel()
+    hit = np.zeros(int(inv.max()) + 1, bool)
+    hit[inv[len(A):]] = True
+    return hit[inv[:len(A)]]
+
+
 def _pair_triangles(st: QuadState, need):
     """Merge up to ``need`` pairs of adjacent triangles (non-feature shared edge, good
     shape) into quads (:func:`.quads.recombine`); returns the faces removed."""
@@ -611,11 +746,9 @@ def _pair_triangles(st: QuadState, need):
     key_q = np.sort(q, axis=1)
     tri = st.tris
     inq = np.zeros(len(tri), bool)
+    ts = np.sort(tri, axis=1)
     for a, b, c in ((0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3)):
-        k = np.sort(key_q[:, [a, b, c]], axis=1)
-        kk = np.unique(k[:, 0] * n * n + k[:, 1] * n + k[:, 2])
-        ts = np.sort(tri, axis=1)
-        inq |= in_sorted(ts[:, 0] * n * n + ts[:, 1] * n + ts[:, 2], kk)
+        inq |= rows_in(ts, np.sort(key_q[:, [a, b, c]], axis=1))
     if inq.sum() != 2 * len(q):
         return 0
     del used
@@ -626,7 +759,8 @@ def _pair_triangles(st: QuadState, need):
 
 def coarsen_quads(points, quads, tris, *, target_faces, tol, preserve_boundary=True, preserve_features=True,
                   feature_angle=60.0, extra_feature_edges=None, max_normal_deg=60.0, shape_weight=0.05,
-                  max_passes=200, corner_turn_deg=60.0, progress=None):
+                  max_passes=200, corner_turn_deg=60.0, relax_creases=True, crease_step_deg=15.0,
+                  crease_max_deg=120.0, chord_pool=None, progress=None):
     """Coarsen a quad-dominant surface with chord and diagonal collapses.
 
     Parameters
@@ -677,6 +811,14 @@ def coarsen_quads(points, quads, tris, *, target_faces, tol, preserve_boundary=T
     Q = quadrics(P, quads, tris, E.a[planes], E.b[planes], fn[face_of(E.h0[planes])])
     st = QuadState(P, quads, tris, np.stack([fa, fb], axis=1), lock, Q)
     st.fkeys = E.keys[feat]
+    user = np.zeros(len(E.keys), bool)
+    if extra_feature_edges is not None and len(extra_feature_edges):
+        user = in_sorted(E.keys, np.unique(pack(xk[:, 0], xk[:, 1], n)))
+    st.hard = (bord | user)[feat]
+    st.lock0 = np.zeros(n, bool)
+    st.lock0[E.a[nm]] = True
+    st.lock0[E.b[nm]] = True
+    crease_deg = float(feature_angle)
     F0 = st.n_faces
     tp = [quads[:, [0, 1, 2]], quads[:, [0, 2, 3]], tris]
     T = np.concatenate(tp)
@@ -692,16 +834,30 @@ def coarsen_quads(points, quads, tris, *, target_faces, tol, preserve_boundary=T
         need = st.n_faces - target_faces
         if need <= 0:
             break
-        rem, ng, smallest = chord_pass(st, need, qscale=qscale, h2=h2, shape_weight=shape_weight, maxn_deg=maxn)
+        rem, ng, smallest = chord_pass(st, need, qscale=qscale, h2=h2, shape_weight=shape_weight, maxn_deg=maxn,
+                                       pool_frac=chord_pool)
         if rem:
             info["chords"] += ng
         else:
             rem, ng = diagonal_pass(st, need, qscale=qscale, h2=h2, shape_weight=shape_weight, maxn_deg=maxn)
             info["diagonals"] += ng
+        if rem == 0:
+            rem, ng = tri_edge_pass(st, need, qscale=qscale, h2=h2, shape_weight=shape_weight, maxn_deg=maxn)
+            info["tri_edges"] = info.get("tri_edges", 0) + ng
         if rem == 0 and relaxed >= 2 and len(st.tris) >= 2:
             rem = _pair_triangles(st, need)
             info["paired"] = info.get("paired", 0) + rem
             ng = rem
+        if rem == 0 and relax_creases and preserve_features and crease_deg < crease_max_deg:
+            # stalled on creases: let the weakest go (smallest dihedral first)
+            dropped = 0
+            while dropped == 0 and crease_deg < crease_max_deg:
+                crease_deg = min(crease_deg + crease_step_deg, crease_max_deg)
+                dropped = _relax_creases(st, crease_deg, corner_turn_deg)
+            info["crease_angle"] = crease_deg
+            info["creases_relaxed"] = info.get("creases_relaxed", 0) + dropped
+            if dropped:
+                continue
         if rem == 0:
             if relaxed < 2:
                 relaxed += 1
