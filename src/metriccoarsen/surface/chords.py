@@ -760,7 +760,7 @@ def _pair_triangles(st: QuadState, need):
 def coarsen_quads(points, quads, tris, *, target_faces, tol, preserve_boundary=True, preserve_features=True,
                   feature_angle=60.0, extra_feature_edges=None, max_normal_deg=60.0, shape_weight=0.05,
                   max_passes=200, corner_turn_deg=60.0, relax_creases=True, crease_step_deg=15.0,
-                  crease_max_deg=120.0, chord_pool=None, progress=None):
+                  crease_max_deg=150.0, chord_pool=None, progress=None):
     """Coarsen a quad-dominant surface with chord and diagonal collapses.
 
     Parameters

@@ -56,6 +56,7 @@ class TriOptions:
     shape_weight: float = 0.02
     pool_factor: float = 0.5
     luby_rounds: int = 8
+    validation_rounds: int = 8
     max_passes: int = 200
 
 
@@ -226,13 +227,33 @@ def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges
         cand = cand[np.lexsort((cand, cost[cand]))]
         # link condition on the pool
         cand = cand[_link_ok(ea[cand], eb[cand], cnt[cand], ea, eb, n)]
-        cand = cand[_valid(cand, U, V, X, P, T, maxn, floor)]
         if len(cand) == 0:
             info["stalled"] = True
             break
         rank = np.empty(len(ea), np.int64)
         rank[cand] = np.arange(len(cand))
-        accepted = _luby_rounds(cand, rank, U, V, T, n, o.luby_rounds)
+        # independent set first, geometric checks on its members only; the neighbours of
+        # rejected members compete again in the next validation round
+        accepted = []
+        blocked = np.zeros(n, bool)
+        pool = cand
+        for _vr in range(o.validation_rounds):
+            w = _luby_rounds(pool, rank, U, V, T, n, o.luby_rounds, blocked=blocked)
+            if len(w) == 0:
+                break
+            a = w[_valid(w, U, V, X, P, T, maxn, floor)]
+            accepted.append(a)
+            mark = np.zeros(n, bool)
+            mark[U[a]] = True
+            mark[V[a]] = True
+            blocked[T[mark[T].any(axis=1)].ravel()] = True
+            done = np.zeros(len(ea), bool)
+            done[w] = True
+            pool = pool[~done[pool] & ~blocked[U[pool]] & ~blocked[V[pool]]]
+            if len(pool) == 0:
+                break
+        accepted = np.concatenate(accepted) if accepted else np.zeros(0, np.int64)
+        accepted = accepted[np.argsort(rank[accepted], kind="stable")]
         if len(accepted) < 0.05 * need and not full_pool:
             pool_mult *= 4.0
             if len(accepted) == 0:
@@ -409,8 +430,6 @@ def _valid(cand, U, V, X, P, T, maxn, floor):
     deg = np.bincount(flat, minlength=n)
     ptr = np.zeros(n + 1, np.int64)
     np.cumsum(deg, out=ptr[1:])
-    s_old, n_old, a_old, _ = _sin_min_angle(P[T[:, 0]], P[T[:, 1]], P[T[:, 2]])
-    n_old = n_old / np.maximum(a_old, 1e-300)[:, None]
     m = len(cand)
     u, v = U[cand], V[cand]
     cid = np.arange(m)
@@ -426,30 +445,33 @@ def _valid(cand, U, V, X, P, T, maxn, floor):
     hasv = tri == vv[:, None]
     keep = ~(hasu.any(1) & hasv.any(1))
     f, tri, rep, hasu, hasv = f[keep], tri[keep], rep[keep], hasu[keep], hasv[keep]
+    q0, q1, q2 = P[tri[:, 0]], P[tri[:, 1]], P[tri[:, 2]]
+    s_old, n_old, a_old, _ = _sin_min_angle(q0, q1, q2)
     moved = hasu | hasv
     xr = X[cand][rep]
-    p0 = np.where(moved[:, :1], xr, P[tri[:, 0]])
-    p1 = np.where(moved[:, 1:2], xr, P[tri[:, 1]])
-    p2 = np.where(moved[:, 2:3], xr, P[tri[:, 2]])
+    p0 = np.where(moved[:, :1], xr, q0)
+    p1 = np.where(moved[:, 1:2], xr, q1)
+    p2 = np.where(moved[:, 2:3], xr, q2)
     s_new, nn, a2, l2sum = _sin_min_angle(p0, p1, p2)
     degen = a2 <= 1e-10 * np.maximum(l2sum, 1e-300)
-    cosn = np.einsum("ij,ij->i", nn, n_old[f]) / np.maximum(a2, 1e-300)
+    cosn = np.einsum("ij,ij->i", nn, n_old) / np.maximum(a2 * a_old, 1e-300)
     bad = degen | (cosn < np.cos(np.radians(maxn)))
     if floor > 0:
-        bad |= s_new < np.minimum(s_old[f], np.sin(np.radians(floor))) - 1e-12
+        bad |= s_new < np.minimum(s_old, np.sin(np.radians(floor))) - 1e-12
     ok = np.ones(m, bool)
     ok[rep[bad]] = False
     return ok
 
 
-def _luby_rounds(cand, rank, U, V, T, n, rounds):
-    """Independent collapses among ``cand`` (valid, rank-ordered edge ids): repeated
+def _luby_rounds(cand, rank, U, V, T, n, rounds, blocked=None):
+    """Independent collapses among ``cand`` (rank-ordered edge ids): repeated
     Luby rounds; a candidate wins when its rank is the smallest over every face of
-    its star; winners block the stars' vertices for later rounds."""
+    its star; winners block the stars' vertices for later rounds. ``blocked`` (n,)
+    bool: points already blocked (candidates touching them are out; not modified)."""
     BIG = np.iinfo(np.int64).max
-    alive = np.ones(len(cand), bool)
+    blocked = np.zeros(n, bool) if blocked is None else blocked.copy()
+    alive = ~(blocked[U[cand]] | blocked[V[cand]])
     accepted = []
-    blocked = np.zeros(n, bool)
     for _ in range(rounds):
         c = cand[alive]
         if len(c) == 0:
