@@ -38,16 +38,8 @@ def test_real_3d_meshes_one_level(rel):
     run_levels(mc.read(shared_mesh(rel)))
 
 
-def test_extruded_default_mesh_first_level():
-    run_levels(dm.naca0012_3d(n_cells=4000, layers=10, nz=8), levels=1)
-
-
-@pytest.mark.xfail(reason="second level of the extruded mesh drops cells 1.34x (< 1.5x): in-plane coarsening of "
-                          "extruded triangle columns goes by non-adjacent column sheets only (a matching), "
-                          "no maximal independent set of columns yet", strict=False)
-def test_extruded_default_mesh_second_level():
-    mesh = dm.naca0012_3d(n_cells=4000, layers=10, nz=8)
-    run_levels(mc.coarsen(mesh, levels=1).meshes[0], levels=1)
+def test_extruded_default_mesh_two_levels():
+    run_levels(dm.naca0012_3d(n_cells=4000, layers=10, nz=8), levels=2)
 
 
 def test_extruded_least_stretching_along_z_removes_whole_z_layers():

@@ -287,6 +287,33 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
         if res is None or not np.asarray(res.accepted).any():
             break
 
+    # 2b. partial sheets along the thin direction: where a sheet crosses both
+    # regions whose thin direction it follows and regions where it does not
+    # (an extruded mesh whose z spacing is the thinnest size only far from the
+    # wall), the piece along the thin direction goes on its own; the cells on
+    # its rim become pyramids / tetrahedra through the transition table
+    if not opts.isotropic:
+        for sweep in range(2):
+            e = T.edges(cur)
+            an = cur_arr(aniso) & (cur_arr(todo_layer) <= 0)
+            if not an.any():
+                break
+            hd = cur_arr(hdir0)
+            d = hd.shape[1]
+            v = (cur.points[e[:, 1]] - cur.points[e[:, 0]])[:, :d]
+            v /= np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-300)
+            L = S.metric_edge_length(cur.points, cur_arr(a.coarse_metric), e)
+            mask = L < SHEET_MAX_LENGTH
+            for j in (0, 1):
+                mask &= an[e[:, j]] & (np.abs((v * hd[e[:, j]]).sum(1)) >= 0.8)
+            if not mask.any():
+                break
+            c = SH.sheet_candidates(cur, active=None, metric=cur_arr(a.coarse_metric), seed=opts.seed + 11 + sweep,
+                                    protect=SH.sheet_protect(cur), edge_mask=mask)
+            res = run(c, f"aligned_pieces{sweep}", SH.sheet_protect(cur), min_quality=0.0)
+            if res is None or not np.asarray(res.accepted).any():
+                break
+
     # 3. unstructured anisotropic points outside the layers: single collapses
     # along their smallest size
     if not opts.isotropic:
