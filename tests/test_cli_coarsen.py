@@ -88,3 +88,20 @@ def test_python_api_contract(small_su2):
     assert len(res.point_parent[1]) == res.meshes[1].n_points
     with pytest.raises(TypeError):
         mc.coarsen(mesh, 2)  # options are keyword-only
+
+
+def test_surface_target_ratio_is_fraction_of_faces_kept(tmp_path):
+    from conftest import shared_mesh
+
+    src = shared_mesh("pmp/fandisk.off")
+    out, rep = tmp_path / "f.off", tmp_path / "r.json"
+    r = run_cli("coarsen", src, out, "--target-ratio", "0.3", "--report", rep, "--quiet")
+    assert r.returncode == 0, r.stderr
+    fine, coarse = mc.read(src), mc.read(out)
+    target = 0.3 * fine.n_cells
+    assert abs(coarse.n_cells - target) <= 0.05 * target
+    (lv,) = json.loads(rep.read_text())["levels"]
+    for key in ("time_s", "anisotropic_points", "layers", "classes", "lost_volume", "boundary_points_removed",
+                "max_boundary_points_removable", "inverted_cells", "cells"):
+        assert key in lv, key
+    assert lv["cells"] == coarse.cell_counts() and lv["lost_volume"] < 0.01

@@ -177,14 +177,57 @@ def _coarsen_surface(mesh, *, levels, target_ratio, smooth, extra):
     from .report import mesh_info
 
     for _ in range(levels):
+        t0 = time.perf_counter()
         out, rep, f2c, pp = coarsen_surface_mesh(cur, target_ratio=0.5 if target_ratio is None else target_ratio,
                                                  smooth_iter=smooth, **extra)
+        rep = dict(rep)
+        rep.setdefault("time_s", round(time.perf_counter() - t0, 4))
+        for k, v in _surface_level_keys(cur, out, pp).items():
+            rep.setdefault(k, v)
         meshes.append(out)
         reports.append(rep)
         parents.append(pp)
         f2cs.append(f2c)
         cur = out
     return CoarsenResult(meshes, reports, parents, f2cs, mesh_info(mesh))
+
+
+def _surface_level_keys(fine, coarse, pp) -> dict:
+    """The contract's level keys for a surface level: no layers or anisotropy
+    classes on a graphics surface; the lost "volume" is the change of the
+    enclosed volume (closed surfaces, divergence theorem) or of the area (open
+    ones); boundary figures count border points."""
+    from . import topology as T
+
+    def border(m):
+        e = np.concatenate([np.sort(b.data[:, np.c_[np.arange(b.data.shape[1]), np.roll(np.arange(b.data.shape[1]), -1)]]
+                                    .reshape(-1, 2), axis=1) for b in m.cells if len(b)])
+        u, cnt = np.unique(e[:, 0] * m.n_points + e[:, 1], return_counts=True)
+        pts = np.zeros(m.n_points, bool)
+        b1 = u[cnt == 1]
+        pts[b1 // m.n_points] = True
+        pts[b1 % m.n_points] = True
+        return pts
+
+    def enclosed(m):
+        vol = 0.0
+        for b in m.cells:
+            p = m.points[b.data]
+            c = p.mean(axis=1, keepdims=True)
+            vol += float((np.cross(p - c, np.roll(p, -1, axis=1) - c).sum(axis=1) * c[:, 0]).sum()) / 6.0
+        return abs(vol)
+
+    bf = border(fine)
+    removed = np.ones(fine.n_points, bool)
+    removed[pp] = False
+    if bf.any():
+        vf, vc = total_measure(fine), total_measure(coarse)
+    else:
+        vf, vc = enclosed(fine), enclosed(coarse)
+    return {"anisotropic_points": 0, "layers": 0, "classes": [],
+            "lost_volume": abs(vf - vc) / vf if vf > 0 else 0.0,
+            "boundary_points_removed": int((removed & bf).sum()),
+            "max_boundary_points_removable": int(bf.sum()) // 2}
 
 
 def _compose(f2c_a, pp_a, f2c_b, pp_b):
