@@ -534,3 +534,43 @@ def test_independent_set_matches_reference_rule(case):
         # the cap matters here: without it more groups would be selected
         uncapped = _luby_reference(nG, grank, gid[which], pc, gid, u, v, m.n_cells, n, cap=10**6)
         assert uncapped.sum() > ref.sum()
+
+
+@pytest.mark.parametrize("cell_type", ["tetra", "pyramid", "wedge", "hexahedron"])
+def test_inverted_and_sj_3d_bitwise_as_geometry(cell_type):
+    """The coordinate-wise 3D validity pass gives bit for bit the values of the
+    (n, c, 3) definitions in geometry (corner determinants, sub-tet volumes,
+    corner edge lengths), on random cells (valid, folded and inverted)."""
+    from metriccoarsen import cells as C
+    from metriccoarsen.collapse import _inverted_and_sj
+
+    ref = {
+        "tetra": [(0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1)],
+        "pyramid": [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0), (0.5, 0.5, 1)],
+        "wedge": [(0, 0, 0), (0, 1, 0), (1, 0, 0), (0, 0, 1), (0, 1, 1), (1, 0, 1)],
+        "hexahedron": [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0), (0, 0, 1), (1, 0, 1), (1, 1, 1), (0, 1, 1)],
+    }[cell_type]
+    rng = np.random.default_rng(5)
+    n, k = 20000, C.NUM_NODES[cell_type]
+    sigma = rng.uniform(0, 0.6, (n, 1, 1))
+    pts = (np.array(ref, float)[None] + sigma * rng.standard_normal((n, k, 3))).reshape(-1, 3)
+    conn = np.arange(n * k).reshape(n, k)
+    cn = C.CORNERS[cell_type]
+    p = pts[conn]
+    vecs = [p[:, cn[:, j]] - p[:, cn[:, 0]] for j in range(1, 4)]
+    d = G.corner_dets(pts, cell_type, conn)
+    for orient in (1.0, -1.0):
+        inv_ref = (d * orient <= 0).any(axis=1)
+        if cell_type != "tetra":
+            inv_ref |= (G.sub_tet_volumes(pts, cell_type, conn) <= 0).any(axis=1)
+        den = np.ones(d.shape)
+        for w in vecs:
+            den = den * np.sqrt((w * w).sum(-1))
+        sj_ref = d / np.maximum(den, 1e-300)
+        if cell_type == "tetra":
+            sj_ref = sj_ref * np.sqrt(2.0)
+        inv, sj = _inverted_and_sj(pts, cell_type, conn, orient)
+        if orient == 1.0:
+            assert 0.1 < inv.mean() < 0.9  # valid, folded and inverted cells
+        assert np.array_equal(inv, inv_ref)
+        assert np.array_equal(sj, sj_ref.min(axis=1))

@@ -1143,6 +1143,8 @@ def _check(st, mesh, points, rec, sub, remap, indptr, indices, dim, surface, ori
 def _inverted_and_sj(points, cell_type, conn, orient):
     """(inverted (n,) bool, scaled Jacobian (n,)) with one corner-determinant pass;
     the same definitions as geometry.inverted_mask / geometry.scaled_jacobian."""
+    if C.CELL_DIM[cell_type] == 3 and points.shape[1] == 3:
+        return _inverted_and_sj_3d(points, cell_type, conn, orient)
     cn = C.CORNERS[cell_type]
     p = points[conn]
     kk = p[:, cn[:, 0]]
@@ -1161,6 +1163,51 @@ def _inverted_and_sj(points, cell_type, conn, orient):
     if cell_type == "triangle":
         sj = sj * (2.0 / np.sqrt(3.0))
     elif cell_type == "tetra":
+        sj = sj * np.sqrt(2.0)
+    return inv, sj.min(axis=1)
+
+
+def _inverted_and_sj_3d(points, cell_type, conn, orient):
+    """3D cells of :func:`_inverted_and_sj`, one coordinate at a time: the same
+    floating-point operations in the same order as geometry.corner_dets /
+    geometry.sub_tet_volumes and the (n, c, 3) form (so bit for bit the same
+    values), without the strided (n, c, 3) temporaries."""
+    cn = C.CORNERS[cell_type]
+    P = [points[:, i][conn] for i in range(3)]  # (n, k) per coordinate
+    K = [x[:, cn[:, 0]] for x in P]
+    V = [[x[:, cn[:, j]] - k0 for x, k0 in zip(P, K)] for j in range(1, 4)]
+
+    def cross(a, b):
+        return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+    def dot(a, b):
+        return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+    d = dot(cross(V[0], V[1]), V[2])  # (n, c) corner determinants
+    inv = (d * orient <= 0).any(axis=1)
+    if cell_type != "tetra":
+        k = conn.shape[1]
+
+        def mean(cols):  # sequential sum / count, as ndarray.mean over a middle axis
+            acc = cols[0].copy()
+            for c_ in cols[1:]:
+                acc = acc + c_
+            return acc / len(cols)
+
+        cc = [mean([x[:, j] for j in range(k)]) for x in P]
+        for face in C.FACES[cell_type]:
+            f = [x[:, list(face)] for x in P]  # (n, m)
+            fm = [mean([x[:, j] for j in range(len(face))]) for x in f]
+            g = [np.roll(x, -1, axis=1) for x in f]
+            a = [x - m_[:, None] for x, m_ in zip(f, fm)]
+            b = [x - m_[:, None] for x, m_ in zip(g, fm)]
+            c = [(c0 - m_)[:, None] for c0, m_ in zip(cc, fm)]
+            inv |= (-dot(cross(a, b), c) / 6.0 <= 0).any(axis=1)
+    den = np.ones(d.shape)
+    for w in V:
+        den = den * np.sqrt((w[0] * w[0] + w[1] * w[1]) + w[2] * w[2])
+    sj = d / np.maximum(den, 1e-300)
+    if cell_type == "tetra":
         sj = sj * np.sqrt(2.0)
     return inv, sj.min(axis=1)
 
