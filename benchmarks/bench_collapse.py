@@ -1,8 +1,17 @@
-"""Time one collapse() call on a ~1M-cell 2D quad/triangle mesh with ~25% of the
-points as candidates (random edge to a neighbour, random priorities).
+"""Time collapse().
 
-Usage: python benchmarks/bench_collapse.py [--n 1000000] [--frac 0.25] [--profile]
-Prints one line per stage and the total.
+Default: one collapse() call on a ~1M-cell 2D quad/triangle mesh with ~25% of
+the points as candidates (random edge to a neighbour, random priorities).
+
+    python benchmarks/bench_collapse.py [--n 1000000] [--frac 0.25] [--profile]
+
+With --level: every collapse() call made by one coarsening level
+(``mc.coarsen(structured_hybrid(n, dim=d), levels=1)``, the engine benchmark's
+meshes), one line per call (points, candidates, groups, rounds,
+accepted, seconds; stage order as in hierarchy.coarsen_level) and the collapse
+share of the level:
+
+    python benchmarks/bench_collapse.py --level --sizes 250000,1000000 --dims 2,3
 """
 
 from __future__ import annotations
@@ -40,13 +49,52 @@ def candidates(m: HybridMesh, frac: float, seed: int = 0):
     return u, v, rng.random(len(u))
 
 
+def level(sizes, dims):
+    """Time the collapse() calls of one coarsening level per (dim, size)."""
+    import metriccoarsen as mc
+    from metriccoarsen import collapse as CM
+    from metriccoarsen.default_mesh import structured_hybrid
+
+    orig = CM.collapse
+    for dim in dims:
+        for n in sizes:
+            mesh = structured_hybrid(n, dim=dim)
+            calls = []
+
+            def timed(m, remove, keep, **kw):
+                t = time.perf_counter()
+                r = orig(m, remove, keep, **kw)
+                g = kw.get("group")
+                ng = len(np.unique(g)) if g is not None else len(remove)
+                calls.append((m.n_points, len(remove), ng, r.rounds, r.n_accepted, time.perf_counter() - t))
+                return r
+
+            CM.collapse = timed
+            try:
+                t0 = time.perf_counter()
+                mc.coarsen(mesh, levels=1)
+                tl = time.perf_counter() - t0
+            finally:
+                CM.collapse = orig
+            print(f"{dim}D {mesh.n_cells} cells: level {tl:.2f} s, collapse {sum(c[-1] for c in calls):.2f} s "
+                  f"in {len(calls)} calls")
+            for c in calls:
+                print(f"   points {c[0]} candidates {c[1]} groups {c[2]} rounds {c[3]} accepted {c[4]}: {c[5]:.2f} s")
+    return 0
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
+    ap.add_argument("--level", action="store_true")
+    ap.add_argument("--sizes", default="250000,1000000")
+    ap.add_argument("--dims", default="2,3")
     ap.add_argument("--n", type=int, default=1_000_000)
     ap.add_argument("--frac", type=float, default=0.25)
     ap.add_argument("--rounds", type=int, default=8)
     ap.add_argument("--profile", action="store_true")
     a = ap.parse_args(argv)
+    if a.level:
+        return level([int(x) for x in a.sizes.split(",")], [int(x) for x in a.dims.split(",")])
     t0 = time.perf_counter()
     m = build(a.n)
     u, v, pri = candidates(m, a.frac)
