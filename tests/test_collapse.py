@@ -574,3 +574,33 @@ def test_inverted_and_sj_3d_bitwise_as_geometry(cell_type):
             assert 0.1 < inv.mean() < 0.9  # valid, folded and inverted cells
         assert np.array_equal(inv, inv_ref)
         assert np.array_equal(sj, sj_ref.min(axis=1))
+
+
+@pytest.mark.parametrize("cell_type", ["triangle", "quad"])
+def test_inverted_and_sj_2d_bitwise(cell_type):
+    """The coordinate-wise planar pass equals the (n, c, 2) form bit for bit."""
+    from metriccoarsen import cells as C
+    from metriccoarsen.collapse import _inverted_and_sj
+
+    ref = {"triangle": [(0, 0), (1, 0), (0, 1)], "quad": [(0, 0), (1, 0), (1, 1), (0, 1)]}[cell_type]
+    rng = np.random.default_rng(6)
+    n, k = 20000, C.NUM_NODES[cell_type]
+    sigma = rng.uniform(0, 0.6, (n, 1, 1))
+    pts = (np.array(ref, float)[None] + sigma * rng.standard_normal((n, k, 2))).reshape(-1, 2)
+    conn = np.arange(n * k).reshape(n, k)
+    cn = C.CORNERS[cell_type]
+    p = pts[conn]
+    vecs = [p[:, cn[:, j]] - p[:, cn[:, 0]] for j in (1, 2)]
+    d = vecs[0][..., 0] * vecs[1][..., 1] - vecs[0][..., 1] * vecs[1][..., 0]
+    den = np.ones(d.shape)
+    for w in vecs:
+        den = den * np.sqrt((w * w).sum(-1))
+    sj_ref = d / np.maximum(den, 1e-300)
+    if cell_type == "triangle":
+        sj_ref = sj_ref * (2.0 / np.sqrt(3.0))
+    for orient in (1.0, -1.0):
+        inv, sj = _inverted_and_sj(pts, cell_type, conn, orient)
+        if orient == 1.0:
+            assert 0.05 < inv.mean() < 0.95
+        assert np.array_equal(inv, (d * orient <= 0).any(axis=1))
+        assert np.array_equal(sj, sj_ref.min(axis=1))

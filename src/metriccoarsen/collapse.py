@@ -1145,6 +1145,8 @@ def _inverted_and_sj(points, cell_type, conn, orient):
     the same definitions as geometry.inverted_mask / geometry.scaled_jacobian."""
     if C.CELL_DIM[cell_type] == 3 and points.shape[1] == 3:
         return _inverted_and_sj_3d(points, cell_type, conn, orient)
+    if C.CELL_DIM[cell_type] == 2 and points.shape[1] == 2:
+        return _inverted_and_sj_2d(points, cell_type, conn, orient)
     cn = C.CORNERS[cell_type]
     p = points[conn]
     kk = p[:, cn[:, 0]]
@@ -1164,6 +1166,24 @@ def _inverted_and_sj(points, cell_type, conn, orient):
         sj = sj * (2.0 / np.sqrt(3.0))
     elif cell_type == "tetra":
         sj = sj * np.sqrt(2.0)
+    return inv, sj.min(axis=1)
+
+
+def _inverted_and_sj_2d(points, cell_type, conn, orient):
+    """Planar 2D cells of :func:`_inverted_and_sj`, one coordinate at a time
+    (the same operations in the same order as the (n, c, 2) form)."""
+    cn = C.CORNERS[cell_type]
+    X, Y = points[:, 0][conn], points[:, 1][conn]
+    kx, ky = X[:, cn[:, 0]], Y[:, cn[:, 0]]
+    V = [(X[:, cn[:, j]] - kx, Y[:, cn[:, j]] - ky) for j in (1, 2)]
+    d = V[0][0] * V[1][1] - V[0][1] * V[1][0]
+    inv = (d * orient <= 0).any(axis=1)
+    den = np.ones(d.shape)
+    for wx, wy in V:
+        den = den * np.sqrt(wx * wx + wy * wy)
+    sj = d / np.maximum(den, 1e-300)
+    if cell_type == "triangle":
+        sj = sj * (2.0 / np.sqrt(3.0))
     return inv, sj.min(axis=1)
 
 
