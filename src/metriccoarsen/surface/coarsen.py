@@ -107,6 +107,90 @@ def _qopt(Q, fallback):
     return x, ok
 
 
+_CI = np.array([0, 0, 0, 0, 1, 1, 1, 2, 2, 3])
+_CJ = np.array([0, 1, 2, 3, 1, 2, 3, 2, 3, 3])
+
+
+def _edge_costs(ea, eb, cnt, feat, free, curve, P, Q, qscale, shape_weight, Mo):
+    """Best collapse of edges (ea, eb) (M,): cost (M,) (inf: not allowed), position
+    X (M, 3), removed point U (M,), kept point V (M,). Placement among {a, b, midpoint,
+    QEM optimum} under the point classes (free / curve); cost = quadric error / qscale +
+    shape_weight x squared metric length (Mo (6, n) compact metrics of the points)."""
+    ok_edge = cnt <= 2
+    both_free = free[ea] & free[eb] & ok_edge
+    a_into_b = ok_edge & ((free[ea] & ~free[eb]) | (curve[ea] & feat))
+    b_into_a = ok_edge & ((free[eb] & ~free[ea]) | (curve[eb] & feat))
+    Cq = _compact(Q)
+    Cs = Cq[:, ea] + Cq[:, eb]  # (10, M) summed quadrics, no (M, 4, 4) temporaries
+    pa, pb = P[ea], P[eb]
+    mid = 0.5 * (pa + pb)
+    INF = np.inf
+    c_a = np.where(b_into_a | both_free, _cerr(Cs, pa), INF)  # keep a's position
+    c_b = np.where(a_into_b | both_free, _cerr(Cs, pb), INF)
+    c_m = np.where(both_free, _cerr(Cs, mid), INF)
+    xo, okq = _copt(Cs, mid)
+    L = np.linalg.norm(pb - pa, axis=1)
+    okq &= both_free & (np.linalg.norm(xo - mid, axis=1) < L)
+    c_o = np.where(okq, _cerr(Cs, xo), INF)
+    allc = np.stack([c_a, c_b, c_m, c_o], axis=1)
+    choice = np.argmin(allc, axis=1)
+    cost = allc[np.arange(len(ea)), choice]
+    X = np.where((choice == 0)[:, None], pa, np.where((choice == 1)[:, None], pb,
+                 np.where((choice == 2)[:, None], mid, xo)))
+    # removed u / kept v: choice 0 keeps a (removes b), otherwise removes a (keeps b)
+    U = np.where(choice == 0, eb, ea)
+    V = np.where(choice == 0, ea, eb)
+    cost = cost / qscale + shape_weight * _metric_len2(Mo, ea, eb, P)
+    return cost, X, U, V
+
+
+def _metric_len2(Mc, a, b, P):
+    """Squared edge lengths (E,) in the endpoint-averaged metric; Mc (6, n) compact
+    symmetric metrics (m00 m01 m02 m11 m12 m22)."""
+    d = P[b] - P[a]
+    d0, d1, d2 = (np.ascontiguousarray(d[:, i]) for i in range(3))
+    m = [Mc[k][a] + Mc[k][b] for k in range(6)]
+    return 0.5 * (m[0] * d0 * d0 + m[3] * d1 * d1 + m[5] * d2 * d2
+                  + 2.0 * (m[1] * d0 * d1 + m[2] * d0 * d2 + m[4] * d1 * d2))
+
+
+def _compact(Q):
+    """(10, n) contiguous rows q00 q01 q02 q03 q11 q12 q13 q22 q23 q33 of symmetric
+    quadrics Q (n, 4, 4)."""
+    Qf = Q.reshape(len(Q), 16)
+    return np.ascontiguousarray(Qf[:, _CI * 4 + _CJ].T)
+
+
+def _cerr(C, x):
+    """Quadric error (M,) of positions x (M, 3) under compact quadrics C (10, M)."""
+    x0, x1, x2 = (np.ascontiguousarray(x[:, i]) for i in range(3))
+    e = (C[0] * x0 * x0 + C[4] * x1 * x1 + C[7] * x2 * x2
+         + 2.0 * (C[1] * x0 * x1 + C[2] * x0 * x2 + C[5] * x1 * x2 + C[3] * x0 + C[6] * x1 + C[8] * x2) + C[9])
+    return np.maximum(e, 0.0)
+
+
+def _copt(C, fallback):
+    """QEM optimum (M, 3) of compact quadrics C (10, M) by the closed-form 3 x 3 inverse
+    (cofactors); rows with a near-singular system keep ``fallback``. Returns (x, ok)."""
+    a, b, c, d, e, f = C[0], C[1], C[2], C[4], C[5], C[7]
+    c00 = d * f - e * e
+    c01 = c * e - b * f
+    c02 = b * e - c * d
+    c11 = a * f - c * c
+    c12 = b * c - a * e
+    c22 = a * d - b * b
+    det = a * c00 + b * c01 + c * c02
+    ok = np.abs(det) > 1e-9 * (a + d + f) ** 3 + 1e-300
+    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+    g0, g1, g2 = C[3], C[6], C[8]
+    x = np.empty_like(fallback)
+    x[:, 0] = -(c00 * g0 + c01 * g1 + c02 * g2) * inv
+    x[:, 1] = -(c01 * g0 + c11 * g1 + c12 * g2) * inv
+    x[:, 2] = -(c02 * g0 + c12 * g1 + c22 * g2) * inv
+    x[~ok] = fallback[~ok]
+    return x, ok
+
+
 # --------------------------------------------------------------------------- main engine
 def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges=None, locked=None,
                       progress=None):
@@ -165,6 +249,7 @@ def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges
     Mm = K.mesh_metric(P, T, nrm)
     c2 = max(len(T) / max(o.target_faces, 1), 1.0)  # area factor = length factor^2
     M = K.intersect_metrics(Mm / c2, Mc)
+    Mcp = np.ascontiguousarray(M.reshape(len(M), 9)[:, [0, 1, 2, 4, 5, 8]].T)  # (6, N0) compact
     _, area0 = face_normals(P, T)
     qscale = o.tol**2 * max(float(area0.mean()), 1e-300)
 
@@ -177,6 +262,7 @@ def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges
     F_start = len(T)
     relaxed = 0
     pool_mult = 1.0
+    cache = None
     for it in range(o.max_passes):
         F = len(T)
         need = F - o.target_faces
@@ -189,32 +275,28 @@ def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges
         fval = np.bincount(ea[feat], minlength=n) + np.bincount(eb[feat], minlength=n)
         free = (fval == 0) & ~lock
         curve = (fval == 2) & ~lock
-        # ---------- candidates: remove u, keep v at position x
-        ok_edge = cnt <= 2
-        both_free = free[ea] & free[eb] & ok_edge
-        a_into_b = ok_edge & ((free[ea] & ~free[eb]) | (curve[ea] & feat))
-        b_into_a = ok_edge & ((free[eb] & ~free[ea]) | (curve[eb] & feat))
-        Qs = Q[ea] + Q[eb]
-        pa, pb = P[ea], P[eb]
-        mid = 0.5 * (pa + pb)
-        INF = np.inf
-        c_a = np.where(b_into_a | both_free, _qerr(Qs, pa), INF)  # keep a's position
-        c_b = np.where(a_into_b | both_free, _qerr(Qs, pb), INF)
-        c_m = np.where(both_free, _qerr(Qs, mid), INF)
-        xo, okq = _qopt(Qs, mid)
-        L = np.linalg.norm(pb - pa, axis=1)
-        okq &= both_free & (np.linalg.norm(xo - mid, axis=1) < L)
-        c_o = np.where(okq, _qerr(Qs, xo), INF)
-        allc = np.stack([c_a, c_b, c_m, c_o], axis=1)
-        choice = np.argmin(allc, axis=1)
-        cost = allc[np.arange(len(ea)), choice]
-        X = np.where((choice == 0)[:, None], pa, np.where((choice == 1)[:, None], pb,
-                     np.where((choice == 2)[:, None], mid, xo)))
-        # removed u / kept v: choice 0 keeps a (removes b), otherwise removes a (keeps b)
-        U = np.where(choice == 0, eb, ea)
-        V = np.where(choice == 0, ea, eb)
+        # ---------- candidates: remove u, keep v at position x (costs of the edges away
+        # from the last pass's collapses are carried over)
+        E = len(ea)
+        if cache is not None:
+            ck, ccost, cX, cU, cV = cache
+            j = np.minimum(np.searchsorted(ck, keys), max(len(ck) - 1, 0))
+            hit = ck[j] == keys if len(ck) else np.zeros(E, bool)
+            sub = np.flatnonzero(~hit)
+        else:
+            hit = np.zeros(E, bool)
+            sub = np.arange(E)
+        cost = np.empty(E)
+        X = np.empty((E, 3))
+        U = np.empty(E, np.int64)
+        V = np.empty(E, np.int64)
+        if hit.any():
+            jh = j[hit]
+            cost[hit], X[hit], U[hit], V[hit] = ccost[jh], cX[jh], cU[jh], cV[jh]
+        if len(sub):
+            cost[sub], X[sub], U[sub], V[sub] = _edge_costs(ea[sub], eb[sub], cnt[sub], feat[sub], free, curve,
+                                                            P, Q, qscale, o.shape_weight, Mcp[:, orig])
         fin = np.isfinite(cost)
-        cost = cost / qscale + o.shape_weight * K.metric_length2(M[orig], ea, eb, P)
         cand = np.flatnonzero(fin)
         if len(cand) == 0:
             info["stalled"] = True
@@ -237,11 +319,12 @@ def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges
         accepted = []
         blocked = np.zeros(n, bool)
         pool = cand
+        csr = _point_faces(T, n)
         for _vr in range(o.validation_rounds):
             w = _luby_rounds(pool, rank, U, V, T, n, o.luby_rounds, blocked=blocked)
             if len(w) == 0:
                 break
-            a = w[_valid(w, U, V, X, P, T, maxn, floor)]
+            a = w[_valid(w, U, V, X, P, T, maxn, floor, csr=csr)]
             accepted.append(a)
             mark = np.zeros(n, bool)
             mark[U[a]] = True
@@ -292,6 +375,16 @@ def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges
         fedges = comp[fedges]
         fedges = fedges[(fedges >= 0).all(axis=1)]
         P, Q, lock, orig = P[alive], Q[alive], lock[alive], orig[alive]
+        # carry the costs of edges with no point in the star of a collapse (their points,
+        # quadrics, classes and edge counts are unchanged; comp is monotone, so the
+        # relabelled keys stay sorted)
+        clean = ~blocked[ea] & ~blocked[eb]
+        ck = pack(comp[ea[clean]], comp[eb[clean]], len(P))
+        if len(ck) > 1 and not (ck[1:] > ck[:-1]).all():  # pragma: no cover - defensive
+            o_ = np.argsort(ck)
+            clean = np.flatnonzero(clean)[o_]
+            ck = ck[o_]
+        cache = (ck, cost[clean], X[clean], comp[U[clean]], comp[V[clean]])
         n = len(P)
         info["passes"] = it + 1
         info["collapses"] += len(accepted)
@@ -417,19 +510,26 @@ def _sin_min_angle(p0, p1, p2):
     return a2 * lmin / np.maximum(den, 1e-300), nn, a2, l0 + l1 + l2
 
 
-def _valid(cand, U, V, X, P, T, maxn, floor):
+def _point_faces(T, n):
+    """Point -> faces CSR of triangles T (F, 3): (vf (3F,) face ids grouped by point,
+    ptr (n + 1,), deg (n,))."""
+    flat = T.ravel()
+    order = np.argsort(flat, kind="stable")
+    deg = np.bincount(flat, minlength=n)
+    ptr = np.zeros(n + 1, np.int64)
+    np.cumsum(deg, out=ptr[1:])
+    return order // 3, ptr, deg
+
+
+def _valid(cand, U, V, X, P, T, maxn, floor, csr=None):
     """Geometric check of candidate collapses (u -> v at X) on their stars.
 
     Every surviving face of star(u) U star(v) must keep a non-degenerate area, turn its
     normal by less than ``maxn`` degrees, and keep its smallest angle at least
-    ``min(before, floor)``. Returns a (len(cand),) bool mask."""
+    ``min(before, floor)``. ``csr``: :func:`_point_faces` of T (computed when None).
+    Returns a (len(cand),) bool mask."""
     n = len(P)
-    flat = T.ravel()
-    order = np.argsort(flat, kind="stable")
-    vf = order // 3
-    deg = np.bincount(flat, minlength=n)
-    ptr = np.zeros(n + 1, np.int64)
-    np.cumsum(deg, out=ptr[1:])
+    vf, ptr, deg = _point_faces(T, n) if csr is None else csr
     m = len(cand)
     u, v = U[cand], V[cand]
     cid = np.arange(m)
@@ -472,6 +572,7 @@ def _luby_rounds(cand, rank, U, V, T, n, rounds, blocked=None):
     blocked = np.zeros(n, bool) if blocked is None else blocked.copy()
     alive = ~(blocked[U[cand]] | blocked[V[cand]])
     accepted = []
+    Ts = T
     for _ in range(rounds):
         c = cand[alive]
         if len(c) == 0:
@@ -480,16 +581,17 @@ def _luby_rounds(cand, rank, U, V, T, n, rounds, blocked=None):
         vb = np.full(n, BIG)
         np.minimum.at(vb, U[c], r)
         np.minimum.at(vb, V[c], r)
-        fb = vb[T].min(axis=1)
+        Ts = Ts[(vb[Ts] < BIG).any(axis=1)]  # only the stars of live candidates matter
+        fb = vb[Ts].min(axis=1)
         vb2 = np.full(n, BIG)
-        np.minimum.at(vb2, T.ravel(), np.repeat(fb, 3))
+        np.minimum.at(vb2, Ts.ravel(), np.repeat(fb, 3))
         win = (vb2[U[c]] == r) & (vb2[V[c]] == r)
         w = c[win]
         accepted.append(w)
         mark = np.zeros(n, bool)
         mark[U[w]] = True
         mark[V[w]] = True
-        blocked[T[mark[T].any(axis=1)].ravel()] = True
+        blocked[Ts[mark[Ts].any(axis=1)].ravel()] = True
         alive &= ~(blocked[U[cand]] | blocked[V[cand]])
     if not accepted:
         return np.zeros(0, np.int64)
