@@ -167,10 +167,13 @@ def _drop_doubled_faces(fd: dict) -> dict:
         if len(f) < 2:
             out[name] = f
             continue
-        _, first = np.unique(np.sort(f, axis=1), axis=0, return_index=True)
-        first = np.sort(first)
-        dropped += len(f) - len(first)
-        out[name] = f[first]
+        srt = np.sort(f, axis=1)
+        o = np.lexsort(srt.T[::-1])
+        so = srt[o]
+        rep = np.zeros(len(f), bool)
+        rep[o[1:]] = (so[1:] == so[:-1]).all(axis=1)  # a later copy of the previous row
+        dropped += int(rep.sum())
+        out[name] = f[~rep] if rep.any() else f
     if dropped:
         warnings.warn(f"dropped {dropped} doubled face(s) (same points as another face)", RuntimeWarning,
                       stacklevel=3)
@@ -248,7 +251,7 @@ def coarsen_surface(points, faces, *, target_ratio=0.5, target_faces=None, geom_
     tol = float(geom_tol) * max(bbox, 1e-300)
     has_quads = len(fd["quad"]) > 0
     tris = fd["triangle"]
-    if has_quads:
+    if has_quads and not keep_quads:
         tris = np.concatenate([tris, split_quads(P, fd["quad"])])
 
     def opts(target):

@@ -570,29 +570,31 @@ def _luby_rounds(cand, rank, U, V, T, n, rounds, blocked=None):
     bool: points already blocked (candidates touching them are out; not modified)."""
     BIG = np.iinfo(np.int64).max
     blocked = np.zeros(n, bool) if blocked is None else blocked.copy()
-    alive = ~(blocked[U[cand]] | blocked[V[cand]])
+    c = cand[~(blocked[U[cand]] | blocked[V[cand]])]
     accepted = []
     Ts = T
     for _ in range(rounds):
-        c = cand[alive]
         if len(c) == 0:
             break
         r = rank[c]
+        cu, cv = U[c], V[c]
         vb = np.full(n, BIG)
-        np.minimum.at(vb, U[c], r)
-        np.minimum.at(vb, V[c], r)
-        Ts = Ts[(vb[Ts] < BIG).any(axis=1)]  # only the stars of live candidates matter
-        fb = vb[Ts].min(axis=1)
+        np.minimum.at(vb, cu, r)
+        np.minimum.at(vb, cv, r)
+        g = vb[Ts]
+        live = (g < BIG).any(axis=1)  # only the stars of live candidates matter
+        Ts = Ts[live]
+        fb = g[live].min(axis=1)
         vb2 = np.full(n, BIG)
         np.minimum.at(vb2, Ts.ravel(), np.repeat(fb, 3))
-        win = (vb2[U[c]] == r) & (vb2[V[c]] == r)
+        win = (vb2[cu] == r) & (vb2[cv] == r)
         w = c[win]
         accepted.append(w)
         mark = np.zeros(n, bool)
         mark[U[w]] = True
         mark[V[w]] = True
         blocked[Ts[mark[Ts].any(axis=1)].ravel()] = True
-        alive &= ~(blocked[U[cand]] | blocked[V[cand]])
+        c = c[~(blocked[cu] | blocked[cv])]
     if not accepted:
         return np.zeros(0, np.int64)
     acc = np.concatenate(accepted)
