@@ -504,9 +504,9 @@ def chord_pass(st: QuadState, need, *, qscale, h2, shape_weight, maxn_deg, min_s
         ci = ci[: max(1, int(np.searchsorted(cs, pool_frac * need, side="right")))]
     rank = np.full(nc, BIG)
     rank[ci] = np.arange(len(ci))
-    # (chord, point) incidences: points of the chord's quads
-    # (duplicates are harmless for the independent set; no unique, one sort less)
-    acc = _luby(quads[qid].ravel(), np.repeat(lab, 4), rank, nc, n, weight=removed, need=need)
+    # (chord, point) incidences (duplicates are harmless for the independent set)
+    # the rungs (each edge crossed by one chord) cover every point of the chord's quads
+    acc = _luby(np.concatenate([ra, rb]), np.concatenate([rc, rc]), rank, nc, n, weight=removed, need=need)
     if len(acc) == 0:
         return 0, 0, smallest
     cs = np.cumsum(removed[acc])
@@ -848,6 +848,8 @@ def coarsen_quads(points, quads, tris, *, target_faces, tol, preserve_boundary=T
             rem = _pair_triangles(st, need)
             info["paired"] = info.get("paired", 0) + rem
             ng = rem
+        if rem == 0 and st.n_faces - target_faces <= max(0.005 * target_faces, 2):
+            break  # close enough: relaxing the checks for the last few faces is not worth it
         if rem == 0 and relax_creases and preserve_features and crease_deg < crease_max_deg:
             # stalled on creases: let the weakest go (smallest dihedral first)
             dropped = 0
