@@ -219,11 +219,16 @@ def _dedup_sorted(s: np.ndarray):
     k = s.shape[1]
     new = np.ones(s.shape, bool)
     new[:, 1:] = s[:, 1:] != s[:, :-1]
-    nd = new.sum(axis=1)
+    nd = np.ones(len(s), np.int64)
+    for j in range(1, k):
+        nd += new[:, j]
     out = {}
     for d in _codes(nd):
         rows = np.flatnonzero(nd == d)
-        out[int(d)] = (s[rows][new[rows]].reshape(len(rows), int(d)), rows)
+        if d == k:  # nothing merged: the rows as they are
+            out[int(d)] = (np.take(s, rows, axis=0), rows)
+        else:
+            out[int(d)] = (s[rows][new[rows]].reshape(len(rows), int(d)), rows)
     return out
 
 
