@@ -45,6 +45,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from ._topo import in_sorted, pack, unit
+from .coarsen import _cerr, _compact, _copt
 
 _HASH = np.uint64(0x9E3779B97F4A7C15)
 
@@ -194,7 +195,8 @@ def _place(a, b, is_feat_edge, free, curve, P, Q):
     x (M, 3) position, err (M,) quadric error (inf: not allowed)."""
     fa, fb = free[a], free[b]
     ca, cb = curve[a], curve[b]
-    Qs = Q[a] + Q[b]
+    Cq = _compact(Q)
+    Cs = Cq[:, a] + Cq[:, b]  # (10, M) summed quadrics
     pa, pb = P[a], P[b]
     mid = 0.5 * (pa + pb)
     both = fa & fb
@@ -202,13 +204,13 @@ def _place(a, b, is_feat_edge, free, curve, P, Q):
     keep_a_ok = both | (fb & ~fa) | (cb & is_feat_edge & ~fa)
     keep_b_ok = both | (fa & ~fb) | (ca & is_feat_edge & ~fb)
     INF = np.inf
-    e_a = np.where(keep_a_ok, _qerr(Qs, pa), INF)
-    e_b = np.where(keep_b_ok, _qerr(Qs, pb), INF)
-    e_m = np.where(both, _qerr(Qs, mid), INF)
-    xo, okq = _qopt(Qs, mid)
+    e_a = np.where(keep_a_ok, _cerr(Cs, pa), INF)
+    e_b = np.where(keep_b_ok, _cerr(Cs, pb), INF)
+    e_m = np.where(both, _cerr(Cs, mid), INF)
+    xo, okq = _copt(Cs, mid)
     L = np.linalg.norm(pb - pa, axis=1)
     okq &= both & (np.linalg.norm(xo - mid, axis=1) < 0.75 * L)
-    e_o = np.where(okq, _qerr(Qs, xo), INF)
+    e_o = np.where(okq, _cerr(Cs, xo), INF)
     allc = np.stack([e_a, e_b, e_m, e_o], axis=1)
     ch = np.argmin(allc, axis=1)
     err = allc[np.arange(len(a)), ch]
@@ -480,9 +482,8 @@ def chord_pass(st: QuadState, need, *, qscale, h2, shape_weight, maxn_deg, min_s
     # cost
     pa, pb = st.P[ra], st.P[rb]
     L2 = ((pa - pb) ** 2).sum(axis=1) / h2
-    h = np.concatenate([np.where(fa_[:, None] & fb_[:, None], 0.5 * (pa + pb), np.where(fa_[:, None], pb, pa)),
-                        np.ones((len(ra), 1))], axis=1)
-    err = _qerr_sum(st.Q, ra, rb, h[:, :3])
+    xr = np.where(fa_[:, None] & fb_[:, None], 0.5 * (pa + pb), np.where(fa_[:, None], pb, pa))
+    err = _qerr_sum(st.Q, ra, rb, xr)
     emax = -group_min(rc, -np.maximum(err, 0.0), nc, 0.0)
     lmean = np.bincount(rc, weights=L2, minlength=nc) / np.maximum(np.bincount(rc, minlength=nc), 1)
     cost = emax / qscale + shape_weight * lmean
