@@ -329,7 +329,7 @@ def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges
             mark = np.zeros(n, bool)
             mark[U[a]] = True
             mark[V[a]] = True
-            blocked[T[mark[T].any(axis=1)].ravel()] = True
+            blocked[T[mark[T[:, 0]] | mark[T[:, 1]] | mark[T[:, 2]]].ravel()] = True
             done = np.zeros(len(ea), bool)
             done[w] = True
             pool = pool[~done[pool] & ~blocked[U[pool]] & ~blocked[V[pool]]]
@@ -581,19 +581,20 @@ def _luby_rounds(cand, rank, U, V, T, n, rounds, blocked=None):
         vb = np.full(n, BIG)
         np.minimum.at(vb, cu, r)
         np.minimum.at(vb, cv, r)
-        g = vb[Ts]
-        live = (g < BIG).any(axis=1)  # only the stars of live candidates matter
-        Ts = Ts[live]
-        fb = g[live].min(axis=1)
+        # column-wise reductions (axis=1 reductions over 3 columns are slow)
+        fb = np.minimum(np.minimum(vb[Ts[:, 0]], vb[Ts[:, 1]]), vb[Ts[:, 2]])
+        live = fb < BIG  # only the stars of live candidates matter
+        Ts, fb = Ts[live], fb[live]
         vb2 = np.full(n, BIG)
-        np.minimum.at(vb2, Ts.ravel(), np.repeat(fb, 3))
+        for k in range(3):
+            np.minimum.at(vb2, Ts[:, k], fb)
         win = (vb2[cu] == r) & (vb2[cv] == r)
         w = c[win]
         accepted.append(w)
         mark = np.zeros(n, bool)
         mark[U[w]] = True
         mark[V[w]] = True
-        blocked[Ts[mark[Ts].any(axis=1)].ravel()] = True
+        blocked[Ts[mark[Ts[:, 0]] | mark[Ts[:, 1]] | mark[Ts[:, 2]]].ravel()] = True
         c = c[~(blocked[cu] | blocked[cv])]
     if not accepted:
         return np.zeros(0, np.int64)
