@@ -132,14 +132,21 @@ def _edge_costs(ea, eb, cnt, feat, free, curve, P, Q, qscale, shape_weight, Mo):
     L = np.linalg.norm(pb - pa, axis=1)
     okq &= both_free & (np.linalg.norm(xo - mid, axis=1) < L)
     c_o = np.where(okq, _cerr(Cs, xo), INF)
-    allc = np.stack([c_a, c_b, c_m, c_o], axis=1)
-    choice = np.argmin(allc, axis=1)
-    cost = allc[np.arange(len(ea)), choice]
-    X = np.where((choice == 0)[:, None], pa, np.where((choice == 1)[:, None], pb,
-                 np.where((choice == 2)[:, None], mid, xo)))
+    # best of the four (first minimum on ties, as argmin), without (M, 4) temporaries
+    cost = c_a
+    choice = np.zeros(len(ea), np.int8)
+    for k, ck in ((1, c_b), (2, c_m), (3, c_o)):
+        better = ck < cost
+        cost = np.where(better, ck, cost)
+        choice[better] = k
+    X = xo
+    for k, pk in ((0, pa), (1, pb), (2, mid)):
+        sel = choice == k
+        X[sel] = pk[sel]
     # removed u / kept v: choice 0 keeps a (removes b), otherwise removes a (keeps b)
-    U = np.where(choice == 0, eb, ea)
-    V = np.where(choice == 0, ea, eb)
+    c0 = choice == 0
+    U = np.where(c0, eb, ea)
+    V = np.where(c0, ea, eb)
     cost = cost / qscale + shape_weight * _metric_len2(Mo, ea, eb, P)
     return cost, X, U, V
 
