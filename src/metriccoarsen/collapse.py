@@ -59,6 +59,14 @@ next call, mapped through ``fine_to_coarse``); a candidate whose removed or
 kept point was removed by another accepted group also ends as CONFLICT.
 Groups still undecided after ``max_rounds`` rounds end as CONFLICT.
 
+Cost: each round is a fixed number of array passes over the stars of the
+candidates and their one-ring (the touched part of the mesh), except the
+independent set, whose iterations after the first only re-examine the
+neighbours of the groups decided in the previous one (see
+``_independent_groups``), and the face checks, which only build the rows that
+can change the outcome of a group not yet failed. benchmarks/README.md,
+section "collapse", has the figures.
+
 Compaction happens once per call: vanished cells and facets are dropped,
 points renumbered with a cumulative sum, parent maps composed, point data
 taken from the surviving (kept) points and cell data / zones from the parent
