@@ -16,10 +16,13 @@ Method (see :mod:`.coarsen` for the engine, :mod:`.curvature` for the metric):
 * borders, edges with dihedral angle > ``feature_angle`` and user ``feature_edges``
   are curves: their points move only along them (collapse onto a neighbour on the
   same curve), corners (1 or >= 3 curve edges, non-manifold points) never move;
-* quads (``keep_quads=True``): quads are split into triangle pairs, the triangles
-  coarsened, then recombined into quads by a maximal matching on the dual graph
-  (:mod:`.quads`); the loop adjusts the triangle target until the *face* count
+* quads (``keep_quads=True``): poly-chord, quad-diagonal and triangle-pair edge
+  collapses (:mod:`.chords`), relaxing the weakest creases when they stall; only
+  when those still stop above 105 % of the target: split into triangle pairs,
+  coarsen the triangles, recombine into quads by a maximal matching on the dual
+  graph (:mod:`.quads`), the triangle target adjusted until the *face* count
   lands on the target.
+* exactly doubled input faces (same point set) are dropped (with a warning).
 * point data: mean over the merged fine points (:mod:`.attributes`).
 """
 

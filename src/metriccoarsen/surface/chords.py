@@ -32,7 +32,15 @@ prune iterations of the dry run):
    non-convex; every group touching a bad face is dropped and the rest is
    checked again;
 6. when the remaining face count to remove is below the smallest chord (or no
-   chord is valid), the same machinery runs on quad diagonals (one face each).
+   chord is valid), the same machinery runs on quad diagonals (one face each),
+   then on edges between two triangles (both vanish, quads stay quads);
+7. when every operator stalls above the target, the weakest creases are relaxed
+   (:func:`_relax_creases`: crease edges whose dihedral angle on the current mesh
+   is below ``feature_angle + k x crease_step_deg``, up to ``crease_max_deg``;
+   borders and user feature edges never), the corners are recomputed and the
+   operators go on; the creases' constraint planes stay in the quadrics, which
+   holds the shape. Then the normal-turn limit is relaxed, then triangle pairs
+   are merged into quads. Within 0.5 % of the target the loop just stops.
 
 Reductions use sorting + ``reduceat``/``bincount`` rather than ``ufunc.at``
 (slow on numpy 1.26, which Blender bundles).

@@ -18,15 +18,18 @@ Luby rounds):
    feature edges, non-manifold) never moves. Cost = quadric error (normalised
    by tol^2 x mean face area) + ``shape_weight`` x squared length of the edge in
    the target metric (so that in flat parts the shortest edges go first and
-   faces stay well shaped).
-3. *Independent batch*: Luby rounds with deterministic priorities (rank of the
-   cost, ties by edge index). A candidate wins when it has the smallest rank over
+   faces stay well shaped). Quadrics are summed in a compact (10, E) form and the
+   optimum is the closed-form 3 x 3 inverse; the costs of edges with no point in
+   the star of the previous pass's collapses are carried over.
+3. *Independent batch*: link condition on the pool (common neighbours == faces on
+   the edge), then Luby rounds with deterministic priorities (rank of the cost,
+   ties by edge index). A candidate wins when it has the smallest rank over
    every face in its star (faces touching either end). Winners' stars are
    disjoint, so each can be checked and accepted or rejected alone.
-4. *Check* (mechanism): link condition (common neighbours == faces on the edge),
-   no normal of a surviving star face turning by more than ``max_normal_deg``
-   (default 60 deg), no degenerate face, no face whose smallest angle falls
-   below ``min(before, angle_floor_deg)``.
+4. *Check* (mechanism), on the winners only: no normal of a surviving star face
+   turning by more than ``max_normal_deg`` (default 60 deg), no degenerate face,
+   no face whose smallest angle falls below ``min(before, angle_floor_deg)``.
+   The neighbours of rejected winners compete again (``validation_rounds``).
 5. *Apply + compact* once per pass: ``remap[u] = v``; drop the two (one at a
    border) vanished faces; renumber; compose ``fine_to_coarse``. The last pass is
    trimmed by rank so the face count lands on the target.
