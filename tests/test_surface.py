@@ -275,3 +275,32 @@ def test_rows_in_exact_for_large_indices():
     B = np.array([[1, 2, 3], [big, big + 1, big + 2], [big - 1, 5, big + 8]], np.int64)
     assert rows_in(A, B).tolist() == [True, True, False, False]
     assert rows_in(A[:0], B).shape == (0,)
+
+
+def test_relax_creases_drops_only_weak_creases():
+    from metriccoarsen.surface._topo import pack
+    from metriccoarsen.surface.chords import QuadState, _relax_creases
+
+    # a strip of 4 unit quads folded along its 3 interior edges; the normals turn by
+    # 70, 100 and 130 deg at x-edges 1, 2, 3
+    turns = np.radians([0.0, 70.0, 100.0, 130.0])
+    heading = np.cumsum(turns)
+    xs = [np.zeros(2)]
+    for h in heading:
+        xs.append(xs[-1] + np.array([np.cos(h), np.sin(h)]))
+    xs = np.array(xs)  # (5, 2) fold profile in the (x, z) plane
+    P = np.array([[x, y, z] for (x, z) in xs for y in (0.0, 1.0)])
+    quads = np.array([[2 * i, 2 * i + 2, 2 * i + 3, 2 * i + 1] for i in range(4)], np.int64)
+    folds = np.array([[2 * i, 2 * i + 1] for i in (1, 2, 3)], np.int64)
+    border = np.array([[0, 1], [8, 9]] + [[2 * i + s, 2 * i + 2 + s] for i in range(4) for s in (0, 1)], np.int64)
+    fedges = np.concatenate([folds, border])
+    st = QuadState(P, quads, np.zeros((0, 3), np.int64), fedges, np.zeros(len(P), bool), np.zeros((len(P), 4, 4)))
+    st.hard = np.r_[np.zeros(3, bool), np.ones(len(border), bool)]
+    st.fkeys = np.unique(pack(fedges[:, 0], fedges[:, 1], len(P)))
+    assert _relax_creases(st, 60.0, 60.0) == 0
+    assert _relax_creases(st, 90.0, 60.0) == 1  # the 70 deg fold
+    left = {tuple(e) for e in st.fedges[~st.hard].tolist()}
+    assert left == {(4, 5), (6, 7)}
+    assert _relax_creases(st, 150.0, 60.0) == 2
+    assert len(st.fedges) == len(border) and st.hard.all()  # borders are never relaxed
+    assert len(st.fkeys) == len(border)
