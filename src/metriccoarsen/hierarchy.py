@@ -326,6 +326,7 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
             mask &= ~(dn[e[:, j]] & (np.abs((v * hd[e[:, j]]).sum(1)) >= 0.7))
         c = SH.sheet_candidates(cur, active=None, metric=cur_arr(a.coarse_metric), max_length=SHEET_MAX_LENGTH,
                                 seed=opts.seed + sweep, protect=SH.sheet_protect(cur), edge_mask=mask)
+        c = _drop_lone_hex_edges(cur, c)
         res = run(c, f"sheets{sweep}", SH.sheet_protect(cur), min_quality=0.0 if not opts.isotropic else opts.min_quality)
         if res is None or not np.asarray(res.accepted).any():
             break
@@ -353,6 +354,7 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
                 break
             c = SH.sheet_candidates(cur, active=None, metric=cur_arr(a.coarse_metric), seed=opts.seed + 11 + sweep,
                                     protect=SH.sheet_protect(cur), edge_mask=mask)
+            c = _drop_lone_hex_edges(cur, c)
             res = run(c, f"aligned_pieces{sweep}", SH.sheet_protect(cur), min_quality=0.0)
             if res is None or not np.asarray(res.accepted).any():
                 break
@@ -422,6 +424,29 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
                             coarse_analysis=ac))
     rep["stages"] = stage_counts
     return cur, f2c, pp, rep, ac
+
+
+def _drop_lone_hex_edges(mesh, c):
+    """Leave out the groups that collapse a single edge of a hexahedron: a
+    hexahedron with one collapsed edge is a 7-node cell, ILLEGAL in the
+    transition table, so the mechanism would only spend rounds refusing it."""
+    hexes = [b.data for b in mesh.cells if b.type == "hexahedron" and len(b)]
+    if not hexes or len(c) == 0:
+        return c
+    from . import cells as C
+    from . import selection as S
+
+    n = mesh.n_points
+    he = np.concatenate([h[:, C.EDGES["hexahedron"]].reshape(-1, 2) for h in hexes])
+    hk = np.unique(np.minimum(he[:, 0], he[:, 1]) * n + np.maximum(he[:, 0], he[:, 1]))
+    size = np.bincount(c.group)
+    lone = size[c.group] == 1
+    ck = np.minimum(c.remove, c.keep) * n + np.maximum(c.remove, c.keep)
+    bad = lone & np.isin(ck, hk)
+    if not bad.any():
+        return c
+    k = ~bad
+    return S.Candidates(c.remove[k], c.keep[k], c.group[k], c.priority[k], c.kind[k])
 
 
 def _structured_only(mesh) -> np.ndarray:
