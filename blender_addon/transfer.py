@@ -73,23 +73,29 @@ def match_parents(fine_flat, fine_starts, fine_sizes, coarse_flat, coarse_starts
 
 def uv_islands(fine_flat, fine_starts, fine_sizes, uv, *, tol=1e-6):
     """(F,) island id per fine face: faces joined through edges whose two
-    corners have the same UVs on both sides."""
+    corners have the same UVs on both sides.
+
+    Half-edges (corner i -> next corner) are paired through one int64 key per
+    undirected edge (one sort); a pair continues the island when the UVs at
+    each of its two points agree within ``tol``.
+    """
     F = len(fine_starts)
     face = np.repeat(np.arange(F), fine_sizes)
     nxt = np.arange(len(fine_flat)) + 1
     last = fine_starts + fine_sizes - 1
     nxt[last] = fine_starts
     a, b = fine_flat, fine_flat[nxt]
-    lo, hi = np.minimum(a, b), np.maximum(a, b)
-    uva = np.where((a <= b)[:, None], uv, uv[nxt])
-    uvb = np.where((a <= b)[:, None], uv[nxt], uv)
-    q = np.round(np.c_[uva, uvb] / tol).astype(np.int64)
-    key = np.c_[lo, hi, q]
-    order = np.lexsort(key.T[::-1])
-    s = key[order]
-    same = np.r_[False, (s[1:] == s[:-1]).all(axis=1)]
-    i1 = order[np.flatnonzero(same)]
-    i0 = order[np.flatnonzero(same) - 1]
+    n = int(fine_flat.max()) + 1 if len(fine_flat) else 1
+    fwd = a <= b
+    key = np.where(fwd, a, b).astype(np.int64) * n + np.where(fwd, b, a)
+    uv_lo = np.where(fwd[:, None], uv, uv[nxt])  # UV at the smaller point id of the edge
+    uv_hi = np.where(fwd[:, None], uv[nxt], uv)
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    same = ks[1:] == ks[:-1]
+    i0, i1 = order[:-1][same], order[1:][same]
+    cont = (np.abs(uv_lo[i0] - uv_lo[i1]).max(axis=1) <= tol) & (np.abs(uv_hi[i0] - uv_hi[i1]).max(axis=1) <= tol)
+    i0, i1 = i0[cont], i1[cont]
     A = sp.csr_matrix((np.ones(len(i0)), (face[i0], face[i1])), shape=(F, F))
     return connected_components(A, directed=False)[1]
 
