@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..geometry import cross3  # component-wise, ~4x faster than np.cross here
+
 
 def edge_table(faces: np.ndarray, n: int):
     """Unique undirected edges of a triangle mesh.
@@ -45,7 +47,7 @@ def in_sorted(keys: np.ndarray, table: np.ndarray) -> np.ndarray:
 def face_normals(points: np.ndarray, faces: np.ndarray):
     """Unnormalised normals (F, 3) (length = 2 x area) and areas (F,)."""
     p = points[faces]
-    n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    n = cross3(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
     return n, 0.5 * np.linalg.norm(n, axis=1)
 
 
@@ -83,7 +85,7 @@ def min_angles_deg(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
     def ang(u, v):
         cu = np.einsum("ij,ij->i", u, v)
-        cr = np.linalg.norm(np.cross(u, v), axis=1)
+        cr = np.linalg.norm(cross3(u, v), axis=1)
         return np.degrees(np.arctan2(cr, cu))
 
     return np.minimum(np.minimum(ang(a, -c), ang(b, -a)), ang(c, -b))

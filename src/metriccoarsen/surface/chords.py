@@ -49,6 +49,8 @@ Reductions use sorting + ``reduceat``/``bincount`` rather than ``ufunc.at``
 from __future__ import annotations
 
 import numpy as np
+
+from ..geometry import cross3  # component-wise, ~4x faster than np.cross here
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
@@ -90,7 +92,7 @@ def quadrics(points, quads, tris, fa=None, fb=None, fface_normal=None):
         t += [quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]]
     T = np.concatenate(t)
     p0, p1, p2 = points[T[:, 0]], points[T[:, 1]], points[T[:, 2]]
-    nn = np.cross(p1 - p0, p2 - p0)
+    nn = cross3(p1 - p0, p2 - p0)
     area = 0.5 * np.linalg.norm(nn, axis=1)
     nu = unit(nn)
     planes = [np.c_[nu, -np.einsum("ij,ij->i", nu, p0)]]
@@ -98,7 +100,7 @@ def quadrics(points, quads, tris, fa=None, fb=None, fface_normal=None):
     idx = [T]
     if fa is not None and len(fa):
         e = points[fb] - points[fa]
-        cn = unit(np.cross(e, fface_normal))
+        cn = unit(cross3(e, fface_normal))
         l2 = np.einsum("ij,ij->i", e, e)
         we = l2 * 10.0 * max(float(area.mean()), 1e-300) / max(float(l2.mean()), 1e-300)
         planes.append(np.c_[cn, -np.einsum("ij,ij->i", cn, points[fa])])
@@ -235,7 +237,7 @@ def _newell(Pq):
     if Pq.shape[1] == 3:
         d2 = Pq[:, 2] - Pq[:, 1]
         d1 = Pq[:, 1] - Pq[:, 0]
-    return np.cross(d1, d2)
+    return cross3(d1, d2)
 
 
 def _folded(Pq, nrm, strict=False):
@@ -244,7 +246,7 @@ def _folded(Pq, nrm, strict=False):
     two triangles facing ``nrm``: viewers and other tools split along either diagonal),
     otherwise (default) only quads whose both triangulations fold (bow-ties, strongly reflex)."""
     def up(i, j, k):
-        return np.einsum("mi,mi->m", np.cross(Pq[:, j] - Pq[:, i], Pq[:, k] - Pq[:, i]), nrm) > 0
+        return np.einsum("mi,mi->m", cross3(Pq[:, j] - Pq[:, i], Pq[:, k] - Pq[:, i]), nrm) > 0
     s02 = up(0, 1, 2) & up(0, 2, 3)
     s13 = up(1, 2, 3) & up(1, 3, 0)
     return ~(s02 & s13) if strict else ~(s02 | s13)
@@ -254,7 +256,7 @@ def _corner_ok(Pq, nrm):
     """(M, 4) convex-corner mask of quads Pq (M, 4, 3) relative to normals nrm."""
     prev = np.roll(Pq, 1, axis=1) - Pq
     nxt = np.roll(Pq, -1, axis=1) - Pq
-    c = np.cross(nxt, prev)
+    c = cross3(nxt, prev)
     return np.einsum("mki,mi->mk", c, nrm) > 0
 
 
@@ -831,7 +833,7 @@ def coarsen_quads(points, quads, tris, *, target_faces, tol, preserve_boundary=T
     F0 = st.n_faces
     tp = [quads[:, [0, 1, 2]], quads[:, [0, 2, 3]], tris]
     T = np.concatenate(tp)
-    area = 0.5 * np.linalg.norm(np.cross(P[T[:, 1]] - P[T[:, 0]], P[T[:, 2]] - P[T[:, 0]]), axis=1)
+    area = 0.5 * np.linalg.norm(cross3(P[T[:, 1]] - P[T[:, 0]], P[T[:, 2]] - P[T[:, 0]]), axis=1)
     mean_face = float(area.sum()) / max(F0, 1)
     qscale = tol**2 * max(mean_face, 1e-300)
     h2 = max(mean_face * F0 / max(target_faces, 1), 1e-300)

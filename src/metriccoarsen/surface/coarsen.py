@@ -42,6 +42,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..geometry import cross3  # component-wise, ~4x faster than np.cross here
+
 from . import curvature as K
 from ._topo import dihedral_feature_edges, edge_table, face_normals, in_sorted, min_angles_deg, pack, unit
 
@@ -82,7 +84,7 @@ def _initial_quadrics(points, faces, fa, fb, face_of_fedge):
     if len(fa):
         # constraint planes through each feature edge, perpendicular to an adjacent face
         e = points[fb] - points[fa]
-        cn = unit(np.cross(e, nu[face_of_fedge]))
+        cn = unit(cross3(e, nu[face_of_fedge]))
         w = np.einsum("ij,ij->i", e, e) * 10.0 * max(float(np.mean(area)), 1e-300) / max(
             float(np.mean(np.einsum("ij,ij->i", e, e))), 1e-300
         )
@@ -618,6 +620,6 @@ def _tri_min_angle(p):
     c = p[:, 0] - p[:, 2]
 
     def ang(x, y):
-        return np.degrees(np.arctan2(np.linalg.norm(np.cross(x, y), axis=1), np.einsum("ij,ij->i", x, y)))
+        return np.degrees(np.arctan2(np.linalg.norm(cross3(x, y), axis=1), np.einsum("ij,ij->i", x, y)))
 
     return np.minimum(np.minimum(ang(a, -c), ang(b, -a)), ang(c, -b))

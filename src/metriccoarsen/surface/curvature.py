@@ -24,6 +24,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..geometry import cross3  # component-wise, ~4x faster than np.cross here
+
 from ._topo import face_normals, unit
 
 
@@ -39,8 +41,8 @@ def vertex_normals(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
 def tangent_frame(n: np.ndarray):
     """Two unit tangents (N, 3) orthogonal to the unit normals ``n``."""
     helper = np.where(np.abs(n[:, :1]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
-    t1 = unit(np.cross(n, helper))
-    t2 = np.cross(n, t1)
+    t1 = unit(cross3(n, helper))
+    t2 = cross3(n, t1)
     return t1, t2
 
 
@@ -96,7 +98,7 @@ def curvature_tensors(points: np.ndarray, faces: np.ndarray, ea: np.ndarray, eb:
     nv = np.linalg.norm(v1, axis=1)
     v1 = np.where(nv[:, None] > 1e-300, v1 / np.where(nv > 0, nv, 1)[:, None], np.array([[1.0, 0.0]]))
     D1 = v1[:, :1] * t1 + v1[:, 1:] * t2
-    D2 = np.cross(nrm, D1)
+    D2 = cross3(nrm, D1)
     return np.stack([kmax, kmin], axis=1), np.stack([D1, D2], axis=1), nrm
 
 
@@ -105,7 +107,7 @@ def curvature_metric(k: np.ndarray, d: np.ndarray, tol: float, *, h_max: float) 
     ``min(h_max, sqrt(8 tol / |k_i|))``; the normal direction gets size ``h_max``."""
     lam = np.maximum(np.abs(k) / (8.0 * tol), 1.0 / h_max**2)  # (N, 2) = 1 / h^2
     M = np.einsum("ni,nia,nib->nab", lam, d, d)
-    nrm = np.cross(d[:, 0], d[:, 1])
+    nrm = cross3(d[:, 0], d[:, 1])
     return M + (1.0 / h_max**2) * nrm[:, :, None] * nrm[:, None, :]
 
 

@@ -25,6 +25,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..geometry import cross3  # component-wise, ~4x faster than np.cross here
+
 from ._topo import edge_table, face_normals, in_sorted, unit
 
 
@@ -42,7 +44,7 @@ def split_quads(points, quads):
 def _angles(p):
     prev = np.roll(p, 1, axis=1) - p
     nxt = np.roll(p, -1, axis=1) - p
-    cr = np.linalg.norm(np.cross(prev, nxt), axis=2)
+    cr = np.linalg.norm(cross3(prev, nxt), axis=2)
     return np.degrees(np.arctan2(cr, np.einsum("fki,fki->fk", prev, nxt)))
 
 
@@ -85,8 +87,8 @@ def recombine(points, tris, *, feature_keys=None, max_dihedral_deg=40.0, max_cor
     fn = unit(fn)
     dih = np.einsum("ij,ij->i", fn[f0], fn[f1])
     # convexity: the other diagonal's triangles must face the same way as the pair
-    na = unit(np.cross(points[x] - points[o0], points[o1] - points[o0]))
-    nb = unit(np.cross(points[y] - points[o1], points[o0] - points[o1]))
+    na = unit(cross3(points[x] - points[o0], points[o1] - points[o0]))
+    nb = unit(cross3(points[y] - points[o1], points[o0] - points[o1]))
     avg = unit(fn[f0] + fn[f1])
     convex = (np.einsum("ij,ij->i", na, avg) > 0.2) & (np.einsum("ij,ij->i", nb, avg) > 0.2)
     ok = (consistent & convex & (dih > np.cos(np.radians(max_dihedral_deg)))

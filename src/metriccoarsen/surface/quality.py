@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..geometry import cross3  # component-wise, ~4x faster than np.cross here
+
 from ._topo import unit
 
 
@@ -17,7 +19,7 @@ def _corner_angles(points, poly):
     p = points[poly]
     prev = np.roll(p, 1, axis=1) - p
     nxt = np.roll(p, -1, axis=1) - p
-    cr = np.linalg.norm(np.cross(prev, nxt), axis=2)
+    cr = np.linalg.norm(cross3(prev, nxt), axis=2)
     dt = np.einsum("fki,fki->fk", prev, nxt)
     return np.degrees(np.arctan2(cr, dt))
 
@@ -67,9 +69,9 @@ def flipped_faces(points, faces: dict, ref_points, ref_faces, *, max_deg: float 
     tri = triangulate(faces)
     rt = np.asarray(ref_faces)
     rc = ref_points[rt].mean(axis=1)
-    rn = unit(np.cross(ref_points[rt[:, 1]] - ref_points[rt[:, 0]], ref_points[rt[:, 2]] - ref_points[rt[:, 0]]))
+    rn = unit(cross3(ref_points[rt[:, 1]] - ref_points[rt[:, 0]], ref_points[rt[:, 2]] - ref_points[rt[:, 0]]))
     c = points[tri].mean(axis=1)
-    n = unit(np.cross(points[tri[:, 1]] - points[tri[:, 0]], points[tri[:, 2]] - points[tri[:, 0]]))
+    n = unit(cross3(points[tri[:, 1]] - points[tri[:, 0]], points[tri[:, 2]] - points[tri[:, 0]]))
     _, idx = cKDTree(rc).query(c, k=min(4, len(rc)))
     idx = np.atleast_2d(idx.T).T
     best = np.max(np.einsum("fi,fki->fk", n, rn[idx]), axis=1)
