@@ -108,15 +108,7 @@ BC_NAME: dict[int, str] = {}
 for _n, _c in BC_CODE.items():
     BC_NAME.setdefault(_c, _n)
 
-#: node permutation that mirrors a cell (reverses its orientation), VTK order
-_MIRROR = {
-    "triangle": [0, 2, 1],
-    "quad": [0, 3, 2, 1],
-    "tetra": [0, 2, 1, 3],
-    "pyramid": [0, 3, 2, 1, 4],
-    "wedge": [0, 2, 1, 3, 5, 4],
-    "hexahedron": [0, 3, 2, 1, 4, 7, 6, 5],
-}
+from ..geometry import MIRROR as _MIRROR  # node permutation reversing a cell's orientation
 
 #: face counts (line, triangle, quad) of each cell type
 _SIGNATURE = {

@@ -331,15 +331,7 @@ def _scan(t: _Text):
     return zones, nzone, gdime
 
 
-#: node permutation that mirrors a cell (reverses its orientation), VTK order
-_MIRROR = {
-    "triangle": [0, 2, 1],
-    "quad": [0, 3, 2, 1],
-    "tetra": [0, 2, 1, 3],
-    "pyramid": [0, 3, 2, 1, 4],
-    "wedge": [0, 2, 1, 3, 5, 4],
-    "hexahedron": [0, 3, 2, 1, 4, 7, 6, 5],
-}
+from ..geometry import MIRROR as _MIRROR  # noqa: E402  node permutation reversing a cell's orientation
 
 
 def reorient(mesh: HybridMesh) -> HybridMesh:
