@@ -55,7 +55,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from ._topo import in_sorted, pack, unit
-from .coarsen import _cerr, _compact, _copt
+from .coarsen import _CI, _CJ, _cerr, _compact, _copt
 
 _HASH = np.uint64(0x9E3779B97F4A7C15)
 
@@ -81,11 +81,12 @@ def group_min(keys: np.ndarray, vals: np.ndarray, n: int, fill) -> np.ndarray:
     return out
 
 
-def quadrics(points, quads, tris, fa=None, fb=None, fface_normal=None):
-    """Garland-Heckbert quadrics (n, 4, 4) from the face planes (quads through their
-    two triangles (0,1,2), (0,2,3)), area weighted, plus planes through feature
-    edges ``fa-fb`` perpendicular to the surface (normal ``fface_normal`` (K, 3)),
-    accumulated with ``bincount``."""
+def quadrics_compact(points, quads, tris, fa=None, fb=None, fface_normal=None):
+    """Garland-Heckbert quadrics in compact form (10, n) float64 (rows q00 q01 q02 q03
+    q11 q12 q13 q22 q23 q33, as :func:`.coarsen._compact`) from the face planes (quads
+    through their two triangles (0,1,2), (0,2,3)), area weighted, plus planes through
+    feature edges ``fa-fb`` perpendicular to the surface (normal ``fface_normal``
+    (K, 3)). Accumulated by one sparse (point x plane) product."""
     n = len(points)
     t = [tris]
     if len(quads):
@@ -93,7 +94,7 @@ def quadrics(points, quads, tris, fa=None, fb=None, fface_normal=None):
     T = np.concatenate(t)
     p0, p1, p2 = points[T[:, 0]], points[T[:, 1]], points[T[:, 2]]
     nn = cross3(p1 - p0, p2 - p0)
-    area = 0.5 * np.linalg.norm(nn, axis=1)
+    area = 0.5 * np.sqrt(np.einsum("ij,ij->i", nn, nn))
     nu = unit(nn)
     planes = [np.c_[nu, -np.einsum("ij,ij->i", nu, p0)]]
     w = [area]
@@ -106,18 +107,28 @@ def quadrics(points, quads, tris, fa=None, fb=None, fface_normal=None):
         planes.append(np.c_[cn, -np.einsum("ij,ij->i", cn, points[fa])])
         w.append(we)
         idx.append(np.c_[fa, fb])
-    Q = np.zeros((n, 4, 4))
+    C = np.zeros((10, n))
     for pl, ww, ix in zip(planes, w, idx):
-        for i in range(4):
-            for j in range(i, 4):
-                v = ww * pl[:, i] * pl[:, j]
-                acc = np.zeros(n)
-                for c in range(ix.shape[1]):
-                    acc += np.bincount(ix[:, c], weights=v, minlength=n)
-                Q[:, i, j] += acc
-                if j != i:
-                    Q[:, j, i] += acc
+        cols = [np.ascontiguousarray(pl[:, i]) for i in range(4)]
+        for r, (i, j) in enumerate(zip(_CI, _CJ)):
+            v = ww * cols[i] * cols[j]
+            for c in range(ix.shape[1]):
+                C[r] += np.bincount(ix[:, c], weights=v, minlength=n)
+    return C
+
+
+def _expand(C):
+    """(n, 4, 4) symmetric quadrics from compact (10, n)."""
+    Q = np.empty((C.shape[1], 4, 4))
+    for r, (i, j) in enumerate(zip(_CI, _CJ)):
+        Q[:, i, j] = C[r]
+        Q[:, j, i] = C[r]
     return Q
+
+
+def quadrics(points, quads, tris, fa=None, fb=None, fface_normal=None):
+    """Garland-Heckbert quadrics (n, 4, 4) (see :func:`quadrics_compact`)."""
+    return _expand(quadrics_compact(points, quads, tris, fa, fb, fface_normal))
 
 
 def _qform(Q, h):
@@ -127,20 +138,13 @@ def _qform(Q, h):
     return np.einsum("ij,ij->i", Q.reshape(len(Q), 16), hh)
 
 
-def _qerr_sum(Q, a, b, x):
-    """h^T (Q[a] + Q[b]) h with h = (x, 1): Q (n, 4, 4) symmetric, a, b (M,) int,
-    x (M, 3) -> (M,) float64. Gathers the 10 distinct coefficients as 1-D columns (no
-    (M, 4, 4) temporaries)."""
-    Qf = Q.reshape(len(Q), 16)
+def _qerr_sum(C, a, b, x):
+    """h^T (Q[a] + Q[b]) h with h = (x, 1): C (10, n) compact quadrics, a, b (M,) int,
+    x (M, 3) -> (M,) float64 (not clipped)."""
     x0, x1, x2 = (np.ascontiguousarray(x[:, i]) for i in range(3))
-    terms = ((0, x0 * x0, 1.0), (5, x1 * x1, 1.0), (10, x2 * x2, 1.0), (1, x0 * x1, 2.0), (2, x0 * x2, 2.0),
-             (6, x1 * x2, 2.0), (3, x0, 2.0), (7, x1, 2.0), (11, x2, 2.0))
-    c = np.ascontiguousarray(Qf[:, 15])
-    out = c[a] + c[b]
-    for k, t, w in terms:
-        c = np.ascontiguousarray(Qf[:, k])
-        out += (w * (c[a] + c[b])) * t
-    return out
+    S = [C[r][a] + C[r][b] for r in range(10)]
+    return (S[0] * x0 * x0 + S[4] * x1 * x1 + S[7] * x2 * x2
+            + 2.0 * (S[1] * x0 * x1 + S[2] * x0 * x2 + S[5] * x1 * x2 + S[3] * x0 + S[6] * x1 + S[8] * x2) + S[9])
 
 
 def _qerr(Q, x):
@@ -200,13 +204,12 @@ def _classes(E: _Edges, fkeys, lock, n, dangling_moves=True):
     return feat, free, curve
 
 
-def _place(a, b, is_feat_edge, free, curve, P, Q):
+def _place(a, b, is_feat_edge, free, curve, P, C):
     """Placement of merges a-b (M,): keep (M,) point kept, gone (M,) point removed,
     x (M, 3) position, err (M,) quadric error (inf: not allowed)."""
     fa, fb = free[a], free[b]
     ca, cb = curve[a], curve[b]
-    Cq = _compact(Q)
-    Cs = Cq[:, a] + Cq[:, b]  # (10, M) summed quadrics
+    Cs = C[:, a] + C[:, b]  # (10, M) summed quadrics (C: (10, n) compact)
     pa, pb = P[a], P[b]
     mid = 0.5 * (pa + pb)
     both = fa & fb
@@ -262,15 +265,22 @@ def _corner_ok(Pq, nrm):
 
 class QuadState:
     """Mutable state of the quad coarsener (arrays replaced, never modified in place
-    by callers)."""
+    by callers). ``Q``: quadrics, (n, 4, 4) or compact (10, n); kept compact as ``C``."""
 
     def __init__(self, P, quads, tris, fedges, lock, Q):
-        self.P, self.quads, self.tris, self.fedges, self.lock, self.Q = P, quads, tris, fedges, lock, Q
+        self.P, self.quads, self.tris, self.fedges, self.lock = P, quads, tris, fedges, lock
+        Q = np.asarray(Q, np.float64)
+        self.C = _compact(Q) if Q.ndim == 3 else np.ascontiguousarray(Q)
         self.n = len(P)
         self.f2c = np.arange(len(P))
         self.orig = np.arange(len(P))
         self.hard = np.ones(len(fedges), bool)  # feature edges never relaxed (borders, user)
         self.lock0 = np.zeros(len(P), bool)  # points locked for good (non-manifold)
+
+    @property
+    def Q(self):
+        """(n, 4, 4) quadrics (expanded from ``C``)."""
+        return _expand(self.C)
 
     @property
     def n_faces(self):
@@ -493,7 +503,7 @@ def chord_pass(st: QuadState, need, *, qscale, h2, shape_weight, maxn_deg, min_s
     pa, pb = st.P[ra], st.P[rb]
     L2 = ((pa - pb) ** 2).sum(axis=1) / h2
     xr = np.where(fa_[:, None] & fb_[:, None], 0.5 * (pa + pb), np.where(fa_[:, None], pb, pa))
-    err = _qerr_sum(st.Q, ra, rb, xr)
+    err = _qerr_sum(st.C, ra, rb, xr)
     emax = -group_min(rc, -np.maximum(err, 0.0), nc, 0.0)
     lmean = np.bincount(rc, weights=L2, minlength=nc) / np.maximum(np.bincount(rc, minlength=nc), 1)
     cost = emax / qscale + shape_weight * lmean
@@ -527,7 +537,7 @@ def chord_pass(st: QuadState, need, *, qscale, h2, shape_weight, maxn_deg, min_s
     accm = np.zeros(nc, bool)
     accm[acc] = True
     sel = np.flatnonzero(accm[rc])
-    keep, gone, x, perr = _place(ra[sel], rb[sel], feat[re[sel]], free, curve, st.P, st.Q)
+    keep, gone, x, perr = _place(ra[sel], rb[sel], feat[re[sel]], free, curve, st.P, st.C)
     fin = np.isfinite(perr)
     accm[rc[sel[~fin]]] = False
     keep, gone, x, sel = keep[fin], gone[fin], x[fin], sel[fin]
@@ -560,7 +570,7 @@ def diagonal_pass(st: QuadState, need, *, qscale, h2, shape_weight, maxn_deg):
     best = None
     for (i, j) in ((0, 2), (1, 3)):
         a, b = quads[:, i], quads[:, j]
-        keep, gone, x, err = _place(a, b, np.zeros(F4, bool), free, curve, st.P, st.Q)
+        keep, gone, x, err = _place(a, b, np.zeros(F4, bool), free, curve, st.P, st.C)
         L2 = ((st.P[a] - st.P[b]) ** 2).sum(axis=1) / h2
         cost = err / qscale + shape_weight * L2
         if best is None:
@@ -610,7 +620,7 @@ def tri_edge_pass(st: QuadState, need, *, qscale, h2, shape_weight, maxn_deg):
     e = np.flatnonzero((E.cnt == 2) & (E.h0 >= H4) & (E.h1 >= H4))
     if len(e) == 0:
         return 0, 0
-    keep, gone, x, err = _place(E.a[e], E.b[e], feat[e], free, curve, st.P, st.Q)
+    keep, gone, x, err = _place(E.a[e], E.b[e], feat[e], free, curve, st.P, st.C)
     L2 = ((st.P[E.a[e]] - st.P[E.b[e]]) ** 2).sum(axis=1) / h2
     cost = err / qscale + shape_weight * L2
     fin = np.isfinite(cost)
@@ -641,8 +651,8 @@ def _commit(st: QuadState, keep, gone, x):
     """Apply merges, drop vanished faces, compact points; returns faces removed."""
     before = st.n_faces
     remap, Q4, T3, P = _apply_merges(st, keep, gone, x)
-    Qd = st.Q.copy()
-    Qd[keep] += st.Q[gone]
+    Cd = st.C.copy()
+    Cd[:, keep] += st.C[:, gone]
     dq = _distinct(Q4) if len(Q4) else np.zeros(0, np.int64)
     dt = _distinct(T3) if len(T3) else np.zeros(0, np.int64)
     Q4 = Q4[dq == 4]
@@ -660,7 +670,7 @@ def _commit(st: QuadState, keep, gone, x):
     fe = comp[fe]
     kf = (fe >= 0).all(axis=1)
     st.fedges, st.hard = fe[kf], hard[kf]
-    st.P, st.Q, st.lock, st.orig = P[alive], Qd[alive], st.lock[alive], st.orig[alive]
+    st.P, st.C, st.lock, st.orig = P[alive], Cd[:, alive], st.lock[alive], st.orig[alive]
     st.lock0 = st.lock0[alive]
     st.n = len(st.P)
     st.fkeys = np.unique(pack(st.fedges[:, 0], st.fedges[:, 1], st.n)) if len(st.fedges) else np.zeros(0, np.int64)
@@ -819,7 +829,7 @@ def coarsen_quads(points, quads, tris, *, target_faces, tol, preserve_boundary=T
     lock |= fval > 2  # junctions; the free end of a crease may slide along it
     lock |= _sharp_turns(P, fa, fb, fval, corner_turn_deg)
     planes = feat if preserve_boundary else feat & ~bord
-    Q = quadrics(P, quads, tris, E.a[planes], E.b[planes], fn[face_of(E.h0[planes])])
+    Q = quadrics_compact(P, quads, tris, E.a[planes], E.b[planes], fn[face_of(E.h0[planes])])
     st = QuadState(P, quads, tris, np.stack([fa, fb], axis=1), lock, Q)
     st.fkeys = E.keys[feat]
     user = np.zeros(len(E.keys), bool)
