@@ -140,8 +140,8 @@ def _qform(Q, h):
 
 def _qerr_sum(C, a, b, x):
     """h^T (Q[a] + Q[b]) h with h = (x, 1): C (10, n) compact quadrics, a, b (M,) int,
-    x (M, 3) -> (M,) float64 (not clipped)."""
-    x0, x1, x2 = (np.ascontiguousarray(x[:, i]) for i in range(3))
+    x (3, M) component rows -> (M,) float64 (not clipped)."""
+    x0, x1, x2 = x[0], x[1], x[2]
     S = [C[r][a] + C[r][b] for r in range(10)]
     return (S[0] * x0 * x0 + S[4] * x1 * x1 + S[7] * x2 * x2
             + 2.0 * (S[1] * x0 * x1 + S[2] * x0 * x2 + S[5] * x1 * x2 + S[3] * x0 + S[6] * x1 + S[8] * x2) + S[9])
@@ -204,33 +204,45 @@ def _classes(E: _Edges, fkeys, lock, n, dangling_moves=True):
     return feat, free, curve
 
 
+def _cerr_T(C, x):
+    """Quadric error (M,) of positions x (3, M) under compact quadrics C (10, M)."""
+    x0, x1, x2 = x[0], x[1], x[2]
+    e = (C[0] * x0 * x0 + C[4] * x1 * x1 + C[7] * x2 * x2
+         + 2.0 * (C[1] * x0 * x1 + C[2] * x0 * x2 + C[5] * x1 * x2 + C[3] * x0 + C[6] * x1 + C[8] * x2) + C[9])
+    return np.maximum(e, 0.0)
+
+
 def _place(a, b, is_feat_edge, free, curve, P, C):
     """Placement of merges a-b (M,): keep (M,) point kept, gone (M,) point removed,
-    x (M, 3) position, err (M,) quadric error (inf: not allowed)."""
+    x (M, 3) position, err (M,) quadric error (inf: not allowed). P (n, 3) points,
+    C (10, n) compact quadrics."""
     fa, fb = free[a], free[b]
     ca, cb = curve[a], curve[b]
-    Cs = C[:, a] + C[:, b]  # (10, M) summed quadrics (C: (10, n) compact)
-    pa, pb = P[a], P[b]
+    Cs = C[:, a] + C[:, b]  # (10, M) summed quadrics
+    PT = P.T
+    pa, pb = PT[:, a], PT[:, b]  # (3, M)
     mid = 0.5 * (pa + pb)
     both = fa & fb
     # keep a: b must be free, or b a curve point moving along a feature edge onto a
     keep_a_ok = both | (fb & ~fa) | (cb & is_feat_edge & ~fa)
     keep_b_ok = both | (fa & ~fb) | (ca & is_feat_edge & ~fb)
     INF = np.inf
-    e_a = np.where(keep_a_ok, _cerr(Cs, pa), INF)
-    e_b = np.where(keep_b_ok, _cerr(Cs, pb), INF)
-    e_m = np.where(both, _cerr(Cs, mid), INF)
-    xo, okq = _copt(Cs, mid)
-    L = np.linalg.norm(pb - pa, axis=1)
-    okq &= both & (np.linalg.norm(xo - mid, axis=1) < 0.75 * L)
-    e_o = np.where(okq, _cerr(Cs, xo), INF)
-    allc = np.stack([e_a, e_b, e_m, e_o], axis=1)
-    ch = np.argmin(allc, axis=1)
-    err = allc[np.arange(len(a)), ch]
-    x = np.where((ch == 0)[:, None], pa, np.where((ch == 1)[:, None], pb, np.where((ch == 2)[:, None], mid, xo)))
+    e_a = np.where(keep_a_ok, _cerr_T(Cs, pa), INF)
+    e_b = np.where(keep_b_ok, _cerr_T(Cs, pb), INF)
+    e_m = np.where(both, _cerr_T(Cs, mid), INF)
+    xo, okq = _copt(Cs, mid.T)
+    xo = np.ascontiguousarray(xo.T)
+    dd = xo - mid
+    L2 = ((pb - pa) ** 2).sum(axis=0)
+    okq &= both & ((dd * dd).sum(axis=0) < 0.5625 * L2)
+    e_o = np.where(okq, _cerr_T(Cs, xo), INF)
+    allc = np.stack([e_a, e_b, e_m, e_o])
+    ch = np.argmin(allc, axis=0)
+    err = np.choose(ch, allc)
+    x = np.where(ch == 0, pa, np.where(ch == 1, pb, np.where(ch == 2, mid, xo)))
     keep = np.where(ch == 0, a, b)
     gone = np.where(ch == 0, b, a)
-    return keep, gone, x, err
+    return keep, gone, np.ascontiguousarray(x.T), err
 
 
 def _newell(Pq):
@@ -297,9 +309,53 @@ def _apply_merges(st: QuadState, keep, gone, x):
 
 
 def _distinct(F):
-    """(M,) number of distinct entries per row of F (M, k)."""
-    s = np.sort(F, axis=1)
-    return 1 + (s[:, 1:] != s[:, :-1]).sum(axis=1)
+    """(M,) number of distinct entries per row of F (M, k), by pairwise comparisons
+    of the columns (much faster than a row sort for k <= 4)."""
+    k = F.shape[1]
+    cols = [np.ascontiguousarray(F[:, i]) for i in range(k)]
+    out = np.ones(len(F), np.int64)
+    for i in range(1, k):
+        new = cols[i] != cols[0]
+        for j in range(1, i):
+            new &= cols[i] != cols[j]
+        out += new
+    return out
+
+
+def _cross_rows(u, v):
+    """Cross products of (3, M) component rows -> (3, M)."""
+    return np.stack([u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]])
+
+
+def _face_normals_T(PT, F):
+    """Newell normals (3, M) (not unit) of faces F (M, 3|4) on points PT (3, n)."""
+    if F.shape[1] == 4:
+        return _cross_rows(PT[:, F[:, 2]] - PT[:, F[:, 0]], PT[:, F[:, 3]] - PT[:, F[:, 1]])
+    X0 = PT[:, F[:, 0]]
+    return _cross_rows(PT[:, F[:, 1]] - X0, PT[:, F[:, 2]] - X0)
+
+
+def _unit_rows(v):
+    """(3, M) rows scaled to unit columns (zero columns stay zero)."""
+    l = np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    return v / np.where(l > 0, l, 1.0)
+
+
+def _bad_quads_T(PT, F, n_old, cosmax):
+    """(M,) quads F (M, 4) on points PT (3, n) that turn by more than acos(cosmax)
+    from the unit normals n_old (3, M), are degenerate (normal ~ 0 relative to the
+    spread of the corners) or fold under both diagonal splits."""
+    X = [PT[:, F[:, k]] for k in range(4)]
+    nn = _cross_rows(X[2] - X[0], X[3] - X[1])
+    nl = np.sqrt((nn * nn).sum(axis=0))
+    cosn = (nn * n_old).sum(axis=0) / np.maximum(nl, 1e-300)
+    m = 0.25 * (X[0] + X[1] + X[2] + X[3])
+    spread = sum(((Xk - m) ** 2).sum(axis=0) for Xk in X)
+    e = [X[(k + 1) % 4] - X[k] for k in range(4)]
+    # corner k convex <=> triangle (k-1, k, k+1) faces nn; split 0-2 uses corners 1, 3
+    up = [(_cross_rows(e[k - 1], e[k]) * nn).sum(axis=0) > 0 for k in range(4)]
+    folded = ~((up[1] & up[3]) | (up[0] & up[2]))
+    return (cosn < cosmax) | (nl <= 1e-12 * spread) | folded
 
 
 def _validate(st: QuadState, groups, keep, gone, x, vanish_q, vanish_t, maxn_deg, n_groups):
@@ -309,11 +365,10 @@ def _validate(st: QuadState, groups, keep, gone, x, vanish_q, vanish_t, maxn_deg
     ok = np.ones(n_groups, bool)
     n = st.n
     cosmax = np.cos(np.radians(maxn_deg))
-    # old normals
-    Pq_old = st.P[st.quads]
-    nq_old = unit(_newell(Pq_old)) if len(st.quads) else np.zeros((0, 3))
-    Pt_old = st.P[st.tris]
-    nt_old = unit(_newell(Pt_old)) if len(st.tris) else np.zeros((0, 3))
+    # old normals (3, F) unit
+    PT0 = np.ascontiguousarray(st.P.T)
+    nq_old = _unit_rows(_face_normals_T(PT0, st.quads)) if len(st.quads) else np.zeros((3, 0))
+    nt_old = _unit_rows(_face_normals_T(PT0, st.tris)) if len(st.tris) else np.zeros((3, 0))
     for _ in range(8):
         sel = ok[groups]
         if not sel.any():
@@ -334,19 +389,16 @@ def _validate(st: QuadState, groups, keep, gone, x, vanish_q, vanish_t, maxn_deg
         st3 = ~vt & ~bad_t
         touched_q = (gid[st.quads] >= 0).any(axis=1) & sq
         touched_t = (gid[st.tris] >= 0).any(axis=1) & st3
+        PT = np.ascontiguousarray(P.T) if (touched_q.any() or touched_t.any()) else None
         if touched_q.any():
-            Pn = P[Q4[touched_q]]
-            nn = _newell(Pn)
-            nl = np.linalg.norm(nn, axis=1)
-            cosn = np.einsum("ij,ij->i", nn, nq_old[touched_q]) / np.maximum(nl, 1e-300)
-            b = (cosn < cosmax) | (nl <= 1e-12 * np.einsum("mki,mki->m", Pn - Pn.mean(1, keepdims=True),
-                                                           Pn - Pn.mean(1, keepdims=True))) | _folded(Pn, nn)
-            bad_q[np.flatnonzero(touched_q)[b]] = True
+            iq = np.flatnonzero(touched_q)
+            b = _bad_quads_T(PT, Q4[iq], nq_old[:, iq], cosmax)
+            bad_q[iq[b]] = True
         if touched_t.any():
-            Pn = P[T3[touched_t]]
-            nn = _newell(Pn)
-            nl = np.linalg.norm(nn, axis=1)
-            cosn = np.einsum("ij,ij->i", nn, nt_old[touched_t]) / np.maximum(nl, 1e-300)
+            it_ = np.flatnonzero(touched_t)
+            nn = _face_normals_T(PT, T3[it_])
+            nl = np.sqrt((nn * nn).sum(axis=0))
+            cosn = (nn * nt_old[:, it_]).sum(axis=0) / np.maximum(nl, 1e-300)
             b = cosn < cosmax
             bad_t[np.flatnonzero(touched_t)[b]] = True
         # topology of the surviving faces: non-manifold edges, duplicate faces, valence 2
@@ -500,9 +552,11 @@ def chord_pass(st: QuadState, need, *, qscale, h2, shape_weight, maxn_deg, min_s
         bad[tri_ch[mixed][tri_ch[mixed] >= 0]] = True
     removed = size + np.bincount(tri_vanish[tri_vanish >= 0], minlength=nc)
     # cost
-    pa, pb = st.P[ra], st.P[rb]
-    L2 = ((pa - pb) ** 2).sum(axis=1) / h2
-    xr = np.where(fa_[:, None] & fb_[:, None], 0.5 * (pa + pb), np.where(fa_[:, None], pb, pa))
+    PT = np.ascontiguousarray(st.P.T)
+    pa, pb = PT[:, ra], PT[:, rb]  # (3, M) component rows
+    dd = pa - pb
+    L2 = (dd * dd).sum(axis=0) / h2
+    xr = np.where(fa_ & fb_, 0.5 * (pa + pb), np.where(fa_, pb, pa))
     err = _qerr_sum(st.C, ra, rb, xr)
     emax = -group_min(rc, -np.maximum(err, 0.0), nc, 0.0)
     lmean = np.bincount(rc, weights=L2, minlength=nc) / np.maximum(np.bincount(rc, minlength=nc), 1)
