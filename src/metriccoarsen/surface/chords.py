@@ -173,27 +173,43 @@ class _Edges:
     each half-edge; h0, h1 (E,) first two half-edges of each edge (-1: none)."""
 
     def __init__(self, quads, tris, n):
-        qa = quads.ravel()
-        qb = np.roll(quads, -1, axis=1).ravel()
-        ta = tris.ravel()
-        tb = np.roll(tris, -1, axis=1).ravel()
-        A = np.concatenate([qa, ta])
-        B = np.concatenate([qb, tb])
-        k = pack(A, B, n)
+        A = np.concatenate([np.asarray(quads, np.int64).ravel(), np.asarray(tris, np.int64).ravel()])
+        B = np.concatenate([np.asarray(quads, np.int64)[:, [1, 2, 3, 0]].ravel(),
+                            np.asarray(tris, np.int64)[:, [1, 2, 0]].ravel()])
+        lo = np.minimum(A, B)
+        hi = np.maximum(A, B, out=B)
+        k = lo * n
+        k += hi
         o = np.argsort(k, kind="stable")
         ks = k[o]
-        first = np.r_[True, ks[1:] != ks[:-1]]
+        H = len(ks)
+        first = np.empty(H, bool)
+        first[:1] = True
+        np.not_equal(ks[1:], ks[:-1], out=first[1:])
         st = np.flatnonzero(first)
-        eid = np.cumsum(first) - 1
-        he = np.empty(len(k), np.int64)
-        he[o] = eid
+        cnt = np.empty(len(st), np.int64)
+        cnt[:-1] = st[1:] - st[:-1]
+        cnt[-1:] = H - st[-1:]
+        he = np.empty(H, np.int64)
+        he[o] = np.repeat(np.arange(len(st)), cnt)
         self.keys = ks[st]
-        self.a, self.b = self.keys // n, self.keys % n
-        self.cnt = np.diff(np.r_[st, len(ks)])
-        self.he = he
         self.h0 = o[st]
-        self.h1 = np.where(self.cnt >= 2, o[np.minimum(st + 1, len(o) - 1)], -1)
+        self.a, self.b = lo[self.h0], hi[self.h0]
+        self.cnt = cnt
+        self.he = he
+        self.h1 = np.where(cnt >= 2, o[np.minimum(st + 1, H - 1)], -1)
         self.nq = len(quads)
+
+
+def _edges(st) -> _Edges:
+    """Edge table of the current faces of ``st`` (reused when the last commit applied
+    exactly the merges its validation checked: that table already describes them)."""
+    c = getattr(st, "_E", None)
+    if c is not None and c[1] is st.quads and c[2] is st.tris:
+        return c[0]
+    E = _Edges(st.quads, st.tris, st.n)
+    st._E = (E, st.quads, st.tris)
+    return E
 
 
 def _classes(E: _Edges, fkeys, lock, n, dangling_moves=True):
@@ -288,6 +304,8 @@ class QuadState:
         self.orig = np.arange(len(P))
         self.hard = np.ones(len(fedges), bool)  # feature edges never relaxed (borders, user)
         self.lock0 = np.zeros(len(P), bool)  # points locked for good (non-manifold)
+        self._E = None  # (_Edges, quads, tris): edge table of the current faces
+        self._E_val = None  # (_Edges, keep, gone): table of the faces after the last validated merges
 
     @property
     def Q(self):
@@ -364,6 +382,7 @@ def _validate(st: QuadState, groups, keep, gone, x, vanish_q, vanish_t, maxn_deg
     Returns a (n_groups,) bool mask of accepted groups."""
     ok = np.ones(n_groups, bool)
     n = st.n
+    st._E_val = None
     cosmax = np.cos(np.radians(maxn_deg))
     # old normals (3, F) unit
     PT0 = np.ascontiguousarray(st.P.T)
@@ -445,6 +464,7 @@ def _validate(st: QuadState, groups, keep, gone, x, vanish_q, vanish_t, maxn_deg
             blame = np.concatenate([blame, gid[st.quads[fq]].ravel(), gid[st.tris[ft]].ravel()])
         blame = blame[blame >= 0]
         if len(blame) == 0:
+            st._E_val = (E, k, g)
             return ok
         ok[np.unique(blame)] = False
     ok[:] = False
@@ -503,7 +523,7 @@ def chord_pass(st: QuadState, need, *, qscale, h2, shape_weight, maxn_deg, min_s
     F4 = len(quads)
     if F4 == 0:
         return 0, 0, 0
-    E = _Edges(quads, tris, n)
+    E = _edges(st)
     feat, free, curve = _classes(E, st.fkeys, st.lock, n)
     H4 = 4 * F4
     # chord graph: node 2q + d; interior edges with two quad half-edges connect nodes
@@ -619,7 +639,7 @@ def diagonal_pass(st: QuadState, need, *, qscale, h2, shape_weight, maxn_deg):
     F4 = len(quads)
     if F4 == 0 or need <= 0:
         return 0, 0
-    E = _Edges(quads, st.tris, n)
+    E = _edges(st)
     feat, free, curve = _classes(E, st.fkeys, st.lock, n)
     best = None
     for (i, j) in ((0, 2), (1, 3)):
@@ -668,7 +688,7 @@ def tri_edge_pass(st: QuadState, need, *, qscale, h2, shape_weight, maxn_deg):
     tris = st.tris
     if len(tris) < 2 or need <= 1:
         return 0, 0
-    E = _Edges(st.quads, tris, n)
+    E = _edges(st)
     feat, free, curve = _classes(E, st.fkeys, st.lock, n)
     H4 = 4 * len(st.quads)
     e = np.flatnonzero((E.cnt == 2) & (E.h0 >= H4) & (E.h1 >= H4))
@@ -721,6 +741,16 @@ def _commit(st: QuadState, keep, gone, x):
     comp = np.where(alive, np.cumsum(alive) - 1, -1)
     st.f2c = np.where(st.f2c >= 0, comp[remap[np.maximum(st.f2c, 0)]], -1)
     st.quads, st.tris = comp[Q4], comp[T3]
+    ev, st._E_val, st._E = st._E_val, None, None
+    if ev is not None:
+        E, k0, g0 = ev
+        if (len(k0) == len(keep) and np.array_equal(k0, keep) and np.array_equal(g0, gone)
+                and E.nq == len(Q4) and len(E.he) == 4 * len(Q4) + 3 * len(T3)):
+            # same faces in the same order; compaction is monotone, so the keys stay sorted
+            n2 = int(alive.sum())
+            E.a, E.b = comp[E.a], comp[E.b]
+            E.keys = E.a * n2 + E.b
+            st._E = (E, st.quads, st.tris)
     fe = comp[fe]
     kf = (fe >= 0).all(axis=1)
     st.fedges, st.hard = fe[kf], hard[kf]
@@ -760,7 +790,7 @@ def _relax_creases(st: QuadState, angle_deg, corner_turn_deg):
     n = st.n
     if len(st.fedges) == 0 or st.hard.all():
         return 0
-    E = _Edges(st.quads, st.tris, n)
+    E = _edges(st)
     H4 = 4 * len(st.quads)
     fn = np.concatenate([unit(_newell(st.P[st.quads])) if len(st.quads) else np.zeros((0, 3)),
                          unit(_newell(st.P[st.tris])) if len(st.tris) else np.zeros((0, 3))])
