@@ -82,11 +82,16 @@ def group_min(keys: np.ndarray, vals: np.ndarray, n: int, fill) -> np.ndarray:
 
 
 def quadrics_compact(points, quads, tris, fa=None, fb=None, fface_normal=None):
-    """Garland-Heckbert quadrics in compact form (10, n) float64 (rows q00 q01 q02 q03
+    """(10, n) compact quadrics (see :func:`_quadrics_area`)."""
+    return _quadrics_area(points, quads, tris, fa, fb, fface_normal)[0]
+
+
+def _quadrics_area(points, quads, tris, fa=None, fb=None, fface_normal=None):
+    """Returns (C, area): CGarland-Heckbert quadrics in compact form (10, n) float64 (rows q00 q01 q02 q03
     q11 q12 q13 q22 q23 q33, as :func:`.coarsen._compact`) from the face planes (quads
     through their two triangles (0,1,2), (0,2,3)), area weighted, plus planes through
     feature edges ``fa-fb`` perpendicular to the surface (normal ``fface_normal``
-    (K, 3)). Accumulated by one sparse (point x plane) product."""
+    (K, 3)), accumulated with ``bincount``; area = total surface area (float)."""
     n = len(points)
     t = [tris]
     if len(quads):
@@ -114,7 +119,7 @@ def quadrics_compact(points, quads, tris, fa=None, fb=None, fface_normal=None):
             v = ww * cols[i] * cols[j]
             for c in range(ix.shape[1]):
                 C[r] += np.bincount(ix[:, c], weights=v, minlength=n)
-    return C
+    return C, float(area.sum())
 
 
 def _expand(C):
@@ -913,9 +918,10 @@ def coarsen_quads(points, quads, tris, *, target_faces, tol, preserve_boundary=T
     lock |= fval > 2  # junctions; the free end of a crease may slide along it
     lock |= _sharp_turns(P, fa, fb, fval, corner_turn_deg)
     planes = feat if preserve_boundary else feat & ~bord
-    Q = quadrics_compact(P, quads, tris, E.a[planes], E.b[planes], fn[face_of(E.h0[planes])])
+    Q, area_sum = _quadrics_area(P, quads, tris, E.a[planes], E.b[planes], fn[face_of(E.h0[planes])])
     st = QuadState(P, quads, tris, np.stack([fa, fb], axis=1), lock, Q)
     st.fkeys = E.keys[feat]
+    st._E = (E, st.quads, st.tris)  # the first pass reuses the input's edge table
     user = np.zeros(len(E.keys), bool)
     if extra_feature_edges is not None and len(extra_feature_edges):
         user = in_sorted(E.keys, np.unique(pack(xk[:, 0], xk[:, 1], n)))
@@ -925,10 +931,7 @@ def coarsen_quads(points, quads, tris, *, target_faces, tol, preserve_boundary=T
     st.lock0[E.b[nm]] = True
     crease_deg = float(feature_angle)
     F0 = st.n_faces
-    tp = [quads[:, [0, 1, 2]], quads[:, [0, 2, 3]], tris]
-    T = np.concatenate(tp)
-    area = 0.5 * np.linalg.norm(cross3(P[T[:, 1]] - P[T[:, 0]], P[T[:, 2]] - P[T[:, 0]]), axis=1)
-    mean_face = float(area.sum()) / max(F0, 1)
+    mean_face = area_sum / max(F0, 1)
     qscale = tol**2 * max(mean_face, 1e-300)
     h2 = max(mean_face * F0 / max(target_faces, 1), 1e-300)
     info = dict(passes=0, collapses=0, chords=0, diagonals=0, feature_edges_in=int(feat.sum()),
