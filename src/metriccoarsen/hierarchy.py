@@ -459,31 +459,6 @@ def _structured_only(mesh) -> np.ndarray:
     return ok
 
 
-def _aligned_sheets(mesh, *, aniso, hdir, metric, seed, min_aligned=0.5, cos_min=0.8):
-    """Sheets that run along the thin direction of the anisotropic points.
-
-    An edge class (:func:`metriccoarsen.sheets.edge_classes`) qualifies when at
-    least ``min_aligned`` of its edges have an anisotropic end whose
-    smallest-size direction is within acos(cos_min) of the edge; only those
-    classes may be collapsed (a z-sheet of an extruded mesh runs through the
-    boundary layer too, where z is not the thin direction: the whole layer
-    goes, as in the paper's Table 9). Returns Candidates (possibly empty)."""
-    from . import sheets as SH
-
-    e = T.edges(mesh)
-    cls = SH.edge_classes(mesh)
-    d = hdir.shape[1]
-    v = (mesh.points[e[:, 1]] - mesh.points[e[:, 0]])[:, :d]
-    v /= np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-300)
-    al = np.zeros(len(e), bool)
-    for j in (0, 1):
-        al |= aniso[e[:, j]] & (np.abs((v * hdir[e[:, j]]).sum(1)) >= cos_min)
-    frac = np.bincount(cls, weights=al.astype(float)) / np.maximum(np.bincount(cls), 1)
-    mask = (frac >= min_aligned)[cls]
-    return SH.sheet_candidates(mesh, active=None, metric=metric, seed=seed, protect=SH.sheet_protect(mesh),
-                               edge_mask=mask)
-
-
 def _simplex_only(mesh) -> np.ndarray:
     """(N,) bool: points all of whose cells are triangles or tetrahedra."""
     ok = np.ones(mesh.n_points, bool)
