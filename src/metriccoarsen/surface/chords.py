@@ -493,9 +493,12 @@ def _luby(members, owner, rank, n_items, n_points, rounds=10, weight=None, need=
     for _ in range(rounds):
         if len(own_s) == 0:
             break
-        st = np.flatnonzero(np.r_[True, m_s[1:] != m_s[:-1]])
+        first = np.empty(len(m_s), bool)
+        first[0] = True
+        np.not_equal(m_s[1:], m_s[:-1], out=first[1:])
+        st = np.flatnonzero(first)
         r = rank[own_s]
-        vmin = np.repeat(np.minimum.reduceat(r, st), np.diff(np.r_[st, len(m_s)]))
+        vmin = np.minimum.reduceat(r, st)[np.cumsum(first) - 1]
         # item wins if its rank equals the min at all of its points
         lose = np.zeros(n_items, bool)
         lose[own_s[vmin != r]] = True
@@ -580,8 +583,12 @@ def chord_pass(st: QuadState, need, *, qscale, h2, shape_weight, maxn_deg, min_s
     PT = np.ascontiguousarray(st.P.T)
     pa, pb = PT[:, ra], PT[:, rb]  # (3, M) component rows
     dd = pa - pb
-    L2 = (dd * dd).sum(axis=0) / h2
-    xr = np.where(fa_ & fb_, 0.5 * (pa + pb), np.where(fa_, pb, pa))
+    dd *= dd
+    L2 = (dd[0] + dd[1] + dd[2]) / h2
+    # midpoint when both free, else the constrained end (weights exact: 0.5, 0, 1)
+    w = np.where(fa_ & fb_, 0.5, np.where(fa_, 0.0, 1.0))
+    xr = pa * w
+    xr += pb * (1.0 - w)
     err = _qerr_sum(st.C, ra, rb, xr)
     emax = -group_min(rc, -np.maximum(err, 0.0), nc, 0.0)
     lmean = np.bincount(rc, weights=L2, minlength=nc) / np.maximum(np.bincount(rc, minlength=nc), 1)
