@@ -378,7 +378,7 @@ def _bad_quads_T(PT, F, n_old, cosmax):
     # corner k convex <=> triangle (k-1, k, k+1) faces nn; split 0-2 uses corners 1, 3
     up = [(_cross_rows(e[k - 1], e[k]) * nn).sum(axis=0) > 0 for k in range(4)]
     folded = ~((up[1] & up[3]) | (up[0] & up[2]))
-    return (cosn < cosmax) | (nl <= 1e-12 * spread) | folded
+    return (cosn < cosmax) | (nl <= 1e-12 * spread) | folded, nn
 
 
 def _validate(st: QuadState, groups, keep, gone, x, vanish_q, vanish_t, maxn_deg, n_groups):
@@ -390,9 +390,14 @@ def _validate(st: QuadState, groups, keep, gone, x, vanish_q, vanish_t, maxn_deg
     st._E_val = None
     cosmax = np.cos(np.radians(maxn_deg))
     # old normals (3, F) unit
-    PT0 = np.ascontiguousarray(st.P.T)
-    nq_old = _unit_rows(_face_normals_T(PT0, st.quads)) if len(st.quads) else np.zeros((3, 0))
-    nt_old = _unit_rows(_face_normals_T(PT0, st.tris)) if len(st.tris) else np.zeros((3, 0))
+    cN = getattr(st, "_N", None)
+    if cN is not None and cN[2] is st.quads and cN[3] is st.tris:
+        nq_old, nt_old = cN[0], cN[1]  # left by the last validated commit (same points, same formula)
+    else:
+        PT0 = np.ascontiguousarray(st.P.T)
+        nq_old = _unit_rows(_face_normals_T(PT0, st.quads)) if len(st.quads) else np.zeros((3, 0))
+        nt_old = _unit_rows(_face_normals_T(PT0, st.tris)) if len(st.tris) else np.zeros((3, 0))
+    nq_new = nt_new = None
     for _ in range(8):
         sel = ok[groups]
         if not sel.any():
@@ -416,7 +421,8 @@ def _validate(st: QuadState, groups, keep, gone, x, vanish_q, vanish_t, maxn_deg
         PT = np.ascontiguousarray(P.T) if (touched_q.any() or touched_t.any()) else None
         if touched_q.any():
             iq = np.flatnonzero(touched_q)
-            b = _bad_quads_T(PT, Q4[iq], nq_old[:, iq], cosmax)
+            b, nn = _bad_quads_T(PT, Q4[iq], nq_old[:, iq], cosmax)
+            nq_new = (iq, nn)
             bad_q[iq[b]] = True
         if touched_t.any():
             it_ = np.flatnonzero(touched_t)
@@ -424,6 +430,7 @@ def _validate(st: QuadState, groups, keep, gone, x, vanish_q, vanish_t, maxn_deg
             nl = np.sqrt((nn * nn).sum(axis=0))
             cosn = (nn * nt_old[:, it_]).sum(axis=0) / np.maximum(nl, 1e-300)
             b = cosn < cosmax
+            nt_new = (it_, nn)
             bad_t[np.flatnonzero(touched_t)[b]] = True
         # topology of the surviving faces: non-manifold edges, duplicate faces, valence 2
         keepq = Q4[~vq]
@@ -469,7 +476,14 @@ def _validate(st: QuadState, groups, keep, gone, x, vanish_q, vanish_t, maxn_deg
             blame = np.concatenate([blame, gid[st.quads[fq]].ravel(), gid[st.tris[ft]].ravel()])
         blame = blame[blame >= 0]
         if len(blame) == 0:
-            st._E_val = (E, k, g)
+            # unit normals of the surviving faces after these merges (for the next pass)
+            NQ = nq_old.copy()
+            if nq_new is not None:
+                NQ[:, nq_new[0]] = _unit_rows(nq_new[1])
+            NT = nt_old.copy()
+            if nt_new is not None:
+                NT[:, nt_new[0]] = _unit_rows(nt_new[1])
+            st._E_val = (E, k, g, NQ[:, ~vq], NT[:, ~vt])
             return ok
         ok[np.unique(blame)] = False
     ok[:] = False
@@ -753,9 +767,9 @@ def _commit(st: QuadState, keep, gone, x):
     comp = np.where(alive, np.cumsum(alive) - 1, -1)
     st.f2c = np.where(st.f2c >= 0, comp[remap[np.maximum(st.f2c, 0)]], -1)
     st.quads, st.tris = comp[Q4], comp[T3]
-    ev, st._E_val, st._E = st._E_val, None, None
+    ev, st._E_val, st._E, st._N = st._E_val, None, None, None
     if ev is not None:
-        E, k0, g0 = ev
+        E, k0, g0, NQ, NT = ev
         if (len(k0) == len(keep) and np.array_equal(k0, keep) and np.array_equal(g0, gone)
                 and E.nq == len(Q4) and len(E.he) == 4 * len(Q4) + 3 * len(T3)):
             # same faces in the same order; compaction is monotone, so the keys stay sorted
@@ -763,6 +777,8 @@ def _commit(st: QuadState, keep, gone, x):
             E.a, E.b = comp[E.a], comp[E.b]
             E.keys = E.a * n2 + E.b
             st._E = (E, st.quads, st.tris)
+            if NQ.shape[1] == len(Q4) and NT.shape[1] == len(T3):
+                st._N = (NQ, NT, st.quads, st.tris)
     fe = comp[fe]
     kf = (fe >= 0).all(axis=1)
     st.fedges, st.hard = fe[kf], hard[kf]
@@ -898,8 +914,10 @@ def coarsen_quads(points, quads, tris, *, target_faces, tol, preserve_boundary=T
     n = len(P)
     E = _Edges(quads, tris, n)
     H4 = 4 * len(quads)
-    nq = unit(_newell(P[quads])) if len(quads) else np.zeros((0, 3))
-    nt = unit(_newell(P[tris])) if len(tris) else np.zeros((0, 3))
+    PT = np.ascontiguousarray(P.T)
+    nqT = _unit_rows(_face_normals_T(PT, quads)) if len(quads) else np.zeros((3, 0))
+    ntT = _unit_rows(_face_normals_T(PT, tris)) if len(tris) else np.zeros((3, 0))
+    nq, nt = nqT.T, ntT.T
     fn = np.concatenate([nq, nt])
 
     def face_of(h):
@@ -929,6 +947,7 @@ def coarsen_quads(points, quads, tris, *, target_faces, tol, preserve_boundary=T
     st = QuadState(P, quads, tris, np.stack([fa, fb], axis=1), lock, Q)
     st.fkeys = E.keys[feat]
     st._E = (E, st.quads, st.tris)  # the first pass reuses the input's edge table
+    st._N = (nqT, ntT, st.quads, st.tris)  # and its unit face normals
     user = np.zeros(len(E.keys), bool)
     if extra_feature_edges is not None and len(extra_feature_edges):
         user = in_sorted(E.keys, np.unique(pack(xk[:, 0], xk[:, 1], n)))
