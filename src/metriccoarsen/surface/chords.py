@@ -86,40 +86,69 @@ def quadrics_compact(points, quads, tris, fa=None, fb=None, fface_normal=None):
     return _quadrics_area(points, quads, tris, fa, fb, fface_normal)[0]
 
 
+def _tri_planes(X0, X1, X2):
+    """Planes of triangles given by corner rows X0, X1, X2 (3, M): list of the four
+    plane coefficients (nx, ny, nz, d) as (M,) arrays, and the areas (M,)."""
+    nn = _cross_rows(X1 - X0, X2 - X0)
+    l = np.sqrt(nn[0] * nn[0] + nn[1] * nn[1] + nn[2] * nn[2])
+    nu = nn / np.where(l > 0, l, 1.0)
+    d = -(nu[0] * X0[0] + nu[1] * X0[1] + nu[2] * X0[2])
+    return [nu[0], nu[1], nu[2], d], 0.5 * l
+
+
 def _quadrics_area(points, quads, tris, fa=None, fb=None, fface_normal=None):
-    """Returns (C, area): CGarland-Heckbert quadrics in compact form (10, n) float64 (rows q00 q01 q02 q03
+    """Garland-Heckbert quadrics in compact form (10, n) float64 (rows q00 q01 q02 q03
     q11 q12 q13 q22 q23 q33, as :func:`.coarsen._compact`) from the face planes (quads
     through their two triangles (0,1,2), (0,2,3)), area weighted, plus planes through
     feature edges ``fa-fb`` perpendicular to the surface (normal ``fface_normal``
-    (K, 3)), accumulated with ``bincount``; area = total surface area (float)."""
+    (K, 3)), accumulated with ``bincount`` (a quad's corners 0 and 2 take the sum of
+    its two triangles' quadrics). Returns (C, total area)."""
     n = len(points)
-    t = [tris]
-    if len(quads):
-        t += [quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]]
-    T = np.concatenate(t)
-    p0, p1, p2 = points[T[:, 0]], points[T[:, 1]], points[T[:, 2]]
-    nn = cross3(p1 - p0, p2 - p0)
-    area = 0.5 * np.sqrt(np.einsum("ij,ij->i", nn, nn))
-    nu = unit(nn)
-    planes = [np.c_[nu, -np.einsum("ij,ij->i", nu, p0)]]
-    w = [area]
-    idx = [T]
-    if fa is not None and len(fa):
-        e = points[fb] - points[fa]
-        cn = unit(cross3(e, fface_normal))
-        l2 = np.einsum("ij,ij->i", e, e)
-        we = l2 * 10.0 * max(float(area.mean()), 1e-300) / max(float(l2.mean()), 1e-300)
-        planes.append(np.c_[cn, -np.einsum("ij,ij->i", cn, points[fa])])
-        w.append(we)
-        idx.append(np.c_[fa, fb])
+    PT = np.ascontiguousarray(np.asarray(points, np.float64).T)
     C = np.zeros((10, n))
-    for pl, ww, ix in zip(planes, w, idx):
-        cols = [np.ascontiguousarray(pl[:, i]) for i in range(4)]
-        for r, (i, j) in enumerate(zip(_CI, _CJ)):
-            v = ww * cols[i] * cols[j]
-            for c in range(ix.shape[1]):
-                C[r] += np.bincount(ix[:, c], weights=v, minlength=n)
-    return C, float(area.sum())
+
+    def acc(idx_cols, coefs):
+        # idx_cols: list of (M,) point columns; coefs: list (same length) of callables r -> (M,)
+        for r in range(10):
+            for ix, cf in zip(idx_cols, coefs):
+                C[r] += np.bincount(ix, weights=cf(r), minlength=n)
+
+    total = 0.0
+    areas = []
+    if len(tris):
+        tc = [np.ascontiguousarray(tris[:, k]) for k in range(3)]
+        pl, ar = _tri_planes(PT[:, tc[0]], PT[:, tc[1]], PT[:, tc[2]])
+        V = [ar * pl[i] * pl[j] for i, j in zip(_CI, _CJ)]
+        acc(tc, [lambda r: V[r]] * 3)
+        areas.append(ar)
+    if len(quads):
+        qc = [np.ascontiguousarray(quads[:, k]) for k in range(4)]
+        X = [PT[:, c] for c in qc]
+        plA, arA = _tri_planes(X[0], X[1], X[2])
+        plB, arB = _tri_planes(X[0], X[2], X[3])
+        VA = [arA * plA[i] * plA[j] for i, j in zip(_CI, _CJ)]
+        VB = [arB * plB[i] * plB[j] for i, j in zip(_CI, _CJ)]
+        for r in range(10):
+            s02 = VA[r] + VB[r]
+            C[r] += np.bincount(qc[0], weights=s02, minlength=n)
+            C[r] += np.bincount(qc[2], weights=s02, minlength=n)
+            C[r] += np.bincount(qc[1], weights=VA[r], minlength=n)
+            C[r] += np.bincount(qc[3], weights=VB[r], minlength=n)
+        areas += [arA, arB]
+    area = np.concatenate(areas) if areas else np.zeros(0)
+    total = float(area.sum())
+    if fa is not None and len(fa):
+        fa = np.asarray(fa, np.int64)
+        fb = np.asarray(fb, np.int64)
+        e = PT[:, fb] - PT[:, fa]
+        cn = _unit_rows(_cross_rows(e, np.ascontiguousarray(np.asarray(fface_normal, np.float64).T)))
+        l2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
+        we = l2 * 10.0 * max(float(area.mean()) if len(area) else 0.0, 1e-300) / max(float(l2.mean()), 1e-300)
+        Xa = PT[:, fa]
+        pl = [cn[0], cn[1], cn[2], -(cn[0] * Xa[0] + cn[1] * Xa[1] + cn[2] * Xa[2])]
+        V = [we * pl[i] * pl[j] for i, j in zip(_CI, _CJ)]
+        acc([fa, fb], [lambda r: V[r]] * 2)
+    return C, total
 
 
 def _expand(C):
