@@ -105,3 +105,12 @@ def test_surface_target_ratio_is_fraction_of_faces_kept(tmp_path):
                 "max_boundary_points_removable", "inverted_cells", "cells"):
         assert key in lv, key
     assert lv["cells"] == coarse.cell_counts() and lv["lost_volume"] < 0.01
+
+
+def test_volume_target_ratio_caps_the_reduction(small_su2):
+    mesh = mc.read(small_su2)
+    free = mc.coarsen(mesh, levels=1).meshes[0]
+    capped = mc.coarsen(mesh, levels=1, target_ratio=0.8).meshes[0]
+    assert free.n_points < 0.8 * mesh.n_points  # without the cap the level goes further
+    assert capped.n_points >= int(0.8 * mesh.n_points)
+    assert capped.n_points < mesh.n_points

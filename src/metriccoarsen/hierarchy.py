@@ -264,8 +264,16 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
     pp = np.arange(n0, dtype=np.int64)
     stage_counts = {}
 
+    used = [None]  # the candidates the last run() passed to collapse (after the cap)
+    min_points = int(math.ceil(opts.target_ratio * n0)) if opts.target_ratio is not None else 0
+
     def run(cands, name, protect, min_quality=opts.min_quality):
         nonlocal cur, f2c, pp
+        if opts.target_ratio is not None:
+            # --target-ratio caps the reduction of the level: never propose more
+            # removals than the points above target_ratio * n_input
+            cands = _cap(cands, cur.n_points, min_points)
+        used[0] = cands
         if len(cands) == 0:
             stage_counts[name] = 0
             return None
@@ -385,11 +393,12 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
         prot = cur_arr(protect0)
         pr = S.hash_priority(cur.n_points, opts.seed) + 2.0 * prot + 1.0 * T.boundary_points(cur)
         c = S.mis_candidates(cur, conflict=conf, length=L, active=act, protect=prot, priority=pr, kind=2, e=e)
-        if opts.target_ratio is not None:
-            c = _cap(c, cur.n_points, int(math.ceil(opts.target_ratio * n0)))
         kept = act.copy()
         kept[c.remove] = False
         res = run(c, "isotropic", prot)
+        c = used[0]
+        kept = act.copy()
+        kept[c.remove] = False
         for rank in (0, 1):
             if res is None or np.asarray(res.accepted).all():
                 break
@@ -482,13 +491,20 @@ def _is_boundary_edge(a, b, be, n):
 
 
 def _cap(c, n_points, min_points):
-    """Keep at most ``n_points - min_points`` candidates (highest priority first)."""
+    """Keep whole groups, highest priority first, while they remove at most
+    ``n_points - min_points`` points."""
     allow = max(n_points - min_points, 0)
     if len(c) <= allow:
         return c
-    order = np.argsort(-c.priority, kind="stable")[:allow]
-    order.sort()
-    return type(c)(c.remove[order], c.keep[order], c.group[order], c.priority[order], c.kind[order])
+    size = np.bincount(c.group)
+    gp = np.full(len(size), -np.inf)
+    np.maximum.at(gp, c.group, c.priority)
+    groups = np.flatnonzero(size > 0)
+    order = groups[np.lexsort((groups, -gp[groups]))]
+    ok = np.zeros(len(size), bool)
+    ok[order[np.cumsum(size[order]) <= allow]] = True
+    sel = np.flatnonzero(ok[c.group])
+    return type(c)(c.remove[sel], c.keep[sel], c.group[sel], c.priority[sel], c.kind[sel])
 
 
 def total_measure(mesh) -> float:
