@@ -1,10 +1,17 @@
 """Surface coarsening speed and quality vs fast-simplification and PyMeshLab's QEM.
 
 Usage: .venv/bin/python benchmarks/bench_surface.py [--faces 500000] [--ratio 0.1]
+       .venv-blender/bin/python benchmarks/bench_surface.py --uv-sphere [--repeat 3]
 
 Builds a bumpy torus with ``--faces`` triangles (a closed genus-1 surface, smooth
 with bumps), coarsens it to ``--ratio`` of its faces with the three tools in the
 same run and prints a markdown table (time, faces, Hausdorff by PyMeshLab, angles).
+
+``--uv-sphere``: the quad path alone on the mesh of the Blender test
+(``primitive_uv_sphere_add(segments=512, ring_count=400)``: 203,776 quads + 1,024
+pole triangles) with the Blender operator's defaults, without and with the UV seam
+meridian as feature edges; prints wall and CPU time of each call (the first call
+of a process pays the page faults of fresh memory, as the operator does).
 """
 
 from __future__ import annotations
@@ -30,7 +37,57 @@ def bumpy_torus(n_faces: int):
     return P, F
 
 
+def uv_sphere(segments: int = 512, rings: int = 400):
+    """Blender-like UV sphere: (rings - 1) latitude circles of ``segments`` points plus
+    the two poles; quads between circles, triangle fans at the poles. Returns points
+    (N, 3), triangles (2 segments, 3), quads ((rings - 2) segments, 4) and the seam
+    meridian edges (rings, 2) (where u wraps from 1 to 0)."""
+    th = np.pi * np.arange(1, rings) / rings
+    ph = 2 * np.pi * np.arange(segments) / segments
+    T, F = np.meshgrid(th, ph, indexing="ij")
+    P = np.stack([np.sin(T) * np.cos(F), np.sin(T) * np.sin(F), np.cos(T)], -1).reshape(-1, 3)
+    P = np.vstack([P, [[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]]])
+    top, bot = len(P) - 2, len(P) - 1
+    r, s = np.meshgrid(np.arange(rings - 2), np.arange(segments), indexing="ij")
+    a, b = r * segments + s, r * segments + (s + 1) % segments
+    c, d = (r + 1) * segments + (s + 1) % segments, (r + 1) * segments + s
+    Q = np.stack([a, d, c, b], -1).reshape(-1, 4)
+    s = np.arange(segments)
+    base = (rings - 2) * segments
+    Tr = np.concatenate([np.stack([np.full(segments, top), s, (s + 1) % segments], -1),
+                         np.stack([np.full(segments, bot), base + (s + 1) % segments, base + s], -1)])
+    ring0 = np.arange(rings - 1) * segments
+    seam = np.concatenate([np.stack([ring0[:-1], ring0[1:]], 1), [[top, 0], [bot, base]]])
+    return P, Tr, Q, seam
+
+
+def bench_uv_sphere(repeat: int):
+    from metriccoarsen.surface import coarsen_surface
+
+    P, T, Q, seam = uv_sphere()
+    print(f"UV sphere 512 x 400: {len(Q)} quads + {len(T)} triangles -> 10 %, numpy {np.__version__}")
+    print("| feature edges | call | wall_s | cpu_s | faces | quads | triangles | passes |")
+    print("|---|---|---|---|---|---|---|---|")
+    for name, fe in (("none (Blender's sphere has no seams marked)", np.zeros((0, 2), np.int64)),
+                     ("seam meridian", seam)):
+        for i in range(repeat):
+            t, c = time.perf_counter(), time.process_time()
+            r = coarsen_surface(P, {"triangle": T, "quad": Q}, target_ratio=0.1, geom_tol=0.001,
+                                preserve_boundary=True, preserve_features=True, feature_angle=60.0,
+                                feature_edges=fe, keep_quads=True, smooth_iter=1)
+            t, c = time.perf_counter() - t, time.process_time() - c
+            s = r.stats
+            print(f"| {name} | {i + 1} | {t:.2f} | {c:.2f} | {s['faces_after']} | {s['quads']} | {s['triangles']} "
+                  f"| {s['passes']} |")
+
+
 def main():
+    if "--uv-sphere" in __import__("sys").argv:
+        ap = argparse.ArgumentParser()
+        ap.add_argument("--uv-sphere", action="store_true")
+        ap.add_argument("--repeat", type=int, default=3)
+        bench_uv_sphere(ap.parse_args().repeat)
+        return
     import fast_simplification
     import pymeshlab
 

@@ -304,3 +304,25 @@ def test_relax_creases_drops_only_weak_creases():
     assert _relax_creases(st, 150.0, 60.0) == 2
     assert len(st.fedges) == len(border) and st.hard.all()  # borders are never relaxed
     assert len(st.fkeys) == len(border)
+
+
+def test_quad_engine_row_helpers_match_numpy():
+    # the comparison / sorting-network helpers of the quad engine against np.sort / np.unique
+    from metriccoarsen.surface.chords import _distinct, _sorted_cols, _quadrics_area, quadrics
+
+    rng = np.random.default_rng(3)
+    for k in (3, 4):
+        F = rng.integers(0, 6, (500, k))
+        assert np.array_equal(np.stack(_sorted_cols(F), axis=1), np.sort(F, axis=1))
+        assert np.array_equal(_distinct(F), [len(np.unique(r)) for r in F])
+    # quadrics of a flat unit square (two quads) at z = 0.5: q22 = area share, others on z only
+    P = np.array([[0, 0, .5], [1, 0, .5], [2, 0, .5], [0, 1, .5], [1, 1, .5], [2, 1, .5]], float)
+    Q4 = np.array([[0, 1, 4, 3], [1, 2, 5, 4]])
+    C, area = _quadrics_area(P, Q4, np.zeros((0, 3), np.int64))
+    assert area == pytest.approx(2.0)
+    Qf = quadrics(P, Q4, np.zeros((0, 3), np.int64))
+    # error of lifting every point by 0.1 = sum of the area weights x 0.01
+    h = np.c_[P + [0, 0, 0.1], np.ones(6)]
+    err = np.einsum("ni,nij,nj->n", h, Qf, h)
+    assert err.sum() == pytest.approx(0.01 * 3 * 2.0)  # each triangle counted at its 3 corners
+    assert np.allclose(np.einsum("ni,nij,nj->n", np.c_[P, np.ones(6)], Qf, np.c_[P, np.ones(6)]), 0.0)

@@ -374,6 +374,15 @@ def _distinct(F):
     return out
 
 
+def _sorted_cols(F):
+    """Columns of F (M, 3|4) int sorted per row (sorting network), as a list of (M,)."""
+    c = [np.ascontiguousarray(F[:, i]) for i in range(F.shape[1])]
+    net = ((0, 1), (2, 3), (0, 2), (1, 3), (1, 2)) if len(c) == 4 else ((0, 1), (1, 2), (0, 1))
+    for i, j in net:
+        c[i], c[j] = np.minimum(c[i], c[j]), np.maximum(c[i], c[j])
+    return c
+
+
 def _cross_rows(u, v):
     """Cross products of (3, M) component rows -> (3, M)."""
     return np.stack([u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]])
@@ -488,13 +497,19 @@ def _validate(st: QuadState, groups, keep, gone, x, vanish_q, vanish_t, maxn_deg
             dd = np.unique(dk[1:][dk[1:] == dk[:-1]])
             dg |= in_sorted(pack(Qt[:, 0], Qt[:, 2], n), dd) | in_sorted(pack(Qt[:, 1], Qt[:, 3], n), dd)
             bad_q[tq[dg]] = True
-        # duplicate faces (same point set)
-        allf = np.concatenate([np.sort(keepq[keepq_ok], axis=1),
-                               np.c_[np.sort(keept[keept_ok], axis=1), np.full(int(keept_ok.sum()), -1)]])
-        if len(allf):
-            kk = allf[np.lexsort(allf.T[::-1])]
-            dup = np.flatnonzero((kk[1:] == kk[:-1]).all(axis=1))
-            badv[kk[dup].ravel()[kk[dup].ravel() >= 0]] = True
+        # duplicate faces (same point set): both are touched (an untouched face has no
+        # merged point, a touched one has its kept point), so only those are compared
+        for Fk, m in ((Q4, touched_q & ~bad_q), (T3, touched_t & ~bad_t)):
+            if int(m.sum()) < 2:
+                continue
+            S = _sorted_cols(Fk[m])
+            k1 = S[0] * n + S[1]
+            k2 = S[2] * n + S[3] if len(S) == 4 else S[2]
+            o = np.lexsort((k2, k1))
+            a1, a2 = k1[o], k2[o]
+            dup = np.flatnonzero((a1[1:] == a1[:-1]) & (a2[1:] == a2[:-1]))
+            for c in S:
+                badv[c[o[dup]]] = True
         # blame
         blame = np.concatenate([gid[st.quads[bad_q]].ravel(), gid[st.tris[bad_t]].ravel(),
                                 gid[np.flatnonzero(badv)], gid[st.quads[bad_q]].ravel()])
