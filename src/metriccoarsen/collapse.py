@@ -79,7 +79,6 @@ import enum
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from . import cells as C
 from . import geometry as G

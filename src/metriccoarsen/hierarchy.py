@@ -125,9 +125,7 @@ def coarsen(mesh, *, levels: int = 1, cf: float = 2.0, beta: float | None = None
     """
     from .report import mesh_info
 
-    if mesh.is_surface:
-        from .surface import coarsen_surface_mesh  # surface mode (graphics)
-
+    if mesh.is_surface:  # surface mode (graphics): metriccoarsen.surface
         return _coarsen_surface(mesh, levels=levels, target_ratio=target_ratio, smooth=smooth, extra=extra)
     if extra:
         raise ParameterError(f"unknown option(s): {', '.join(sorted(extra))}")
@@ -197,7 +195,6 @@ def _surface_level_keys(fine, coarse, pp) -> dict:
     classes on a graphics surface; the lost "volume" is the change of the
     enclosed volume (closed surfaces, divergence theorem) or of the area (open
     ones); boundary figures count border points."""
-    from . import topology as T
 
     def border(m):
         e = np.concatenate([np.sort(b.data[:, np.c_[np.arange(b.data.shape[1]), np.roll(np.arange(b.data.shape[1]), -1)]]
@@ -244,7 +241,6 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
     from .report import mesh_info
     from .smoothing import smooth as smooth_mesh
 
-    t0 = time.perf_counter()
     a = analysis if analysis is not None else analyse(
         mesh, cf=opts.cf, hshock=opts.hshock, aniso_threshold=opts.aniso_threshold)
     n0 = mesh.n_points

@@ -134,10 +134,6 @@ def _coords(mesh) -> np.ndarray:
     return np.ascontiguousarray(mesh.points[:, :d])
 
 
-def _edge_count_const(cell_type: str, d: int) -> float:
-    return len(C.EDGES[cell_type]) / d
-
-
 def _cell_size_tensors(mesh) -> np.ndarray:
     """G_T = M_T^-1 = (sum x_e x_e^T) / C_T per cell: (n_cells, d, d) float64."""
     d = metric_dim(mesh)

@@ -64,7 +64,7 @@ def dihedral_feature_edges(points, faces, face_edge, count, feature_angle_deg):
     fe = face_edge.ravel()
     fid = np.repeat(np.arange(len(faces)), 3)
     order = np.argsort(fe, kind="stable")
-    fe_s, fid_s = fe[order], fid[order]
+    fid_s = fid[order]
     start = np.zeros(E + 1, np.int64)
     np.cumsum(count, out=start[1:])
     two = np.flatnonzero(count == 2)

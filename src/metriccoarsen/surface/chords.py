@@ -55,7 +55,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from ._topo import in_sorted, pack, unit
-from .coarsen import _CI, _CJ, _cerr, _compact, _copt
+from .coarsen import _CI, _CJ, _compact, _copt
 
 _HASH = np.uint64(0x9E3779B97F4A7C15)
 
@@ -181,23 +181,6 @@ def _qerr_sum(C, a, b, x):
             + 2.0 * (S[1] * x0 * x1 + S[2] * x0 * x2 + S[5] * x1 * x2 + S[3] * x0 + S[6] * x1 + S[8] * x2) + S[9])
 
 
-def _qerr(Q, x):
-    h = np.concatenate([x, np.ones((len(x), 1))], axis=1)
-    return np.maximum(_qform(Q, h), 0.0)
-
-
-def _qopt(Q, fallback):
-    A = Q[:, :3, :3]
-    b = Q[:, :3, 3]
-    det = np.linalg.det(A)
-    scale = np.einsum("mii->m", A) ** 3 + 1e-300
-    ok = np.abs(det) > 1e-9 * scale
-    x = fallback.copy()
-    if ok.any():
-        x[ok] = np.linalg.solve(A[ok], -b[ok][:, :, None])[:, :, 0]
-    return x, ok
-
-
 class _Edges:
     """Polygon edge table of quads (F4, 4) + triangles (F3, 3) on n points.
 
@@ -303,26 +286,6 @@ def _newell(Pq):
         d2 = Pq[:, 2] - Pq[:, 1]
         d1 = Pq[:, 1] - Pq[:, 0]
     return cross3(d1, d2)
-
-
-def _folded(Pq, nrm, strict=False):
-    """(M,) quads Pq (M, 4, 3) with a triangulation that folds against nrm (M, 3):
-    ``strict`` flags every non-convex quad (either diagonal split must give
-    two triangles facing ``nrm``: viewers and other tools split along either diagonal),
-    otherwise (default) only quads whose both triangulations fold (bow-ties, strongly reflex)."""
-    def up(i, j, k):
-        return np.einsum("mi,mi->m", cross3(Pq[:, j] - Pq[:, i], Pq[:, k] - Pq[:, i]), nrm) > 0
-    s02 = up(0, 1, 2) & up(0, 2, 3)
-    s13 = up(1, 2, 3) & up(1, 3, 0)
-    return ~(s02 & s13) if strict else ~(s02 | s13)
-
-
-def _corner_ok(Pq, nrm):
-    """(M, 4) convex-corner mask of quads Pq (M, 4, 3) relative to normals nrm."""
-    prev = np.roll(Pq, 1, axis=1) - Pq
-    nxt = np.roll(Pq, -1, axis=1) - Pq
-    c = cross3(nxt, prev)
-    return np.einsum("mki,mi->mk", c, nrm) > 0
 
 
 class QuadState:

@@ -45,7 +45,7 @@ import numpy as np
 from ..geometry import cross3  # component-wise, ~4x faster than np.cross here
 
 from . import curvature as K
-from ._topo import dihedral_feature_edges, edge_table, face_normals, in_sorted, min_angles_deg, pack, unit
+from ._topo import dihedral_feature_edges, edge_table, face_normals, in_sorted, pack, unit
 
 
 @dataclass(frozen=True)
@@ -92,24 +92,6 @@ def _initial_quadrics(points, faces, fa, fb, face_of_fedge):
         np.add.at(Q, fa, Qe)
         np.add.at(Q, fb, Qe)
     return Q
-
-
-def _qerr(Q, x):
-    """Quadric error of positions x (M, 3) under Q (M, 4, 4)."""
-    h = np.concatenate([x, np.ones((len(x), 1))], axis=1)
-    return np.maximum(np.einsum("mi,mij,mj->m", h, Q, h), 0.0)
-
-
-def _qopt(Q, fallback):
-    A = Q[:, :3, :3]
-    b = Q[:, :3, 3]
-    det = np.linalg.det(A)
-    scale = np.einsum("mii->m", A) ** 3 + 1e-300
-    ok = np.abs(det) > 1e-9 * scale
-    x = fallback.copy()
-    if ok.any():
-        x[ok] = np.linalg.solve(A[ok], -b[ok][:, :, None])[:, :, 0]
-    return x, ok
 
 
 _CI = np.array([0, 0, 0, 0, 1, 1, 1, 2, 2, 3])
@@ -614,12 +596,3 @@ def _luby_rounds(cand, rank, U, V, T, n, rounds, blocked=None):
     return acc[np.argsort(rank[acc], kind="stable")]
 
 
-def _tri_min_angle(p):
-    a = p[:, 1] - p[:, 0]
-    b = p[:, 2] - p[:, 1]
-    c = p[:, 0] - p[:, 2]
-
-    def ang(x, y):
-        return np.degrees(np.arctan2(np.linalg.norm(cross3(x, y), axis=1), np.einsum("ij,ij->i", x, y)))
-
-    return np.minimum(np.minimum(ang(a, -c), ang(b, -a)), ang(c, -b))
