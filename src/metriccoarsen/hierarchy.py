@@ -420,7 +420,8 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
         # only points of the unstructured part move (all their cells triangles or
         # tetrahedra): structured rows and extruded layers keep their planes
         free = ~cur_arr(aniso) & (cur_arr(layer) <= 0) & ~cur_arr(protect0) & _simplex_only(cur)
-        cur, _ = smooth_mesh(cur, free=free, passes=opts.smooth, metric=None, orientation=orientation)
+        cur, _ = smooth_mesh(cur, free=free, passes=opts.smooth, metric=cur_arr(a.coarse_metric),
+                             orientation=orientation)
 
     rep = mesh_info(cur, orientation=orientation)
     ac = analyse(cur, cf=opts.cf, hshock=opts.hshock, aniso_threshold=opts.aniso_threshold,
