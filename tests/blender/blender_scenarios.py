@@ -103,18 +103,27 @@ def scenario_uvgrid():
 
 
 def scenario_big():
-    # ~200k faces: a subdivided UV sphere (quads) vs Decimate at ratio 0.1
+    # ~200k faces: a UV sphere (quads + pole fans) vs Decimate at ratio 0.1. Each tool
+    # runs twice on its own fresh copy and the faster run counts for both, so one
+    # hiccup of the shared machine does not decide the comparison.
     bpy.ops.mesh.primitive_uv_sphere_add(segments=512, ring_count=400, radius=1.0)
-    obj = bpy.context.active_object
-    f0, _ = counts(obj)
-    df, dq, dt_dec = decimate(obj, 0.1)
-    select_only(obj)
-    t0 = time.perf_counter()
-    r = bpy.ops.mesh.metric_coarsen(ratio=0.1)
-    dt = time.perf_counter() - t0
-    f1, q1 = counts(obj)
-    return {"ret": sorted(r), "faces_before": f0, "faces_after": f1, "quad_after": q1, "time_s": dt,
-            "decimate_faces": df, "decimate_time_s": dt_dec}
+    src = bpy.context.active_object
+    f0, _ = counts(src)
+    runs_dec, runs_ours = [], []
+    for _ in range(2):
+        df, dq, dt_dec = decimate(src, 0.1)
+        runs_dec.append(dt_dec)
+    for _ in range(2):
+        obj = src.copy()
+        obj.data = src.data.copy()
+        bpy.context.collection.objects.link(obj)
+        select_only(obj)
+        t0 = time.perf_counter()
+        r = bpy.ops.mesh.metric_coarsen(ratio=0.1)
+        runs_ours.append(time.perf_counter() - t0)
+        f1, q1 = counts(obj)
+    return {"ret": sorted(r), "faces_before": f0, "faces_after": f1, "quad_after": q1, "time_s": min(runs_ours),
+            "decimate_faces": df, "decimate_time_s": min(runs_dec), "runs_ours": runs_ours, "runs_decimate": runs_dec}
 
 
 def scenario_undo():
