@@ -3,12 +3,10 @@ as in the paper's figures."""
 
 from __future__ import annotations
 
-import os
-import tempfile
-
 import numpy as np
 
 from . import topology as T
+from .atomic import atomic_path
 
 
 def _edges_2d(mesh):
@@ -59,16 +57,11 @@ def plot_overlay(fine, coarse, path, *, windows=None, title=None, dpi=110):
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    d = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".mc-", suffix=".png", dir=d)
-    os.close(fd)
     try:
-        fig.savefig(tmp, dpi=dpi)
-        os.replace(tmp, path)
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=dpi, format="png")
     finally:
         plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def _smallest_zone_box(mesh):

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import os
 import sys
-import tempfile
 from pathlib import Path
 
 
@@ -18,15 +17,9 @@ def level_paths(output: str, levels: int) -> list[str]:
 
 
 def write_json_atomic(obj, path):
-    d = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".mc-", suffix=".json", dir=d)
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(obj, f, indent=2)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    from metriccoarsen.atomic import write_text
+
+    write_text(path, json.dumps(obj, indent=2))
 
 
 def progress_bar(total_levels: int, quiet: bool):

@@ -9,11 +9,10 @@ as meshio cell blocks), atomically (temporary file, then ``os.replace``).
 
 from __future__ import annotations
 
-import os
-import tempfile
 
 import numpy as np
 
+from ..atomic import atomic_path
 from ..errors import ParameterError
 
 
@@ -44,15 +43,8 @@ def write_vtu(mesh, a, path: str) -> None:
         pts = np.c_[pts, np.zeros(len(pts))]
     cells = [(b.type, np.asarray(b.data)) for b in mesh.cells if len(b)]
     out = meshio.Mesh(pts, cells, point_data=point_data(a))
-    d = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".mc-", suffix=".vtu", dir=d)
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         out.write(tmp, file_format="vtu")
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def plot(mesh, a, path: str, *, max_ellipses: int = 30000) -> None:
@@ -89,16 +81,11 @@ def plot(mesh, a, path: str, *, max_ellipses: int = 30000) -> None:
     ax.autoscale_view()
     ax.set_title(f"metric ellipses: {int(a.anisotropic.sum())} anisotropic points, "
                  f"{a.n_layers} layers, {int(a.wake_layer.sum())} wake points")
-    d = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".mc-", suffix=".png", dir=d)
-    os.close(fd)
     try:
-        fig.savefig(tmp, format="png")
-        os.replace(tmp, path)
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format="png")
     finally:
         plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def run(args) -> int:

@@ -8,16 +8,12 @@ import platform
 
 import numpy as np
 
+from ..atomic import write_text as _atomic_write
 from .harness import REQUIRED_KEYS
 
 __all__ = ["write_json", "write_markdown"]
 
 
-def _atomic_write(path, text):
-    tmp = f"{path}.tmp-{os.getpid()}"
-    with open(tmp, "w") as f:
-        f.write(text)
-    os.replace(tmp, path)
 
 
 def write_json(result: dict, path: str) -> None:

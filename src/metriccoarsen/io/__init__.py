@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import importlib
 import os
-import tempfile
 from pathlib import Path
 
+from ..atomic import atomic_path
 from ..errors import MeshFormatError, UnsupportedFormatError
 
 #: extension -> module name in this package
@@ -74,20 +74,5 @@ def write(mesh, path, *, format: str | None = None) -> None:
     path = os.fspath(path)
     fmt = format or format_of(path, for_writing=True)
     mod = _module(fmt)
-    d = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(d):
-        raise FileNotFoundError(f"{path}: folder {d} does not exist")
-    suffix = Path(path).suffix
-    fd, tmp = tempfile.mkstemp(prefix=".mc-", suffix=suffix, dir=d)
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         mod.write(mesh, tmp)
-        # mkstemp makes the file 0600: give it the permissions a plain open() would
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
