@@ -385,6 +385,25 @@ def _validate(mesh, remove, keep, group, priority, protect, min_quality, orienta
 
 
 # --------------------------------------------------------------------------- the engine
+def _pack(blocks, zones, N):
+    """Blocks of several types in one padded array: (n, W) int64 connectivity
+    (unused columns hold the sentinel point ``N``), (n,) int8 type codes and
+    (n,) int64 zone ids, rows in block order."""
+    W = max([C.NUM_NODES[b.type] for b in blocks], default=2)
+    n = int(sum(len(b) for b in blocks))
+    conn = np.full((n, W), N, np.int64)
+    ctype = np.empty(n, np.int8)
+    zone = np.empty(n, np.int64)
+    o = 0
+    for b, z in zip(blocks, zones):
+        k = C.NUM_NODES[b.type]
+        conn[o : o + len(b), :k] = b.data
+        ctype[o : o + len(b)] = TYPE_CODE[b.type]
+        zone[o : o + len(b)] = z
+        o += len(b)
+    return conn, ctype, zone
+
+
 class _State:
     """Mutable working copy of the connectivity (input point ids throughout).
 
@@ -396,32 +415,10 @@ class _State:
     def __init__(self, mesh: HybridMesh):
         N = mesh.n_points
         self.N = N
-        W = max(C.NUM_NODES[b.type] for b in mesh.cells)
-        nc = mesh.n_cells
-        self.conn = np.full((nc, W), N, np.int64)
-        self.ctype = np.empty(nc, np.int8)
-        self.czone = np.empty(nc, np.int64)
-        o = 0
-        for b, z in zip(mesh.cells, mesh.cell_zone):
-            k = C.NUM_NODES[b.type]
-            self.conn[o : o + len(b), :k] = b.data
-            self.ctype[o : o + len(b)] = TYPE_CODE[b.type]
-            self.czone[o : o + len(b)] = z
-            o += len(b)
-        self.alive = np.ones(nc, bool)
-        Wf = max([C.NUM_NODES[b.type] for b in mesh.facets], default=2)
-        nf = mesh.n_facets
-        self.fconn = np.full((nf, Wf), N, np.int64)
-        self.ftype = np.empty(nf, np.int8)
-        self.fzone = np.empty(nf, np.int64)
-        o = 0
-        for b, z in zip(mesh.facets, mesh.facet_zone):
-            k = C.NUM_NODES[b.type]
-            self.fconn[o : o + len(b), :k] = b.data
-            self.ftype[o : o + len(b)] = TYPE_CODE[b.type]
-            self.fzone[o : o + len(b)] = z
-            o += len(b)
-        self.falive = np.ones(nf, bool)
+        self.conn, self.ctype, self.czone = _pack(mesh.cells, mesh.cell_zone, N)
+        self.alive = np.ones(len(self.conn), bool)
+        self.fconn, self.ftype, self.fzone = _pack(mesh.facets, mesh.facet_zone, N)
+        self.falive = np.ones(len(self.fconn), bool)
         self.cur = np.arange(N + 1, dtype=np.int64)
         self.removed = np.zeros(N + 1, bool)
         self.absorbed = np.zeros(N + 1, bool)
