@@ -7,9 +7,9 @@ import time
 
 import bpy
 import numpy as np
-from bpy.props import BoolProperty, FloatProperty, IntProperty
 
 from . import bridge, transfer
+from .properties import CoarsenOptions
 
 
 def _faces_dict(flat, starts, sizes):
@@ -34,26 +34,12 @@ def _faces_dict(flat, starts, sizes):
     return out
 
 
-class MESH_OT_metric_coarsen(bpy.types.Operator):
+class MESH_OT_metric_coarsen(CoarsenOptions, bpy.types.Operator):
     """Coarsen the active mesh, keeping quads, borders, sharp edges, seams and UVs"""
 
     bl_idname = "mesh.metric_coarsen"
     bl_label = "Metric Coarsen"
     bl_options = {"REGISTER", "UNDO"}
-
-    ratio: FloatProperty(name="Ratio", description="Fraction of faces kept", default=0.5, min=0.001,
-                         max=1.0, subtype="FACTOR")
-    geom_tol: FloatProperty(name="Geometric Tolerance",
-                            description="Allowed shape error, as a fraction of the bounding-box diagonal",
-                            default=0.001, min=0.0, max=0.1, precision=4)
-    preserve_borders: BoolProperty(name="Preserve Borders", default=True)
-    preserve_sharp: BoolProperty(name="Preserve Sharp Edges",
-                                 description="Keep sharp-marked edges, seams and edges above the feature angle",
-                                 default=True)
-    feature_angle: FloatProperty(name="Feature Angle", default=math.radians(60.0), min=0.0, max=math.pi,
-                                 subtype="ANGLE")
-    smooth_iter: IntProperty(name="Smoothing", default=1, min=0, max=20)
-    keep_quads: BoolProperty(name="Keep Quads", default=True)
 
     @classmethod
     def poll(cls, context):

@@ -2,6 +2,8 @@
 
 import bpy
 
+from .properties import OPTION_NAMES
+
 
 class VIEW3D_PT_metric_coarsen(bpy.types.Panel):
     bl_label = "Metric Coarsen"
@@ -14,12 +16,10 @@ class VIEW3D_PT_metric_coarsen(bpy.types.Panel):
         layout = self.layout
         s = context.scene.metric_coarsen
         col = layout.column()
-        for name in ("ratio", "geom_tol", "preserve_borders", "preserve_sharp", "feature_angle",
-                     "smooth_iter", "keep_quads"):
+        for name in OPTION_NAMES:
             col.prop(s, name)
         op = col.operator("mesh.metric_coarsen", icon="MOD_DECIM")
-        for name in ("ratio", "geom_tol", "preserve_borders", "preserve_sharp", "feature_angle",
-                     "smooth_iter", "keep_quads"):
+        for name in OPTION_NAMES:
             setattr(op, name, getattr(s, name))
         obj = context.active_object
         if obj is not None and obj.type == "MESH":

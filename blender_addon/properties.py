@@ -1,5 +1,5 @@
-"""Scene-level defaults shown in the sidebar panel (the operator has its own
-properties for the redo panel)."""
+"""The coarsening options: scene-level defaults shown in the sidebar panel, and
+the same declarations inherited by the operator for its redo panel."""
 
 import math
 
@@ -7,7 +7,10 @@ import bpy
 from bpy.props import BoolProperty, FloatProperty, IntProperty
 
 
-class MetricCoarsenSettings(bpy.types.PropertyGroup):
+class CoarsenOptions:
+    """The coarsening options, declared once: the scene settings (sidebar panel)
+    and the operator (redo panel) both inherit them."""
+
     ratio: FloatProperty(name="Ratio", description="Fraction of faces kept", default=0.5,
                          min=0.001, max=1.0, subtype="FACTOR")
     geom_tol: FloatProperty(name="Geometric Tolerance",
@@ -21,6 +24,14 @@ class MetricCoarsenSettings(bpy.types.PropertyGroup):
                                  max=math.pi, subtype="ANGLE")
     smooth_iter: IntProperty(name="Smoothing", description="Smoothing passes", default=1, min=0, max=20)
     keep_quads: BoolProperty(name="Keep Quads", default=True)
+
+
+#: the option names, in display order
+OPTION_NAMES = tuple(CoarsenOptions.__annotations__)
+
+
+class MetricCoarsenSettings(CoarsenOptions, bpy.types.PropertyGroup):
+    pass
 
 
 def register():
