@@ -14,28 +14,10 @@ from metriccoarsen.compare import REQUIRED_KEYS, TOOLS, compare_files, run_compa
 from metriccoarsen.compare import measures as Ms
 
 from clihelp import assert_cli_error, run_cli
+from meshgen import icosphere
 
 
 # ------------------------------------------------------------------ test meshes
-def icosphere(level: int = 3):
-    t = (1 + 5 ** 0.5) / 2
-    P = np.array([[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0], [0, -1, t], [0, 1, t], [0, -1, -t], [0, 1, -t],
-                  [t, 0, -1], [t, 0, 1], [-t, 0, -1], [-t, 0, 1]], float)
-    F = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4], [11, 10, 2],
-                  [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5],
-                  [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1]])
-    for _ in range(level):
-        e = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
-        u, inv = np.unique(e[:, 0] * len(P) + e[:, 1], return_inverse=True)
-        a, b = u // len(P), u % len(P)
-        mid = len(P) + inv.reshape(3, -1).T  # (F, 3): midpoints of edges 01, 12, 20
-        P = np.concatenate([P, 0.5 * (P[a] + P[b])])
-        F = np.concatenate([np.stack([F[:, 0], mid[:, 0], mid[:, 2]], 1), np.stack([F[:, 1], mid[:, 1], mid[:, 0]], 1),
-                            np.stack([F[:, 2], mid[:, 2], mid[:, 1]], 1), mid])
-    P /= np.linalg.norm(P, axis=1)[:, None]
-    return P, F
-
-
 def quad_torus(n: int = 40, m: int = 20, R: float = 1.0, r: float = 0.35):
     u, v = np.meshgrid(np.arange(n) * 2 * np.pi / n, np.arange(m) * 2 * np.pi / m, indexing="ij")
     P = np.stack([(R + r * np.cos(v)) * np.cos(u), (R + r * np.cos(v)) * np.sin(u), r * np.sin(v)], -1).reshape(-1, 3)
