@@ -32,7 +32,7 @@ PLATFORMS = {
     "macos-x64": ["macosx_10_14_x86_64", "macosx_10_15_x86_64"],
 }
 #: runtime wheels besides ours (numpy deliberately absent)
-DEPENDENCIES = ["scipy>=1.13,<1.18"]
+DEPENDENCIES = ["scipy>=1.13,<1.18", "numba>=0.60,<0.70", "llvmlite>=0.43,<0.52"]
 
 
 def _pip(*args):
