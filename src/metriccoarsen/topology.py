@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from . import _akernels as K
 from . import cells as C
 
 
@@ -31,20 +32,51 @@ def unique_rows(a: np.ndarray):
     one int64 key (15x faster than ``np.unique(axis=0)``); more columns use a
     lexsort.
     """
+    u, inv, cnt, _ = _group_rows(a)
+    return u, inv, cnt
+
+
+def _group_rows(a: np.ndarray):
+    """:func:`unique_rows` plus ``first`` (u,) int64, the index of the first
+    occurrence of every distinct row.
+
+    Non-negative entries below ``2 m + 1024`` (node ids) go through a numba
+    counting sort (:func:`metriccoarsen._akernels.lex_group`, O(m)); other
+    inputs use packed int64 keys or a lexsort.
+    """
     a = np.asarray(a, dtype=np.int64)
     m, k = a.shape
     if m == 0:
-        return a.reshape(0, k), np.zeros(0, np.int64), np.zeros(0, np.int64)
+        z = np.zeros(0, np.int64)
+        return a.reshape(0, k), z, z.copy(), z.copy()
+    lo, hi = int(a.min()), int(a.max()) + 1
+    if lo >= 0 and hi <= 2 * m + 1024 and k <= 4 and hi < 3_000_000_000:
+        # bucket column 0, pack columns 1-2 and 3 into two keys (monotone);
+        # int32 where it fits halves the memory traffic of the sort
+        small = m < 2**31 - 1 and hi < 2**31 - 1
+        it = np.int32 if small else np.int64
+        c0 = a[:, 0].astype(it)
+        if k == 1:
+            k1 = np.zeros(m, it)
+        elif k == 2:
+            k1 = a[:, 1].astype(it)
+        else:
+            k1 = a[:, 1] * hi + a[:, 2]
+            if small and hi * hi < 2**31 - 1:
+                k1 = k1.astype(np.int32)
+        k2 = a[:, 3].astype(it) if k == 4 else np.zeros(0, it)
+        order, inv, starts = K.lex_group(c0, k1, k2, hi)
+        first = order[starts[:-1]].astype(np.int64)
+        return a[first], inv, np.diff(starts), first
     if k == 1:
-        u, inv, cnt = np.unique(a[:, 0], return_inverse=True, return_counts=True)
-        return u[:, None], inv.ravel(), cnt
-    hi = int(a.max()) + 1
+        u, first, inv, cnt = np.unique(a[:, 0], return_index=True, return_inverse=True, return_counts=True)
+        return u[:, None], inv.ravel(), cnt, first
     if k == 2 or (k == 3 and hi < 2_000_000):
         key = a[:, 0]
         for j in range(1, k):
             key = key * hi + a[:, j]
         u, first, inv, cnt = np.unique(key, return_index=True, return_inverse=True, return_counts=True)
-        return a[first], inv.ravel(), cnt
+        return a[first], inv.ravel(), cnt, first
     order = np.lexsort(a.T[::-1])
     s = a[order]
     new = np.ones(m, bool)
@@ -53,7 +85,7 @@ def unique_rows(a: np.ndarray):
     inv = np.empty(m, np.int64)
     inv[order] = gid
     cnt = np.bincount(gid)
-    return s[new], inv, cnt
+    return s[new], inv, cnt, order[new]
 
 
 @dataclass(frozen=True)
@@ -74,11 +106,10 @@ def edge_index(mesh) -> EdgeIndex:
     def build():
         parts, sizes = [], []
         for b in mesh.cells:
-            e = C.EDGES[b.type]
-            pe = b.data[:, e].reshape(-1, 2)
-            parts.append(pe)
+            e = np.ascontiguousarray(C.EDGES[b.type], dtype=np.int64)
+            parts.append(K.edge_pairs(np.ascontiguousarray(b.data, dtype=np.int64), e))  # sorted pairs
             sizes.append((len(b), len(e)))
-        allp = np.sort(np.concatenate(parts), axis=1)
+        allp = np.concatenate(parts) if len(parts) > 1 else parts[0]
         uniq, inv, _ = unique_rows(allp)
         ce, o = [], 0
         for n, ne in sizes:
@@ -103,15 +134,28 @@ def point_cells(mesh) -> sp.csr_matrix:
     """(N, n_cells) CSR incidence: entry (i, c) = 1 when point i is a node of cell c."""
 
     def build():
-        rows, cols = [], []
-        off = cell_offsets(mesh)
-        for bi, b in enumerate(mesh.cells):
-            k = b.data.shape[1]
-            rows.append(b.data.ravel())
-            cols.append(np.repeat(np.arange(off[bi], off[bi + 1]), k))
-        r = np.concatenate(rows)
-        c = np.concatenate(cols)
-        return sp.csr_matrix((np.ones(len(r), np.int8), (r, c)), shape=(mesh.n_points, int(off[-1])))
+        # the transpose (cells x points) is a CSR by construction; its
+        # transpose-conversion (a linear counting sort) gives rows with sorted
+        # column indices, the canonical matrix scipy builds from COO triplets
+        n_cells = sum(len(b) for b in mesh.cells)
+        idx = [b.data.ravel() for b in mesh.cells if len(b)]
+        kk = [np.full(len(b), b.data.shape[1], np.int64) for b in mesh.cells if len(b)]
+        nnz = int(sum(len(i) for i in idx))
+        itype = np.int32 if max(nnz, n_cells, mesh.n_points) < 2**31 - 1 else np.int64
+        ind = np.concatenate(idx).astype(itype) if idx else np.zeros(0, itype)
+        ptr = np.zeros(n_cells + 1, itype)
+        if kk:
+            np.cumsum(np.concatenate(kk), out=ptr[1:])
+        Pt = sp.csr_matrix((np.ones(nnz, np.int8), ind, ptr), shape=(n_cells, mesh.n_points))
+        P = Pt.T.tocsr()
+        P.has_sorted_indices = True
+        ii, pp = P.indices, P.indptr
+        if len(ii) > 1:  # repeated node in a cell: sum the duplicates like COO does
+            same = ii[1:] == ii[:-1]
+            same[pp[1:-1][(pp[1:-1] > 0) & (pp[1:-1] < len(ii))] - 1] = False
+            if same.any():
+                P.sum_duplicates()
+        return P
 
     return _cached(mesh, "point_cells", build)
 
@@ -161,10 +205,8 @@ def face_index(mesh) -> FaceIndex:
         for k, parts in by_size.items():
             a = np.concatenate(parts)
             o = np.concatenate(own[k])
-            s = np.sort(a, axis=1)
-            u, inv, cnt = unique_rows(s)
-            first = np.full(len(u), len(a), np.int64)
-            np.minimum.at(first, inv, np.arange(len(a)))
+            s = K.sort_rows(np.ascontiguousarray(a, dtype=np.int64))
+            u, inv, cnt, first = _group_rows(s)  # first occurrence (stable grouping)
             faces[k] = a[first]
             sfaces[k] = u
             count[k] = cnt
