@@ -460,6 +460,8 @@ def prune_candidates(mesh, cands: Candidates, *, orientation: float = 1.0, min_q
     valid pieces before the mechanism validates them (cells that change type
     are left to the mechanism's transition table and checks).
     """
+    from .collapse import _inverted_and_sj
+
     keep_mask = np.ones(len(cands), bool)
     n = mesh.n_points
     for _ in range(sweeps):
@@ -482,10 +484,17 @@ def prune_candidates(mesh, cands: Candidates, *, orientation: float = 1.0, min_q
             if not full.any():
                 continue
             old, new = old[full], new[full]
-            inv = G.inverted_mask(mesh.points, b.type, new, orientation)
-            sj_new = G.scaled_jacobian(mesh.points, b.type, new) * (orientation if mesh.gdim == 2 else 1.0)
-            sj_old = G.scaled_jacobian(mesh.points, b.type, old) * (orientation if mesh.gdim == 2 else 1.0)
-            low = sj_new < np.minimum(min_quality, sj_old)
+            sgn = orientation if mesh.gdim == 2 else 1.0
+            # one corner-determinant pass for both (the same values as
+            # geometry.inverted_mask and geometry.scaled_jacobian); the old
+            # cell's value only matters where the new one is below the floor
+            inv, sj_new = _inverted_and_sj(mesh.points, b.type, new, orientation)
+            sj_new = sj_new * sgn
+            low = np.zeros(len(new), bool)
+            need = np.flatnonzero(sj_new < min_quality)
+            if len(need):
+                sj_old = G.scaled_jacobian(mesh.points, b.type, old[need]) * sgn
+                low[need] = sj_new[need] < np.minimum(min_quality, sj_old)
             badc = inv | low
             if badc.any():
                 bad_pts[old[badc].ravel()] = True
