@@ -285,6 +285,20 @@ class _Rules:
 
 
 def _rules(mesh, *, protect, feature_angle: float, turning_angle: float) -> _Rules:
+    """The removal rules of ``mesh``, ``protect`` (N,) bool or None added to
+    ``hard``. The protect-free rules are cached per mesh (meshes are
+    immutable), so :func:`sheet_protect` and :func:`plan_sheets` share one build."""
+    key = ("sheets.rules", float(feature_angle), float(turning_angle))
+    R = mesh.cache.get(key)
+    if R is None:
+        R = _build_rules(mesh, feature_angle=feature_angle, turning_angle=turning_angle)
+        mesh.cache[key] = R
+    if protect is None:
+        return R
+    return _Rules(R.hard | protect, R.curve, R.bnd, R.bedge, R.fedge, R.pz, R.ez, R.pcz, R.ecz)
+
+
+def _build_rules(mesh, *, feature_angle: float, turning_angle: float) -> _Rules:
     n = mesh.n_points
     E = T.edges(mesh)
     nE = len(E)
@@ -393,8 +407,8 @@ def _rules(mesh, *, protect, feature_angle: float, turning_angle: float) -> _Rul
             nzp += m
         hard |= nzp >= 3
         curve = (deg == 2) & ~hard
-    if protect is not None:
-        hard = hard | protect
+    for a in (hard, curve, bnd, bedge, fedge, pz, ez, pcz, ecz):
+        a.flags.writeable = False
     return _Rules(hard, curve, bnd, bedge, fedge, pz, ez, pcz, ecz)
 
 
