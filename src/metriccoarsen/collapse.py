@@ -239,13 +239,22 @@ def _dedup_sorted(s: np.ndarray):
     return out
 
 
+#: from this many rows on, :func:`_ids` rows without a packed 63-bit key go to
+#: the compiled hash table of :mod:`metriccoarsen._ckernels` (below it, the
+#: numpy hash-and-sort path: no numba import for small meshes)
+_KERNEL_MIN_ROWS = 1 << 16
+
+
 def _ids(parts: list[np.ndarray]):
     """Common integer ids of the rows of several (n_i, k) sorted node arrays.
 
     Returns (list of (n_i,) int64 ids, number of distinct rows). When the packed
     row key and the row index fit together in 63 bits, one ``np.sort`` of
     ``key << b | index`` replaces the argsort inside ``np.unique`` (5-10x faster);
-    otherwise ``topology.unique_rows``.
+    otherwise (from ``_KERNEL_MIN_ROWS`` rows on) a compiled hash table, or
+    a hash of the row packed with the index and an exact check of each run.
+    The ids are dense; their numbering is unspecified (callers only compare
+    and count them).
     """
     lens = [len(p) for p in parts]
     allr = np.concatenate(parts) if parts else np.zeros((0, 1), np.int64)
@@ -271,6 +280,13 @@ def _ids(parts: list[np.ndarray]):
         inv = np.empty(n, np.int64)
         inv[packed & ((1 << ibits) - 1)] = gid
         nu = int(gid[-1]) + 1
+    elif n >= _KERNEL_MIN_ROWS:
+        # no packed key: one pass of a compiled hash table (exact; the ids
+        # number the rows by first occurrence, which no caller depends on:
+        # they only compare and count ids)
+        from ._ckernels import row_ids
+
+        inv, nu = row_ids(allr)
     else:
         inv = None
         if k > 2:
