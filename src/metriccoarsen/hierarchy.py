@@ -443,12 +443,18 @@ def _drop_lone_hex_edges(mesh, c):
     from . import selection as S
 
     n = mesh.n_points
-    he = np.concatenate([h[:, C.EDGES["hexahedron"]].reshape(-1, 2) for h in hexes])
-    hk = np.unique(np.minimum(he[:, 0], he[:, 1]) * n + np.maximum(he[:, 0], he[:, 1]))
     size = np.bincount(c.group)
-    lone = size[c.group] == 1
-    ck = np.minimum(c.remove, c.keep) * n + np.maximum(c.remove, c.keep)
-    bad = lone & np.isin(ck, hk)
+    lone = np.flatnonzero(size[c.group] == 1)
+    if not len(lone):
+        return c
+    # only the hexahedra touching a lone candidate's removed point can hold its edge
+    mark = np.zeros(n, bool)
+    mark[c.remove[lone]] = True
+    he = np.concatenate([h[mark[h].any(axis=1)][:, C.EDGES["hexahedron"]].reshape(-1, 2) for h in hexes])
+    hk = np.minimum(he[:, 0], he[:, 1]) * n + np.maximum(he[:, 0], he[:, 1])
+    ck = np.minimum(c.remove[lone], c.keep[lone]) * n + np.maximum(c.remove[lone], c.keep[lone])
+    bad = np.zeros(len(c), bool)
+    bad[lone[np.isin(ck, hk)]] = True
     if not bad.any():
         return c
     k = ~bad
