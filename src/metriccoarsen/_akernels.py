@@ -42,34 +42,6 @@ def compose(w, V):  # pragma: no cover - compiled
     return out
 
 
-@numba.njit(**_JIT)
-def sym_eigh2(M):  # pragma: no cover - compiled
-    """Closed-form eigen-decomposition of symmetric 2x2 matrices.
-
-    M (n, 2, 2) float64 -> w (n, 2) ascending, V (n, 2, 2) unit eigenvectors as
-    columns; the formulas of ``metric.sym_eigh``.
-    """
-    n = M.shape[0]
-    w = np.empty((n, 2))
-    V = np.empty((n, 2, 2))
-    for p in range(n):
-        a = M[p, 0, 0]
-        b = 0.5 * (M[p, 0, 1] + M[p, 1, 0])
-        c = M[p, 1, 1]
-        m = 0.5 * (a + c)
-        r = np.hypot(0.5 * (a - c), b)
-        w[p, 0] = m - r
-        w[p, 1] = m + r
-        th = 0.5 * np.arctan2(2.0 * b, a - c)
-        cs = np.cos(th)
-        sn = np.sin(th)
-        V[p, 0, 0] = -sn
-        V[p, 1, 0] = cs
-        V[p, 0, 1] = cs
-        V[p, 1, 1] = sn
-    return w, V
-
-
 # ------------------------------------------------------------------ grouping
 @numba.njit(**_JIT)
 def lex_group(c0, k1, k2, hi):  # pragma: no cover - compiled
@@ -194,3 +166,66 @@ def sort_rows(a):  # pragma: no cover - compiled
                 t -= 1
             out[p, t + 1] = x
     return out
+
+
+@numba.njit(**_JIT)
+def reversed_rows(indptr, indices, weight):  # pragma: no cover - compiled
+    """Every CSR row's column indices in reverse order, with data = the row's
+    weight: (nnz,) indices (dtype of ``indices``), (nnz,) float64 data.
+
+    This is the layout scipy's ``diags(weight) @ P`` produces (its sparse
+    product lists each row's entries backwards), so a mean matrix built here
+    sums its rows in the same order, bit for bit.
+    """
+    nnz = indices.shape[0]
+    out_i = np.empty(nnz, indices.dtype)
+    out_d = np.empty(nnz, np.float64)
+    n = indptr.shape[0] - 1
+    for r in range(n):
+        lo = indptr[r]
+        up = indptr[r + 1]
+        wr = weight[r]
+        for q in range(lo, up):
+            out_i[q] = indices[lo + up - 1 - q]
+            out_d[q] = wr
+    return out_i, out_d
+
+
+@numba.njit(**_JIT)
+def eig2_parts(M):  # pragma: no cover - compiled
+    """Contiguous parts of the closed-form 2x2 eigen-decomposition
+    (``metric.sym_eigh``): M (n, 2, 2) -> w (n, 2) ascending eigenvalues,
+    y = 2 b, x = a - c (n,) (the direction angle is ``atan2(y, x) / 2``)."""
+    n = M.shape[0]
+    w = np.empty((n, 2))
+    y = np.empty(n)
+    x = np.empty(n)
+    for p in range(n):
+        a = M[p, 0, 0]
+        b = 0.5 * (M[p, 0, 1] + M[p, 1, 0])
+        c = M[p, 1, 1]
+        m = 0.5 * (a + c)
+        r = np.hypot(0.5 * (a - c), b)
+        w[p, 0] = m - r
+        w[p, 1] = m + r
+        y[p] = 2.0 * b
+        x[p] = a - c
+    return w, y, x
+
+
+@numba.njit(**_JIT)
+def edge_vectors(pts, data, E):  # pragma: no cover - compiled
+    """Edge vectors of every cell: pts (N, d) float64, data (n, nv) int64, E
+    (ne, 2) local edges -> (n, ne, d) float64, ``pts[data[:, E[:, 1]]] -
+    pts[data[:, E[:, 0]]]``."""
+    n = data.shape[0]
+    ne = E.shape[0]
+    d = pts.shape[1]
+    x = np.empty((n, ne, d))
+    for c in range(n):
+        for e in range(ne):
+            p = data[c, E[e, 0]]
+            q = data[c, E[e, 1]]
+            for i in range(d):
+                x[c, e, i] = pts[q, i] - pts[p, i]
+    return x

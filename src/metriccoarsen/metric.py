@@ -39,6 +39,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from . import _akernels as K
 from . import cells as C
 from . import topology as T
 from .errors import ParameterError
@@ -69,35 +70,23 @@ def sym_eigh(M: np.ndarray):
     M = np.asarray(M, dtype=np.float64)
     if M.shape[-1] != 2:
         return np.linalg.eigh(M)
-    a = M[:, 0, 0]
-    b = 0.5 * (M[:, 0, 1] + M[:, 1, 0])
-    c = M[:, 1, 1]
-    m = 0.5 * (a + c)
-    r = np.hypot(0.5 * (a - c), b)
-    w = np.stack([m - r, m + r], axis=1)
-    th = 0.5 * np.arctan2(2.0 * b, a - c)  # direction of the largest eigenvalue
+    # w = m -+ hypot((a - c) / 2, b), m = (a + c) / 2, b = (M01 + M10) / 2 (one
+    # pass, numba); the angle with numpy's own trigonometry (bit-identical)
+    w, y, x = K.eig2_parts(np.ascontiguousarray(M))
+    th = 0.5 * np.arctan2(y, x)  # direction of the largest eigenvalue
     cs, sn = np.cos(th), np.sin(th)
-    V = np.empty(M.shape)
-    V[:, 0, 0] = -sn
-    V[:, 1, 0] = cs
-    V[:, 0, 1] = cs
-    V[:, 1, 1] = sn
+    V = np.stack([-sn, cs, cs, sn], axis=1).reshape(M.shape)  # V00, V01, V10, V11
     return w, V
 
 
 def compose(w: np.ndarray, V: np.ndarray) -> np.ndarray:
     """``V diag(w) V^T`` for a batch: w (n, d), V (n, d, d) -> (n, d, d)."""
-    n, d = w.shape
-    out = np.empty((n, d, d))
-    Vw = V * w[:, None, :]
-    for i in range(d):  # component loops (d <= 3): faster than batched matmul
-        for j in range(i, d):
-            m = Vw[:, i, 0] * V[:, j, 0]
-            for k in range(1, d):
-                m += Vw[:, i, k] * V[:, j, k]
-            out[:, i, j] = m
-            out[:, j, i] = m
-    return out
+    # one pass per matrix (numba); the same products and sums, in the same
+    # order, as the numpy form ``Vw = V * w[:, None, :]``,
+    # ``out[:, i, j] = sum_k Vw[:, i, k] * V[:, j, k]``
+    w = np.ascontiguousarray(w, dtype=np.float64)
+    V = np.ascontiguousarray(V, dtype=np.float64)
+    return K.compose(w, V)
 
 
 def sizes_directions(metric: np.ndarray):
@@ -144,7 +133,8 @@ def _cell_size_tensors(mesh) -> np.ndarray:
             out.append(np.zeros((0, d, d)))
             continue
         e = C.EDGES[b.type]
-        x = pts[b.data[:, e[:, 1]]] - pts[b.data[:, e[:, 0]]]  # (n, ne, gd)
+        x = K.edge_vectors(pts, np.ascontiguousarray(b.data, dtype=np.int64),
+                           np.ascontiguousarray(e, dtype=np.int64))  # (n, ne, gd)
         if d == 3 and b.dim == 2:
             out.append(_surface_size_tensor(b, pts, x))
             continue
@@ -202,10 +192,21 @@ def _mean_matrix(mesh) -> sp.csr_matrix:
     """(N, n_cells) CSR row-normalised incidence: (A @ X)[i] = mean of X over the cells of i."""
     key = "metric_mean_matrix"
     if key not in mesh.cache:
-        P = T.point_cells(mesh).astype(np.float64)
-        deg = np.asarray(P.sum(axis=1)).ravel()
-        inv = np.divide(1.0, deg, out=np.zeros_like(deg), where=deg > 0)
-        mesh.cache[key] = (sp.diags(inv) @ P).tocsr()
+        P = T.point_cells(mesh)
+        if len(P.data) and P.data.min() != 1:  # a repeated node counts twice
+            P = P.astype(np.float64)
+            deg = np.asarray(P.sum(axis=1)).ravel()
+            inv = np.divide(1.0, deg, out=np.zeros_like(deg), where=deg > 0)
+            A = (sp.diags(inv) @ P).tocsr()
+        else:
+            deg = np.diff(P.indptr).astype(np.float64)
+            inv = np.divide(1.0, deg, out=np.zeros_like(deg), where=deg > 0)
+            # the layout of ``(sp.diags(inv) @ P).tocsr()`` (rows listed
+            # backwards) without the sparse product: the same sums, bit for bit
+            ind, dat = K.reversed_rows(P.indptr, P.indices, inv)
+            A = sp.csr_matrix((dat, ind, P.indptr.copy()), shape=P.shape)
+            A.has_sorted_indices = False
+        mesh.cache[key] = A
     return mesh.cache[key]
 
 
