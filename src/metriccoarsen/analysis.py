@@ -135,3 +135,26 @@ def analyse(mesh, *, cf: float = 2.0, hshock: float | None = Mt.DEFAULT_HSHOCK, 
         hshock_changed=int(changed.sum()), cell_metric=cellM, cf=cf, hshock=hshock,
         aniso_threshold=thr, n_classes=int(n_classes),
     )
+
+
+def point_classes(mesh, *, hshock: float | None = Mt.DEFAULT_HSHOCK, aniso_threshold: float | None = None,
+                  n_classes: int = 3, class_edges=None, hshock_sweeps: int = 100):
+    """Only the anisotropy classes of :func:`analyse` (same parameters, same
+    values): point metric, H-shock, sizes, classes; no layering, no coarsened
+    metric. For a mesh whose classes are all that is needed (the coarse mesh of
+    the last level, for its report's classes table).
+
+    Returns
+    -------
+    cls : (N,) int64 in 1..n_classes, ``analyse(...).aniso_class``.
+    edges : (n_classes + 1,) float64, ``analyse(...).class_edges``.
+    """
+    if hshock is not None:
+        hshock = _num("hshock", hshock, gt=1)
+    thr = DEFAULT_ANISO_THRESHOLD if aniso_threshold is None else _num("aniso_threshold", aniso_threshold, gt=1)
+    if isinstance(n_classes, bool) or not isinstance(n_classes, (int, np.integer)) or n_classes < 1:
+        raise ParameterError(f"n_classes must be an integer >= 1, got {n_classes!r}")
+    M = Mt.point_metric(mesh)
+    M, _ = Mt.hshock(mesh, M, beta=hshock, max_sweeps=hshock_sweeps)
+    h, _ = Mt.sizes_directions(M)
+    return aniso_classes(h[:, -1] / h[:, 0], threshold=thr, n_classes=int(n_classes), edges=class_edges)

@@ -287,21 +287,16 @@ def hshock(mesh, metric: np.ndarray, *, beta: float | None = DEFAULT_HSHOCK, max
     x = pts[E[:, 1]] - pts[E[:, 0]]
     L = np.sqrt(np.einsum("ei,ei->e", x, x))
     ok = L > 0
-    E, x, L = E[ok], x[ok], L[ok]
+    if not ok.all():
+        E, x, L = E[ok], x[ok], L[ok]
     v = x / L[:, None]
     P, Q = E[:, 0], E[:, 1]
     logb = np.log(beta)
     scale = np.ones(len(M))
     # v^T M v changes only by the per-point scale: compute once, update by scale
-    d = M.shape[1]
-    qP0 = np.zeros(len(v))
-    qQ0 = np.zeros(len(v))
-    for i in range(d):  # v^T M v from the d(d+1)/2 components (no (E, d, d) gathers)
-        for j in range(i, d):
-            w = v[:, i] * v[:, j] * (1.0 if i == j else 2.0)
-            mij = np.ascontiguousarray(M[:, i, j])
-            qP0 += mij[P] * w
-            qQ0 += mij[Q] * w
+    # v^T M v from the d(d+1)/2 components, one pass over the edges (numba)
+    qP0, qQ0 = K.edge_quadratic_forms(np.ascontiguousarray(M), np.ascontiguousarray(P, dtype=np.int64),
+                                      np.ascontiguousarray(Q, dtype=np.int64), np.ascontiguousarray(v))
     for _ in range(int(max_sweeps)):
         qP = qP0 * scale[P]
         qQ = qQ0 * scale[Q]
