@@ -128,7 +128,16 @@ def _directed(mesh):
     n = mesh.n_points
     src = np.r_[E[:, 0], E[:, 1]]
     dst = np.r_[E[:, 1], E[:, 0]]
-    A = sp.csr_matrix((np.arange(len(src), dtype=np.int64) + 1, (src, dst)), shape=(n, n))
+    # E is sorted (E[:, 0] < E[:, 1], lexicographic): the upper triangle is a
+    # CSR as it stands, the lower one its transpose (a linear conversion), and
+    # their sum merges the sorted rows; the matrix the COO triplets give
+    m = len(E)
+    ptr = np.zeros(n + 1, np.int64)
+    np.cumsum(np.bincount(E[:, 0], minlength=n), out=ptr[1:])
+    ids = np.arange(1, 2 * m + 1, dtype=np.int64)
+    U = sp.csr_matrix((ids[:m], E[:, 1], ptr), shape=(n, n))
+    L = sp.csr_matrix((ids[m:], E[:, 1], ptr), shape=(n, n)).T.tocsr()
+    A = (U + L).tocsr()
     A.sort_indices()
     return A, src, dst
 
