@@ -4,7 +4,7 @@
 >>> res = coarsen_surface(points, faces, target_ratio=0.5)      # doctest: +SKIP
 >>> res.points, res.faces['triangle'], res.faces['quad']         # doctest: +SKIP
 
-Method (see :mod:`.coarsen` for the engine, :mod:`.curvature` for the metric):
+Method (see :mod:`.coarsen` for the engine, :mod:`._greedy` for the metric and the kernels):
 
 * target metric = tangent-plane mesh metric (scaled by the coarsening factor)
   intersected with the curvature metric ``h_i <= sqrt(8 tol / |kappa_i|)``,
