@@ -36,7 +36,7 @@ import numpy as np
 
 from ..errors import InvalidMeshError, ParameterError
 from .attributes import transfer_point_data
-from .coarsen import TriOptions, coarsen_triangles
+from .coarsen import TriOptions, _diagonal, coarsen_triangles
 from .chords import coarsen_quads
 from .quads import recombine, split_quads
 from .quality import summary
@@ -116,8 +116,11 @@ def normalize_faces(faces, n_points: int) -> dict:
         if bad.any():
             i = int(np.flatnonzero(bad.any(1))[0])
             raise InvalidMeshError(f"{name} {i} has a point index out of range [0, {n_points}): {f[i].tolist()}")
-        s = np.sort(f, axis=1)
-        rep = (s[:, 1:] == s[:, :-1]).any(1)
+        k = f.shape[1]
+        rep = np.zeros(len(f), bool)
+        for i in range(k):  # pairwise: cheaper than a row sort for 3 or 4 columns
+            for j in range(i + 1, k):
+                rep |= f[:, i] == f[:, j]
         if rep.any():
             i = int(np.flatnonzero(rep)[0])
             raise InvalidMeshError(f"{name} {i} has a repeated point: {f[i].tolist()}")
@@ -225,7 +228,8 @@ def coarsen_surface(points, faces, *, target_ratio=0.5, target_faces=None, geom_
         raise InvalidMeshError(f"point {i} has a non-finite coordinate {P[i].tolist()}")
     fd = normalize_faces(faces, len(P))
     F0 = len(fd["triangle"]) + len(fd["quad"])
-    fd = _drop_doubled_faces(fd)
+    if len(fd["quad"]):
+        fd = _drop_doubled_faces(fd)  # (triangle-only input: the engine drops them)
     if target_faces is not None:
         if isinstance(target_faces, bool) or not isinstance(target_faces, (int, np.integer)):
             raise ParameterError(f"target_faces must be an int, got {target_faces!r}")
@@ -250,7 +254,7 @@ def coarsen_surface(points, faces, *, target_ratio=0.5, target_faces=None, geom_
     if progress is not None and not callable(progress):
         raise ParameterError(f"progress must be callable, got {progress!r}")
 
-    bbox = float(np.linalg.norm(P.max(0) - P.min(0)))
+    bbox = _diagonal(P)
     tol = float(geom_tol) * max(bbox, 1e-300)
     has_quads = len(fd["quad"]) > 0
     tris = fd["triangle"]

@@ -85,6 +85,86 @@ def _sym2_eig(a, b, c):
     return l1, l2, 1.0, 0.0
 
 
+# --------------------------------------------------------------------------- preparation
+
+
+@njit(cache=True)
+def zorder(P):
+    """Permutation (n,) sorting points along a Z-order (Morton) curve, 21 bits per
+    axis, so that points near in space are near in memory (the sweep is bound by
+    memory latency)."""
+    n = P.shape[0]
+    lo0, lo1, lo2 = np.inf, np.inf, np.inf
+    hi = -np.inf
+    for i in range(n):
+        lo0 = min(lo0, P[i, 0])
+        lo1 = min(lo1, P[i, 1])
+        lo2 = min(lo2, P[i, 2])
+    for i in range(n):
+        hi = max(hi, P[i, 0] - lo0, P[i, 1] - lo1, P[i, 2] - lo2)
+    scale = (2.0 ** 21 - 1.0) / hi if hi > 0 else 0.0
+    code = np.empty(n, np.uint64)
+    for i in range(n):
+        c = np.uint64(0)
+        for ax in range(3):
+            lo = lo0 if ax == 0 else (lo1 if ax == 1 else lo2)
+            x = np.uint64(int((P[i, ax] - lo) * scale))
+            x = (x | (x << np.uint64(32))) & np.uint64(0x1F00000000FFFF)
+            x = (x | (x << np.uint64(16))) & np.uint64(0x1F0000FF0000FF)
+            x = (x | (x << np.uint64(8))) & np.uint64(0x100F00F00F00F00F)
+            x = (x | (x << np.uint64(4))) & np.uint64(0x10C30C30C30C30C3)
+            x = (x | (x << np.uint64(2))) & np.uint64(0x1249249249249249)
+            c |= x << np.uint64(ax)
+        code[i] = c
+    return np.argsort(code, kind="mergesort")
+
+
+@njit(cache=True)
+def renumber_faces(T0, inv, n):
+    """Faces (F, 3) with points renumbered by ``inv`` (n,), ordered by their
+    smallest new point (a stable counting sort)."""
+    F = T0.shape[0]
+    key = np.empty(F, np.int64)
+    cnt = np.zeros(n + 1, np.int64)
+    for f in range(F):
+        m = min(inv[T0[f, 0]], inv[T0[f, 1]], inv[T0[f, 2]])
+        key[f] = m
+        cnt[m + 1] += 1
+    for v in range(n):
+        cnt[v + 1] += cnt[v]
+    T = np.empty((F, 3), np.int64)
+    for f in range(F):
+        j = cnt[key[f]]
+        cnt[key[f]] += 1
+        for c in range(3):
+            T[j, c] = inv[T0[f, c]]
+    return T
+
+
+@njit(cache=True)
+def doubled_faces(T, start, cnt, refs):
+    """(F,) bool: faces with the same three points as an earlier face (point ->
+    faces lists in ascending face order, :func:`build_refs`)."""
+    F = T.shape[0]
+    out = np.zeros(F, np.bool_)
+    for f in range(F):
+        a = min(T[f, 0], T[f, 1], T[f, 2])
+        c = max(T[f, 0], T[f, 1], T[f, 2])
+        b = T[f, 0] + T[f, 1] + T[f, 2] - a - c
+        for t in range(cnt[a]):
+            g = refs[start[a] + t]
+            if g >= f:
+                break
+            if out[g]:
+                continue
+            ga = min(T[g, 0], T[g, 1], T[g, 2])
+            gc = max(T[g, 0], T[g, 1], T[g, 2])
+            if ga == a and gc == c and T[g, 0] + T[g, 1] + T[g, 2] - ga - gc == b:
+                out[f] = True
+                break
+    return out
+
+
 # --------------------------------------------------------------------------- fields
 
 
@@ -322,6 +402,19 @@ def feature_planes(Q, P, fn, fa, fb, fface, mean_area):
             for t in range(10):
                 Q[a, t] += w * q[t]
                 Q[b, t] += w * q[t]
+
+
+@njit(cache=True)
+def dihedral_cos(fn, ef0, ef1, count):
+    """(E,) cosine of the angle between the unit normals fn (F, 3) of the two faces
+    of each manifold interior edge (count == 2); 1.0 elsewhere."""
+    E = ef0.shape[0]
+    out = np.ones(E)
+    for e in range(E):
+        if count[e] == 2:
+            f, g = ef0[e], ef1[e]
+            out[e] = fn[f, 0] * fn[g, 0] + fn[f, 1] * fn[g, 1] + fn[f, 2] * fn[g, 2]
+    return out
 
 
 # --------------------------------------------------------------------------- costs

@@ -92,6 +92,12 @@ def _copt(C, fallback):
 
 
 # --------------------------------------------------------------------------- main engine
+def _diagonal(P):
+    """Bounding-box diagonal of points (N, 3), column by column (faster than an
+    axis-0 reduction)."""
+    return float(np.sqrt(sum((P[:, i].max() - P[:, i].min()) ** 2 for i in range(P.shape[1]))))
+
+
 def _curve_neighbours(fa, fb, curve, n):
     """(n, 2) int64: the two feature neighbours of each curve point (-1 elsewhere)."""
     src = np.concatenate([fa, fb])
@@ -104,25 +110,6 @@ def _curve_neighbours(fa, fb, curve, n):
     fnb[c, 0] = dst[first]
     fnb[c, 1] = dst[first + 1]
     return fnb
-
-
-def _morton_order(P):
-    """Permutation (n,) sorting points along a Z-order curve (21 bits per axis), so
-    that points near in space are near in memory (the collapse sweep is bound by
-    memory latency)."""
-    lo = P.min(0)
-    span = max(float((P.max(0) - lo).max()), 1e-300)
-    q = ((P - lo) * ((2**21 - 1) / span)).astype(np.uint64)
-    code = np.zeros(len(P), np.uint64)
-    for ax in range(3):
-        x = q[:, ax]
-        x = (x | (x << np.uint64(32))) & np.uint64(0x1F00000000FFFF)
-        x = (x | (x << np.uint64(16))) & np.uint64(0x1F0000FF0000FF)
-        x = (x | (x << np.uint64(8))) & np.uint64(0x100F00F00F00F00F)
-        x = (x | (x << np.uint64(4))) & np.uint64(0x10C30C30C30C30C3)
-        x = (x | (x << np.uint64(2))) & np.uint64(0x1249249249249249)
-        code |= x << np.uint64(ax)
-    return np.argsort(code, kind="stable")
 
 
 def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges=None, locked=None,
@@ -146,31 +133,41 @@ def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges
     from . import _greedy as G
 
     o = options
-    P0 = np.asarray(points, np.float64)
+    P0 = np.ascontiguousarray(points, np.float64)
     n = len(P0)
     # work in Z-order (points) and by smallest point (faces); undone at the end
-    perm = _morton_order(P0)
+    perm = G.zorder(P0)
     inv = np.empty(n, np.int64)
     inv[perm] = np.arange(n)
-    P = np.ascontiguousarray(P0[perm])
-    T = inv[np.asarray(faces, np.int64)]
-    T = np.ascontiguousarray(T[np.argsort(T.min(axis=1), kind="stable")])
+    P = P0[perm]
+    T = G.renumber_faces(np.ascontiguousarray(faces, np.int64), inv, n)
     if locked is not None:
         locked = np.asarray(locked, bool)[perm]
     if extra_feature_edges is not None and len(extra_feature_edges):
         extra_feature_edges = inv[np.asarray(extra_feature_edges, np.int64)]
     F0 = len(T)
-    start, vcnt, refs, rend = G.build_refs(T, n, max(8 * F0, 3 * F0 + 2 * G.REFS_RESERVE) + 64)
+
+    def refs_of(T):
+        return G.build_refs(T, n, max(8 * len(T), 3 * len(T) + 2 * G.REFS_RESERVE) + 64)
+
+    start, vcnt, refs, rend = refs_of(T)
+    dbl = G.doubled_faces(T, start, vcnt, refs)
+    if dbl.any():
+        # a doubled face makes its edges non-manifold and cannot be coarsened
+        warnings.warn(f"dropped {int(dbl.sum())} doubled face(s) (same points as another face)",
+                      RuntimeWarning, stacklevel=3)
+        T = np.ascontiguousarray(T[~dbl])
+        F0 = len(T)
+        start, vcnt, refs, rend = refs_of(T)
     ea, eb, cnt, ef0, ef1 = G.edges_from_refs(T, start, vcnt, refs, n)
-    bbox = float(np.linalg.norm(P.max(0) - P.min(0)))
+    bbox = _diagonal(P)
     c2 = max(F0 / max(o.target_faces, 1), 1.0)  # area factor = length factor^2
     Q, M, fn, _, _, mean_area = G.surface_fields(P, T, ea, eb, float(o.tol), bbox, c2)
     feat = np.zeros(len(ea), bool)
     if o.preserve_boundary:
         feat |= cnt == 1
     if o.preserve_features:
-        two = np.flatnonzero(cnt == 2)  # dihedral angle between the two faces' normals
-        feat[two] |= np.einsum("ij,ij->i", fn[ef0[two]], fn[ef1[two]]) < np.cos(np.radians(o.feature_angle))
+        feat |= G.dihedral_cos(fn, ef0, ef1, cnt) < np.cos(np.radians(o.feature_angle))
     if extra_feature_edges is not None and len(extra_feature_edges):
         x = np.asarray(extra_feature_edges, np.int64)
         feat |= in_sorted(pack(ea, eb, n), np.unique(pack(x[:, 0], x[:, 1], n)))
