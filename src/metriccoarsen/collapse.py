@@ -960,6 +960,16 @@ def _all_in(mask: np.ndarray, a: np.ndarray) -> np.ndarray:
     return r
 
 
+def _any_in(mask: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """(n,) bool: some entry of the row of ``a`` (n, k) is set in ``mask``."""
+    if a.shape[1] == 0:
+        return np.zeros(len(a), bool)
+    r = mask[a[:, 0]]
+    for j in range(1, a.shape[1]):
+        r |= mask[a[:, j]]
+    return r
+
+
 def _count_in(mask: np.ndarray, a: np.ndarray) -> np.ndarray:
     """(n,) int64: entries of the row of ``a`` (n, k) set in ``mask``."""
     r = np.zeros(len(a), np.int64)
@@ -1067,21 +1077,43 @@ def _check(st, mesh, points, rec, sub, remap, indptr, indices, dim, surface, ori
     fo = inside(_faces_of(old_conn, old_type, dim))
     near = n_in >= dim  # rest cells that can have a face inside P
     fr = inside(_faces_of(conn_rest[near], st.ctype[rest[near]], dim))
-    fn = inside(_faces_of(conn_new, st.ctype[Acells[newA_ok]], dim))
-    # remapped old faces (may shrink: a quad face with a merged edge is a triangle)
-    fm: dict[int, tuple[list, list]] = {}
+    # Cells of open groups that only move (same type, new nodes = the remapped
+    # old nodes in the same order) have exactly their remapped old faces as new
+    # faces, and an old face without a removed point is its own image: those
+    # rows are not built and identified again, they take the id of the old
+    # face or of its image (all their faces are inside P). Only the other new
+    # cells get their faces built.
+    mvn = open_[newA_ok] & (st.ctype[Acells[newA_ok]] == old_type[newA_ok])
+    if mvn.any():
+        mvn[mvn] = (conn_new[mvn] == remap[old_conn[newA_ok][mvn]]).all(axis=1)
+    mv = np.zeros(len(Acells), bool)
+    mv[newA_ok] = mvn
+    nm = ~mvn
+    fn = inside(_faces_of(conn_new[nm], st.ctype[Acells[newA_ok][nm]], dim))
+    own_nm = Aown_new[nm]
+    # points moved by the applied groups
+    moved_pt = np.zeros(N + 1, bool)
+    us_ = rec["us"]
+    moved_pt[us_[remap[us_] != us_]] = True
+    # remapped old faces that contain a moved point (may shrink: a quad face
+    # with a merged edge is a triangle); per image size, pieces
+    # (sorted rows, origin size, rows of fo[origin])
+    fm: dict[int, list] = {}
+    fixed: dict[int, np.ndarray] = {}  # per old face size: (F_k,) bool, no moved point
     for k, (s, r) in fo.items():
+        fx = ~_any_in(moved_pt, s)
+        fixed[k] = fx
+        ch = np.flatnonzero(~fx)
+        sc = s[ch]
         if k == 2:  # edges (2D): a merged edge becomes a point and is no face
-            lo, hi = np.minimum(remap[s[:, 0]], remap[s[:, 1]]), np.maximum(remap[s[:, 0]], remap[s[:, 1]])
+            lo, hi = np.minimum(remap[sc[:, 0]], remap[sc[:, 1]]), np.maximum(remap[sc[:, 0]], remap[sc[:, 1]])
             ne = np.flatnonzero(lo != hi)
             dd = {2: (np.stack([lo[ne], hi[ne]], axis=1), ne)}
         else:
-            dd = _dedup_sorted(np.sort(remap[s], axis=1))
+            dd = _dedup_sorted(np.sort(remap[sc], axis=1))
         for k2, (s2, rows) in dd.items():
             if k2 >= dim:
-                fm.setdefault(k2, ([], []))
-                fm[k2][0].append(s2)
-                fm[k2][1].append((k, rows))
+                fm.setdefault(k2, []).append((s2, k, ch[rows]))
     # touched facets after the remap
     ffac: dict[int, tuple] = {}
     if len(fa):
@@ -1100,19 +1132,40 @@ def _check(st, mesh, points, rec, sub, remap, indptr, indices, dim, surface, ori
         so, ro = fo.get(k, empty(k))
         sr, _ = fr.get(k, empty(k))
         sn, rn = fn.get(k, empty(k))
-        sm_parts = fm.get(k, ([], []))
-        sm = np.concatenate(sm_parts[0]) if sm_parts[0] else np.zeros((0, k), np.int64)
+        pieces = fm.get(k, [])
+        sm = np.concatenate([p_[0] for p_ in pieces]) if pieces else np.zeros((0, k), np.int64)
         sf, of_ = ffac.get(k, empty(k))
         (io, ir, inn, im, iff), nu = _ids([so, sr, sn, sm, sf])
         cnt_old = np.bincount(np.r_[io, ir], minlength=nu)
-        cnt_new = np.bincount(np.r_[inn, ir], minlength=nu)
         old_is_bnd[k] = cnt_old[io] == 1
         own_o = Aown[ro]
-        own_n = Aown_new[rn]
-        is_b = [old_is_bnd[k0][rows] for k0, rows in sm_parts[1]]
-        m_own = [Aown[fo[k0][1][rows]] for k0, rows in sm_parts[1]]
+        # images of the old faces of size k: their own id, or the id of their
+        # same-size image; the new faces of the moving cells are these images
+        ids_m, is_b, m_own = [], [], []
+        off = 0
+        img = io.copy()
+        for s2, k0, rows in pieces:
+            seg = im[off : off + len(rows)]
+            off += len(rows)
+            if k0 == k:
+                img[rows] = seg
+            ids_m.append(seg)
+            is_b.append(old_is_bnd[k0][rows])
+            m_own.append(Aown[fo[k0][1][rows]])
+        if k in fo:
+            fx = fixed[k]
+            ids_m.append(io[fx])
+            is_b.append(old_is_bnd[k][fx])
+            m_own.append(own_o[fx])
+            mrow = np.flatnonzero(mv[ro])
+            inn = np.concatenate([inn, img[mrow]])
+            own_n = np.concatenate([own_nm[rn], own_o[mrow]])
+        else:
+            own_n = own_nm[rn]
+        im = np.concatenate(ids_m) if ids_m else np.zeros(0, np.int64)
         is_b = np.concatenate(is_b) if is_b else np.zeros(0, bool)
         m_own = np.concatenate(m_own) if m_own else np.zeros(0, np.int64)
+        cnt_new = np.bincount(np.r_[inn, ir], minlength=nu)
         bi = im[is_b]
         inB = np.zeros(nu, bool)
         inB[bi] = True
