@@ -257,3 +257,305 @@ def edge_quadratic_forms(M, P, Q, v):  # pragma: no cover - compiled
         qP[e] = ap
         qQ[e] = aq
     return qP, qQ
+
+
+# ------------------------------------------------------------------ 3x3 eigen
+@numba.njit(cache=True, nogil=True, inline="always")
+def _jacobi3(a, v):  # pragma: no cover - compiled
+    """Cyclic Jacobi eigen-decomposition of a symmetric 3x3 matrix, in place.
+
+    a (3, 3) float64 symmetric (overwritten: its diagonal ends as the
+    eigenvalues, unsorted), v (3, 3) float64 (overwritten: the eigenvectors as
+    columns, ``v[:, k]`` for ``a[k, k]``).
+
+    Rotations as in Golub & Van Loan (sym.schur2, the smaller angle); a pair
+    is skipped once ``|a_pq| <= 1e-18 sqrt(|a_pp a_qq|)`` (or a_pq == 0), so
+    small eigenvalues keep their relative accuracy (no absolute threshold on
+    the matrix norm): a cell stretched 1e6 keeps its thin size to ~1e-15.
+    At most 30 sweeps (3x3 converges quadratically, 3-5 sweeps).
+    """
+    for i in range(3):
+        for j in range(3):
+            v[i, j] = 1.0 if i == j else 0.0
+    for _sweep in range(30):
+        done = True
+        for pq in range(3):
+            if pq == 0:
+                p, q, r = 0, 1, 2
+            elif pq == 1:
+                p, q, r = 0, 2, 1
+            else:
+                p, q, r = 1, 2, 0
+            apq = a[p, q]
+            if apq == 0.0:
+                continue
+            app = a[p, p]
+            aqq = a[q, q]
+            if abs(apq) <= 1e-18 * np.sqrt(abs(app * aqq)):
+                a[p, q] = 0.0
+                a[q, p] = 0.0
+                continue
+            done = False
+            tau = (aqq - app) / (2.0 * apq)
+            if abs(tau) > 1e150:
+                t = 0.5 / tau
+            elif tau >= 0.0:
+                t = 1.0 / (tau + np.sqrt(1.0 + tau * tau))
+            else:
+                t = -1.0 / (-tau + np.sqrt(1.0 + tau * tau))
+            c = 1.0 / np.sqrt(1.0 + t * t)
+            s = t * c
+            a[p, p] = app - t * apq
+            a[q, q] = aqq + t * apq
+            a[p, q] = 0.0
+            a[q, p] = 0.0
+            arp = a[r, p]
+            arq = a[r, q]
+            nrp = c * arp - s * arq
+            nrq = s * arp + c * arq
+            a[r, p] = nrp
+            a[p, r] = nrp
+            a[r, q] = nrq
+            a[q, r] = nrq
+            for k in range(3):
+                vkp = v[k, p]
+                vkq = v[k, q]
+                v[k, p] = c * vkp - s * vkq
+                v[k, q] = s * vkp + c * vkq
+        if done:
+            break
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _order3(a):  # pragma: no cover - compiled
+    """Indices (i0, i1, i2) of the diagonal of a (3, 3) in ascending order."""
+    d0 = a[0, 0]
+    d1 = a[1, 1]
+    d2 = a[2, 2]
+    if d0 <= d1:
+        if d1 <= d2:
+            return 0, 1, 2
+        if d0 <= d2:
+            return 0, 2, 1
+        return 2, 0, 1
+    if d0 <= d2:
+        return 1, 0, 2
+    if d1 <= d2:
+        return 1, 2, 0
+    return 2, 1, 0
+
+
+@numba.njit(**_JIT)
+def eigh3(M):  # pragma: no cover - compiled
+    """Batched symmetric 3x3 eigen-decomposition (cyclic Jacobi, see
+    :func:`_jacobi3`): M (n, 3, 3) float64 -> w (n, 3) ascending eigenvalues,
+    V (n, 3, 3) with ``V[:, :, k]`` the unit eigenvector of ``w[:, k]``
+    (the ``np.linalg.eigh`` layout; signs arbitrary). Only the upper triangle
+    ``M[:, i, j], i <= j`` is read."""
+    n = M.shape[0]
+    w = np.empty((n, 3))
+    V = np.empty((n, 3, 3))
+    a = np.empty((3, 3))
+    v = np.empty((3, 3))
+    for p in range(n):
+        for i in range(3):
+            for j in range(i, 3):
+                a[i, j] = M[p, i, j]
+                a[j, i] = M[p, i, j]
+        _jacobi3(a, v)
+        o0, o1, o2 = _order3(a)
+        w[p, 0] = a[o0, o0]
+        w[p, 1] = a[o1, o1]
+        w[p, 2] = a[o2, o2]
+        for i in range(3):
+            V[p, i, 0] = v[i, o0]
+            V[p, i, 1] = v[i, o1]
+            V[p, i, 2] = v[i, o2]
+    return w, V
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _compose_into(w0, w1, w2, U, out, p):  # pragma: no cover - compiled
+    """``out[p] = U diag(w) U^T`` (U (3, 3) scratch, columns sorted), the
+    arithmetic of :func:`compose`: ``(U_i0 w0) U_j0 + (U_i1 w1) U_j1 + ...``."""
+    for i in range(3):
+        a0 = U[i, 0] * w0
+        a1 = U[i, 1] * w1
+        a2 = U[i, 2] * w2
+        for j in range(i, 3):
+            m = a0 * U[j, 0]
+            m += a1 * U[j, 1]
+            m += a2 * U[j, 2]
+            out[p, i, j] = m
+            out[p, j, i] = m
+
+
+@numba.njit(**_JIT)
+def size_tensors3(pts, data, E, ct, out):  # pragma: no cover - compiled
+    """Size tensors of 3D volume cells into ``out``: pts (N, 3) float64, data
+    (n, nv) int cell nodes, E (ne, 2) int64 local edges, ct = C_T (float) ->
+    out (n, 3, 3) float64, ``out[c] = (sum_e x_e x_e^T) / ct`` with
+    ``x_e = pts[data[c, E[e, 1]]] - pts[data[c, E[e, 0]]]`` (edges summed in
+    order; no (n, ne, 3) edge-vector array)."""
+    n = data.shape[0]
+    ne = E.shape[0]
+    for c in range(n):
+        s00 = 0.0
+        s01 = 0.0
+        s02 = 0.0
+        s11 = 0.0
+        s12 = 0.0
+        s22 = 0.0
+        for e in range(ne):
+            p = data[c, E[e, 0]]
+            q = data[c, E[e, 1]]
+            x0 = pts[q, 0] - pts[p, 0]
+            x1 = pts[q, 1] - pts[p, 1]
+            x2 = pts[q, 2] - pts[p, 2]
+            s00 += x0 * x0
+            s01 += x0 * x1
+            s02 += x0 * x2
+            s11 += x1 * x1
+            s12 += x1 * x2
+            s22 += x2 * x2
+        out[c, 0, 0] = s00 / ct
+        out[c, 0, 1] = s01 / ct
+        out[c, 0, 2] = s02 / ct
+        out[c, 1, 0] = s01 / ct
+        out[c, 1, 1] = s11 / ct
+        out[c, 1, 2] = s12 / ct
+        out[c, 2, 0] = s02 / ct
+        out[c, 2, 1] = s12 / ct
+        out[c, 2, 2] = s22 / ct
+
+
+@numba.njit(**_JIT)
+def cell_eigen3(G, tiny):  # pragma: no cover - compiled
+    """From the cell size tensors G (n, 3, 3): the clamped eigenvalues'
+    square roots and two tensors, one Jacobi decomposition per cell.
+
+    Returns
+    -------
+    s : (n, 3) float64, ``sqrt(max(w, tiny))`` ascending (the cell sizes).
+    half : (n, 3, 3) float64, ``V diag(s) V^T = G^1/2 = M_T^-1/2``.
+    cellM : (n, 3, 3) float64, ``V diag(1 / max(w, tiny)) V^T = M_T``.
+    """
+    n = G.shape[0]
+    s = np.empty((n, 3))
+    half = np.empty((n, 3, 3))
+    cm = np.empty((n, 3, 3))
+    a = np.empty((3, 3))
+    v = np.empty((3, 3))
+    U = np.empty((3, 3))
+    for p in range(n):
+        for i in range(3):
+            for j in range(i, 3):
+                a[i, j] = G[p, i, j]
+                a[j, i] = G[p, i, j]
+        _jacobi3(a, v)
+        o0, o1, o2 = _order3(a)
+        w0 = max(a[o0, o0], tiny)
+        w1 = max(a[o1, o1], tiny)
+        w2 = max(a[o2, o2], tiny)
+        for i in range(3):
+            U[i, 0] = v[i, o0]
+            U[i, 1] = v[i, o1]
+            U[i, 2] = v[i, o2]
+        s0 = np.sqrt(w0)
+        s1 = np.sqrt(w1)
+        s2 = np.sqrt(w2)
+        s[p, 0] = s0
+        s[p, 1] = s1
+        s[p, 2] = s2
+        _compose_into(s0, s1, s2, U, half, p)
+        _compose_into(1.0 / w0, 1.0 / w1, 1.0 / w2, U, cm, p)
+    return s, half, cm
+
+
+@numba.njit(**_JIT)
+def point_eigen3(indptr, indices, data, s, half, correct, hfloor):  # pragma: no cover - compiled
+    """Point metric from the cells' sizes, one pass per point (3D).
+
+    indptr, indices, data : the (N, n_cells) CSR mean matrix A (row i: the
+        cells of point i with weights summing to 1; entries summed in CSR
+        order, like scipy's ``A @ X``).
+    s : (n_cells, 3) ascending cell sizes; half : (n_cells, 3, 3) ``M_T^-1/2``.
+    correct : bool, the eigenvalue correction (sizes = ``A @ s``) or not
+        (sizes = the eigenvalues of ``A @ half``).
+    hfloor : smallest size kept.
+
+    Returns
+    -------
+    M : (N, 3, 3) ``U diag(h^-2) U^T``; h : (N, 3) ascending sizes used;
+    U : (N, 3, 3) unit eigenvectors of ``A @ half`` (columns, ascending).
+    Points in no cell (empty row or zero weight) get h = 1, U = I.
+    """
+    n = indptr.shape[0] - 1
+    M = np.empty((n, 3, 3))
+    h = np.empty((n, 3))
+    Uo = np.empty((n, 3, 3))
+    a = np.empty((3, 3))
+    v = np.empty((3, 3))
+    U = np.empty((3, 3))
+    for p in range(n):
+        m00 = 0.0
+        m01 = 0.0
+        m02 = 0.0
+        m11 = 0.0
+        m12 = 0.0
+        m22 = 0.0
+        h0 = 0.0
+        h1 = 0.0
+        h2 = 0.0
+        tot = 0.0
+        for k in range(indptr[p], indptr[p + 1]):
+            c = indices[k]
+            wt = data[k]
+            tot += wt
+            m00 += wt * half[c, 0, 0]
+            m01 += wt * half[c, 0, 1]
+            m02 += wt * half[c, 0, 2]
+            m11 += wt * half[c, 1, 1]
+            m12 += wt * half[c, 1, 2]
+            m22 += wt * half[c, 2, 2]
+            h0 += wt * s[c, 0]
+            h1 += wt * s[c, 1]
+            h2 += wt * s[c, 2]
+        if not tot > 0.0:
+            for i in range(3):
+                for j in range(3):
+                    U[i, j] = 1.0 if i == j else 0.0
+            h0 = 1.0
+            h1 = 1.0
+            h2 = 1.0
+        else:
+            a[0, 0] = m00
+            a[0, 1] = m01
+            a[0, 2] = m02
+            a[1, 0] = m01
+            a[1, 1] = m11
+            a[1, 2] = m12
+            a[2, 0] = m02
+            a[2, 1] = m12
+            a[2, 2] = m22
+            _jacobi3(a, v)
+            o0, o1, o2 = _order3(a)
+            for i in range(3):
+                U[i, 0] = v[i, o0]
+                U[i, 1] = v[i, o1]
+                U[i, 2] = v[i, o2]
+            if not correct:
+                h0 = a[o0, o0]
+                h1 = a[o1, o1]
+                h2 = a[o2, o2]
+            h0 = max(h0, hfloor)
+            h1 = max(h1, hfloor)
+            h2 = max(h2, hfloor)
+        h[p, 0] = h0
+        h[p, 1] = h1
+        h[p, 2] = h2
+        for i in range(3):
+            for j in range(3):
+                Uo[p, i, j] = U[i, j]
+        _compose_into(h0 ** -2.0, h1 ** -2.0, h2 ** -2.0, U, M, p)
+    return M, h, Uo

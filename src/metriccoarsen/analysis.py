@@ -90,6 +90,30 @@ def _num(name, v, *, gt):
     return x
 
 
+def _metric_sizes(mesh, hshock, hshock_sweeps):
+    """Point metric after H-shock with its sizes and directions:
+    (M (N, d, d), cell metric (n_cells, d, d), h (N, d) ascending sizes,
+    V (N, d, d) directions as columns, changed (N,) bool).
+
+    In 3D the decomposition is not recomputed: H-shock scales each point's
+    whole tensor, so its sizes are the point metric's divided by
+    ``sqrt(scale)`` along the same eigenvectors (equal to an eigen-solve of
+    the corrected metric to rounding; directions up to sign and within equal
+    sizes). 2D keeps the closed-form eigen-solve of the corrected metric.
+    """
+    if Mt.metric_dim(mesh) == 3:
+        M, cellM, hp, U = Mt._point_metric_parts(mesh)
+        scale, changed = Mt._hshock_scale(mesh, M, beta=hshock, max_sweeps=hshock_sweeps)
+        if scale is None:
+            return M, cellM, hp, U, changed
+        h = hp / np.sqrt(scale)[:, None]
+        return M * scale[:, None, None], cellM, h, U, changed
+    M, cellM = Mt.point_metric(mesh, return_cell_metric=True)
+    M, changed = Mt.hshock(mesh, M, beta=hshock, max_sweeps=hshock_sweeps)
+    h, V = Mt.sizes_directions(M)
+    return M, cellM, h, V, changed
+
+
 def analyse(mesh, *, cf: float = 2.0, hshock: float | None = Mt.DEFAULT_HSHOCK, aniso_threshold: float | None = None,
             n_classes: int = 3, class_edges=None, walls=None, wake: bool = True,
             cos_threshold: float = 0.8, hshock_sweeps: int = 100) -> Analysis:
@@ -119,9 +143,7 @@ def analyse(mesh, *, cf: float = 2.0, hshock: float | None = Mt.DEFAULT_HSHOCK, 
     thr = DEFAULT_ANISO_THRESHOLD if aniso_threshold is None else _num("aniso_threshold", aniso_threshold, gt=1)
     if isinstance(n_classes, bool) or not isinstance(n_classes, (int, np.integer)) or n_classes < 1:
         raise ParameterError(f"n_classes must be an integer >= 1, got {n_classes!r}")
-    M, cellM = Mt.point_metric(mesh, return_cell_metric=True)
-    M, changed = Mt.hshock(mesh, M, beta=hshock, max_sweeps=hshock_sweeps)
-    h, V = Mt.sizes_directions(M)
+    M, cellM, h, V, changed = _metric_sizes(mesh, hshock, hshock_sweeps)
     coarse = Mt.from_sizes(Mt.coarsen_sizes(h, cf), V)
     hmin, hmax = h[:, 0].copy(), h[:, -1].copy()
     ratio = hmax / hmin
@@ -154,7 +176,5 @@ def point_classes(mesh, *, hshock: float | None = Mt.DEFAULT_HSHOCK, aniso_thres
     thr = DEFAULT_ANISO_THRESHOLD if aniso_threshold is None else _num("aniso_threshold", aniso_threshold, gt=1)
     if isinstance(n_classes, bool) or not isinstance(n_classes, (int, np.integer)) or n_classes < 1:
         raise ParameterError(f"n_classes must be an integer >= 1, got {n_classes!r}")
-    M = Mt.point_metric(mesh)
-    M, _ = Mt.hshock(mesh, M, beta=hshock, max_sweeps=hshock_sweeps)
-    h, _ = Mt.sizes_directions(M)
+    _, _, h, _, _ = _metric_sizes(mesh, hshock, hshock_sweeps)
     return aniso_classes(h[:, -1] / h[:, 0], threshold=thr, n_classes=int(n_classes), edges=class_edges)

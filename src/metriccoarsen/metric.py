@@ -65,9 +65,15 @@ def sym_eigh(M: np.ndarray):
     w : (n, d) float64 eigenvalues, ascending.
     V : (n, d, d) float64, ``V[:, :, k]`` the unit eigenvector of ``w[:, k]``.
 
-    2x2 uses a closed form (3x faster than ``np.linalg.eigh`` here).
+    2x2 uses a closed form (3x faster than ``np.linalg.eigh`` here), 3x3 a
+    compiled cyclic Jacobi method (:func:`metriccoarsen._akernels.eigh3`:
+    eigenvector signs may differ from LAPACK's).
     """
     M = np.asarray(M, dtype=np.float64)
+    if M.shape[-1] == 3 and M.ndim == 3:
+        # cyclic Jacobi (numba): ~2.5x faster than LAPACK on 3x3 batches and
+        # accurate to the last bits on the small eigenvalues of thin cells
+        return K.eigh3(np.ascontiguousarray(M))
     if M.shape[-1] != 2:
         return np.linalg.eigh(M)
     # w = m -+ hypot((a - c) / 2, b), m = (a + c) / 2, b = (M01 + M10) / 2 (one
@@ -127,6 +133,17 @@ def _cell_size_tensors(mesh) -> np.ndarray:
     """G_T = M_T^-1 = (sum x_e x_e^T) / C_T per cell: (n_cells, d, d) float64."""
     d = metric_dim(mesh)
     pts = _coords(mesh)
+    if d == 3 and all(b.dim == 3 for b in mesh.cells):
+        # 3D volume cells: one compiled pass per block straight into the
+        # result (no (n, ne, 3) edge vectors, no concatenation)
+        out3 = np.empty((sum(len(b) for b in mesh.cells), 3, 3))
+        o = 0
+        for b in mesh.cells:
+            e = C.EDGES[b.type]
+            K.size_tensors3(pts, np.ascontiguousarray(b.data), np.ascontiguousarray(e, dtype=np.int64),
+                            float(len(e) / b.dim), out3[o : o + len(b)])
+            o += len(b)
+        return out3
     out = []
     for b in mesh.cells:
         if not len(b):
@@ -224,8 +241,31 @@ def point_metric(mesh, *, correct: bool = True, return_cell_metric: bool = False
     -------
     metric : (N, d, d) float64 SPD (points in no cell get the identity).
     """
+    out = _point_metric_parts(mesh, correct=correct)
+    if return_cell_metric:
+        return out[0], out[1]
+    return out[0]
+
+
+def _point_metric_parts(mesh, *, correct: bool = True):
+    """:func:`point_metric` with its decomposition.
+
+    Returns
+    -------
+    metric : (N, d, d) float64 point metric.
+    cell_metric : (n_cells, d, d) float64.
+    h : (N, d) float64 ascending sizes, ``metric = U diag(h^-2) U^T``.
+    U : (N, d, d) float64 unit directions (columns) of ``h``.
+    """
     G = _cell_size_tensors(mesh)
     n, d = G.shape[0], G.shape[1]
+    if d == 3:
+        # one compiled pass per cell (Jacobi eigen, sqrt sizes, M_T^-1/2,
+        # M_T) and one per point (weighted means, Jacobi eigen, compose)
+        s, half, cellM = K.cell_eigen3(np.ascontiguousarray(G), _TINY)
+        A = _mean_matrix(mesh)
+        M, h, U = K.point_eigen3(A.indptr, A.indices, A.data, s, half, bool(correct), np.sqrt(_TINY))
+        return M, cellM, h, U
     w, V = sym_eigh(G)
     w = np.maximum(w, _TINY)
     s = np.sqrt(w)  # cell sizes, ascending (eigenvalues of G ascending)
@@ -243,9 +283,7 @@ def point_metric(mesh, *, correct: bool = True, return_cell_metric: bool = False
     if orphan.any():
         U[orphan] = np.eye(d)
     M = compose(h ** -2.0, U)
-    if return_cell_metric:
-        return M, compose(1.0 / w, V)
-    return M
+    return M, compose(1.0 / w, V), h, U
 
 
 # ---------------------------------------------------------------- H-shock
@@ -276,9 +314,24 @@ def hshock(mesh, metric: np.ndarray, *, beta: float | None = DEFAULT_HSHOCK, max
     changed : (N,) bool, points whose metric changed.
     """
     M = np.array(metric, dtype=np.float64, copy=True)
+    scale, changed = _hshock_scale(mesh, M, beta=beta, max_sweeps=max_sweeps)
+    if scale is not None:
+        M *= scale[:, None, None]
+    return M, changed
+
+
+def _hshock_scale(mesh, M: np.ndarray, *, beta: float | None, max_sweeps: int):
+    """The per-point factors of :func:`hshock`: corrected metric =
+    ``scale[:, None, None] * M``.
+
+    Returns
+    -------
+    scale : (N,) float64 >= 1, or None when ``beta`` is None.
+    changed : (N,) bool.
+    """
     changed = np.zeros(len(M), bool)
     if beta is None:
-        return M, changed
+        return None, changed
     beta = float(beta)
     if not beta > 1.0:
         raise ParameterError(f"hshock: beta_shock must be > 1 (or None for off), got {beta}")
@@ -315,8 +368,7 @@ def hshock(mesh, metric: np.ndarray, *, beta: float | None = DEFAULT_HSHOCK, max
         hit = le < 0
         scale[hit] *= np.exp(-2.0 * le[hit])
         changed |= hit
-    M *= scale[:, None, None]
-    return M, changed
+    return scale, changed
 
 
 # ---------------------------------------------------------------- coarsening

@@ -1,0 +1,159 @@
+"""The compiled 3x3 path of the analysis: the cyclic-Jacobi eigen-solver, the
+fused cell / point kernels and the skipped eigen-solve after H-shock agree
+with the LAPACK (``np.linalg.eigh``) formulation to rounding on the metric
+tensors, and keep the relative accuracy of the thin sizes of very stretched
+cells."""
+
+import numpy as np
+import pytest
+
+from metriccoarsen import _akernels as K
+from metriccoarsen import cells as C
+from metriccoarsen import metric as Mt
+from metriccoarsen.analysis import analyse
+from metriccoarsen.default_mesh import structured_hybrid
+from metriccoarsen.mesh import HybridMesh
+
+
+def _rel(a, b):
+    """(n,) Frobenius distance of matrices relative to the norm of a."""
+    a = a.reshape(len(a), -1)
+    b = b.reshape(len(b), -1)
+    return np.linalg.norm(a - b, axis=1) / np.linalg.norm(a, axis=1)
+
+
+def test_eigh3_matches_lapack_on_random_symmetric():
+    rng = np.random.default_rng(0)
+    A = rng.standard_normal((5000, 3, 3))
+    A = A + A.transpose(0, 2, 1)
+    A[:10] = 0.0  # zero matrices
+    A[10:20] = np.eye(3) * 2.0  # triple eigenvalue
+    w, V = K.eigh3(A)
+    assert np.all(np.diff(w, axis=1) >= 0)
+    np.testing.assert_allclose(w, np.linalg.eigvalsh(A), rtol=0, atol=1e-13)
+    R = np.einsum("nij,nj,nkj->nik", V, w, V)
+    assert np.abs(R - A).max() < 1e-13
+    assert np.abs(np.einsum("nji,njk->nik", V, V) - np.eye(3)).max() < 1e-14
+    assert np.array_equal(w[:10], np.zeros((10, 3))) and np.array_equal(w[10:20], np.full((10, 3), 2.0))
+    # sym_eigh dispatches 3x3 batches to it
+    w2, V2 = Mt.sym_eigh(A)
+    assert np.array_equal(w2, w) and np.array_equal(V2, V)
+
+
+@pytest.mark.parametrize("c", [1e-8, 1e-12, 1e-16])
+def test_eigh3_small_eigenvalue_relative_accuracy(c):
+    # [[1, e, 0], [e, c, 0], [0, 0, 1e-3]] with e = 0.3 sqrt(c): the small
+    # eigenvalue is (c - e^2) / w_big exactly (w_big = the large root); an
+    # eigen-solver with an absolute (norm-wise) error bound loses
+    # ~1e-16 / c of it, Jacobi keeps it to a few ulps
+    e = 0.3 * np.sqrt(c)
+    A = np.zeros((1, 3, 3))
+    A[0, 0, 0], A[0, 1, 1], A[0, 2, 2] = 1.0, c, 1e-3
+    A[0, 0, 1] = A[0, 1, 0] = e
+    big = 0.5 * (1 + c) + np.hypot(0.5 * (1 - c), e)
+    small = (c - e * e) / big
+    w, V = K.eigh3(A)
+    assert abs(w[0, 0] / small - 1) < 1e-14
+    assert abs(w[0, 2] / big - 1) < 1e-15 and w[0, 1] == 1e-3
+
+
+def _thin_hex(aspect, R):
+    """One hexahedron 1 x 1 x 1/aspect rotated by R."""
+    P = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], float)
+    P[:, 2] /= aspect
+    return HybridMesh(points=P @ R.T, cells=[("hexahedron", np.arange(8)[None])])
+
+
+@pytest.mark.parametrize("aspect", [1e2, 1e4, 1e6])
+def test_cell_metric_of_thin_cells(aspect):
+    # axis-aligned: M_T = diag(1, 1, aspect^2) exactly (C_T = 4, 4 edges per direction)
+    m = _thin_hex(aspect, np.eye(3))
+    M = Mt.cell_metric(m)[0]
+    assert np.array_equal(M, np.diag([1.0, 1.0, aspect ** 2]))
+    # rotated: the size tensor's rounding (~1e-16 of its largest entry) limits
+    # the thin size to ~1e-16 aspect^2 relative whatever the eigen-solver;
+    # Jacobi stays within that bound, like LAPACK
+    q, _ = np.linalg.qr(np.random.default_rng(1).normal(size=(3, 3)))
+    m = _thin_hex(aspect, q)
+    w, V = np.linalg.eigh(Mt.cell_metric(m)[0])  # M_T is well conditioned for its largest eigenvalue
+    bound = 1e-15 * aspect ** 2
+    assert abs(w[-1] ** -0.5 * aspect - 1) < bound
+    wl = np.linalg.eigvalsh(Mt._cell_size_tensors(m))[0]
+    assert abs(wl[0] ** 0.5 * aspect - 1) < bound
+    assert abs(abs(V[:, -1] @ q[:, 2]) - 1) < 1e-12
+
+
+def _reference_point_metric(mesh):
+    """The LAPACK formulation of point_metric + cell metric (np.linalg.eigh)."""
+    G = Mt._cell_size_tensors(mesh)
+    w, V = np.linalg.eigh(G)
+    w = np.maximum(w, Mt._TINY)
+    s = np.sqrt(w)
+    half = np.einsum("nik,nk,njk->nij", V, s, V)
+    A = Mt._mean_matrix(mesh)
+    Hm = (A @ half.reshape(len(G), 9)).reshape(-1, 3, 3)
+    _, U = np.linalg.eigh(Hm)
+    h = np.maximum(A @ s, np.sqrt(Mt._TINY))
+    orphan = ~(np.asarray(A.sum(axis=1)).ravel() > 0)
+    h[orphan] = 1.0
+    U[orphan] = np.eye(3)
+    return np.einsum("nik,nk,njk->nij", U, h ** -2.0, U), np.einsum("nik,nk,njk->nij", V, 1.0 / w, V)
+
+
+def _size_tensor_reference(mesh):
+    pts = mesh.points
+    out = []
+    for b in mesh.cells:
+        e = np.asarray(C.EDGES[b.type])
+        x = pts[b.data[:, e[:, 1]]] - pts[b.data[:, e[:, 0]]]
+        out.append(np.einsum("nei,nej->nij", x, x) / (len(e) / 3.0))
+    return np.concatenate(out)
+
+
+def test_size_tensors3_match_edge_sums():
+    m = structured_hybrid(3000, dim=3)
+    G = Mt._cell_size_tensors(m)
+    assert np.all(_rel(_size_tensor_reference(m), G) < 1e-15)
+    assert np.array_equal(G, G.transpose(0, 2, 1))
+
+
+@pytest.mark.parametrize("orphan", [False, True])
+def test_point_metric_matches_lapack_formulation(orphan):
+    m = structured_hybrid(6000, dim=3)
+    if orphan:  # one point in no cell
+        m = HybridMesh(points=np.r_[m.points, [[5.0, 5.0, 5.0]]], cells=[(b.type, b.data) for b in m.cells])
+    M, cM = Mt.point_metric(m, return_cell_metric=True)
+    Mr, cMr = _reference_point_metric(m)
+    assert _rel(Mr, M).max() < 1e-12 and _rel(cMr, cM).max() < 1e-12
+    if orphan:
+        assert np.array_equal(M[-1], np.eye(3))
+    # uncorrected sizes: the eigenvalues of the averaged tensor
+    Mu = Mt.point_metric(m, correct=False)
+    G = Mt._cell_size_tensors(m)
+    w, V = np.linalg.eigh(G)
+    half = np.einsum("nik,nk,njk->nij", V, np.sqrt(w), V)
+    a, U = np.linalg.eigh((Mt._mean_matrix(m) @ half.reshape(-1, 9)).reshape(-1, 3, 3))
+    keep = ~(np.abs(a).min(axis=1) == 0)
+    ref = np.einsum("nik,nk,njk->nij", U, np.maximum(a, 1e-150) ** -2.0, U)
+    assert _rel(ref[keep], Mu[keep]).max() < 1e-12
+
+
+def test_analyse_sizes_directions_without_second_eigen_solve():
+    m = structured_hybrid(8000, dim=3)
+    a = analyse(m)
+    assert a.hshock_changed > 0  # the scaled path is exercised
+    h, V = Mt.sizes_directions(a.metric)
+    np.testing.assert_allclose(a.sizes, h, rtol=1e-12, atol=0)
+    assert np.all(np.diff(a.sizes, axis=1) >= 0)
+    # M = V diag(h^-2) V^T to rounding, V orthonormal
+    assert _rel(a.metric, Mt.from_sizes(a.sizes, a.directions)).max() < 1e-13
+    assert np.abs(np.einsum("nji,njk->nik", a.directions, a.directions) - np.eye(3)).max() < 1e-13
+    # the directions are those of the eigen-solve up to sign where the sizes are distinct
+    gap = np.minimum(h[:, 1] / h[:, 0], h[:, 2] / h[:, 1]) - 1
+    sep = gap > 1e-6
+    c = np.abs(np.einsum("nik,nik->nk", a.directions[sep], V[sep]))
+    assert sep.sum() > 100 and np.abs(c - 1).max() < 1e-9
+    # H-shock off: sizes are the point metric's
+    b = analyse(m.replace(), hshock=None)
+    assert b.hshock_changed == 0
+    assert _rel(Mt.point_metric(m.replace()), b.metric).max() == 0.0
