@@ -1,0 +1,96 @@
+"""Compiled paths of the collapse mechanism give the same answers as the numpy
+paths they replace (the engine switches to them on large inputs only)."""
+
+import numpy as np
+import pytest
+
+from metriccoarsen import collapse as CO
+
+
+def _pairs(rng, nG, n_cells, Q):
+    cg = rng.integers(0, nG, Q)
+    extra = rng.integers(0, Q, int(rng.integers(0, 2 * Q + 1)))
+    pq = np.sort(np.r_[np.arange(Q), extra])  # every candidate has a star cell
+    pc = rng.integers(0, n_cells, len(pq))
+    return cg, pq, pc
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_greedy_groups_matches_luby_rounds(seed):
+    from metriccoarsen._ckernels import greedy_groups
+
+    rng = np.random.default_rng(seed)
+    for _ in range(40):
+        nG, n_cells, Q = int(rng.integers(1, 300)), int(rng.integers(1, 150)), int(rng.integers(1, 400))
+        cg, pq, pc = _pairs(rng, nG, n_cells, Q)
+        grank = rng.permutation(nG).astype(np.int64)
+        ref = CO._independent_groups(nG, grank, pq, pc, cg, n_cells)  # below the kernel threshold
+        got = greedy_groups(nG, grank, pq, pc, cg, n_cells, 64)
+        assert got.dtype == bool and got.shape == (nG,)
+        assert np.array_equal(got, ref)
+        # an independent set: no two selected groups share a star cell
+        g = cg[pq]
+        s = got[g]
+        per_cell = np.unique(np.c_[pc[s], g[s]], axis=0)[:, 0]
+        assert len(per_cell) == len(np.unique(per_cell))
+
+
+def test_greedy_groups_iteration_cap():
+    """A chain of 200 groups whose ranks rise along it: the rounds decide one
+    group per iteration from the top and block the next, so the 64-iteration
+    cap leaves the tail undecided: 64 selected, every other one of the top
+    128, in the kernel as in the rounds."""
+    from metriccoarsen._ckernels import greedy_groups
+
+    n = 200
+    cg = np.arange(n)
+    pq = np.repeat(np.arange(n), 2)
+    pc = (np.arange(n)[:, None] + np.array([0, 1])).ravel()  # group i on cells i and i + 1
+    for grank in (np.arange(n, dtype=np.int64), np.arange(n, dtype=np.int64)[::-1].copy()):
+        ref = CO._independent_groups(n, grank, pq, pc, cg, n + 1)
+        got = greedy_groups(n, grank, pq, pc, cg, n + 1, 64)
+        assert np.array_equal(got, ref)
+        top = np.argsort(-grank)[:128]
+        assert got.sum() == 64 and got[top[::2]].all()
+    # no cap reached: ranks alternating high/low select every local maximum at once
+    grank = np.where(np.arange(n) % 2 == 0, np.arange(n) + n, np.arange(n)).astype(np.int64)
+    grank = np.argsort(np.argsort(grank)).astype(np.int64)
+    got = greedy_groups(n, grank, pq, pc, cg, n + 1, 64)
+    assert np.array_equal(got, CO._independent_groups(n, grank, pq, pc, cg, n + 1))
+    assert got.sum() == n // 2 and got[::2].all()
+
+
+@pytest.mark.parametrize("cell_type", ["tetra", "pyramid", "wedge", "hexahedron"])
+def test_geometry_kernel_bitwise_equal(cell_type):
+    """The compiled inverted / scaled-Jacobian kernel gives the numpy path's
+    values bit for bit, on valid cells (a perturbed reference cell) and on
+    random, mostly inverted ones, for both orientations."""
+    from metriccoarsen import cells as C
+    from metriccoarsen._ckernels import inverted_and_sj_3d
+
+    rng = np.random.default_rng(3)
+    ref = {"tetra": [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]],
+           "pyramid": [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0.5, 0.5, 1]],
+           "wedge": [[0, 0, 0], [0, 1, 0], [1, 0, 0], [0, 0, 1], [0, 1, 1], [1, 0, 1]],
+           "hexahedron": [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0],
+                          [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]]}[cell_type]
+    k = C.NUM_NODES[cell_type]
+    n = 3000
+    valid = (np.asarray(ref, float)[None] * rng.uniform(0.01, 10, (n, 1, 3))
+             + rng.normal(scale=0.05, size=(n, k, 3)) + rng.normal(size=(n, 1, 3)))
+    rand = rng.normal(size=(n, k, 3))
+    pts = np.concatenate([valid, rand]).reshape(-1, 3)
+    conn = np.arange(len(pts)).reshape(-1, k)
+    faces = () if cell_type == "tetra" else C.FACES[cell_type]
+    for orient in (1.0, -1.0):
+        inv0, sj0 = CO._inverted_and_sj_3d(pts, cell_type, conn, orient)
+        inv1, sj1 = inverted_and_sj_3d(pts, conn, C.CORNERS[cell_type], faces, orient)
+        assert np.array_equal(inv0, inv1)
+        assert np.array_equal(sj0.view(np.int64), sj1.view(np.int64))
+    # the reference cells are mostly valid with the mesh orientation +1
+    assert 0.5 < 1 - inv1[:n].mean() if orient == 1.0 else True
+    inv_pos, _ = inverted_and_sj_3d(pts, conn, C.CORNERS[cell_type], faces, 1.0)
+    assert inv_pos[:n].mean() < 0.5 and inv_pos[n:].mean() > 0.5
+    # below the threshold and above it, _inverted_and_sj answers the same
+    big = CO._inverted_and_sj(pts, cell_type, np.tile(conn, (2, 1))[: max(CO._GEOM_KERNEL_MIN_CELLS, 1)], 1.0)
+    assert np.array_equal(big[0][: 2 * n][:n], inv_pos[:n])
