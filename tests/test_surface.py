@@ -307,3 +307,25 @@ def test_quad_engine_row_helpers_match_numpy():
     err = np.einsum("ni,nij,nj->n", h, Qf, h)
     assert err.sum() == pytest.approx(0.01 * 3 * 2.0)  # each triangle counted at its 3 corners
     assert np.allclose(np.einsum("ni,nij,nj->n", np.c_[P, np.ones(6)], Qf, np.c_[P, np.ones(6)]), 0.0)
+
+
+def test_two_region_sweep_on_a_large_mesh():
+    """>= 200k faces: the two halves (Z-order) are swept by two threads, then the
+    seam sequentially; counts, validity, genus and provenance as for one sweep,
+    and the same result every time (the halves touch disjoint data)."""
+    from metriccoarsen.surface import coarsen as C
+
+    P, F = icosphere(7)  # 327,680 faces
+    assert len(F) >= C._TWO_REGION_MIN_FACES
+    res = coarsen_surface(P, F, target_ratio=0.1)
+    T = res.faces["triangle"]
+    assert abs(len(T) - 32768) <= 0.02 * 32768
+    assert nonmanifold_edges(res.faces) == 0
+    assert euler(res.points, res.faces) == 2
+    assert flipped_faces(res.points, res.faces, P, F) == 0
+    assert np.all(np.abs(np.linalg.norm(res.points, axis=1) - 1) < 1e-3)
+    assert res.stats["min_angle_deg"] > 10.0
+    assert res.fine_to_coarse.min() >= 0
+    assert np.array_equal(res.fine_to_coarse[res.point_parent], np.arange(len(res.points)))
+    again = coarsen_surface(P, F, target_ratio=0.1)
+    assert np.array_equal(again.points, res.points) and np.array_equal(again.faces["triangle"], T)

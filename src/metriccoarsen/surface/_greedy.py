@@ -48,10 +48,9 @@ def _qerr(C, x0, x1, x2):
 
 
 @njit(cache=True, inline="always")
-def _tri(px, py, pz, qx, qy, qz, rx, ry, rz):
-    """(sine of the smallest angle, |n| = 2 area, n0, n1, n2, sum of squared edges)
-    of triangle (p, q, r); the smallest angle is opposite the shortest edge.
-    Scalars only: array views in the hot loop cost reference counting."""
+def _tri2(px, py, pz, qx, qy, qz, rx, ry, rz):
+    """Squared measures of triangle (p, q, r), no square roots: (sin^2 of the
+    smallest angle, |n|^2, n0, n1, n2, sum of squared edges), n = (q-p) x (r-p)."""
     ax, ay, az = qx - px, qy - py, qz - pz
     bx, by, bz = rx - px, ry - py, rz - pz
     cx, cy, cz = rx - qx, ry - qy, rz - qz
@@ -61,11 +60,11 @@ def _tri(px, py, pz, qx, qy, qz, rx, ry, rz):
     l0 = ax * ax + ay * ay + az * az
     l1 = cx * cx + cy * cy + cz * cz
     l2 = bx * bx + by * by + bz * bz
-    a2 = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+    nn = n0 * n0 + n1 * n1 + n2 * n2
     lmin = min(l0, min(l1, l2))
-    den = np.sqrt(l0 * l1 * l2)
-    s = a2 * np.sqrt(lmin) / den if den > 1e-300 else 0.0
-    return s, a2, n0, n1, n2, l0 + l1 + l2
+    den = l0 * l1 * l2
+    s2 = nn * lmin / den if den > 1e-300 else 0.0
+    return s2, nn, n0, n1, n2, l0 + l1 + l2
 
 
 @njit(cache=True)
@@ -176,7 +175,8 @@ def surface_fields(P, T, ea, eb, tol, h_max, c2):
     tol: geometric tolerance (length); h_max: largest size; c2: area coarsening
     factor (current / target faces).
 
-    Returns Q (n, 10), M (n, 6), unit face normals (F, 3), unit vertex normals
+    Returns Q (n, 10), M (n, 6), unit face normals (F, 3), sine of each face's
+    smallest angle (F,), unit vertex normals
     (n, 3), kappa (n, 2) principal curvatures (|k0| >= |k1|), mean face area.
     """
     n = P.shape[0]
@@ -186,6 +186,7 @@ def surface_fields(P, T, ea, eb, tol, h_max, c2):
     cnt = np.zeros(n)
     nrm = np.zeros((n, 3))
     fn = np.empty((F, 3))
+    smin = np.empty(F)  # sine of each face's smallest angle
     area_sum = 0.0
     for f in range(F):
         i, j, k = T[f, 0], T[f, 1], T[f, 2]
@@ -200,6 +201,9 @@ def surface_fields(P, T, ea, eb, tol, h_max, c2):
         area_sum += area
         u0, u1, u2 = (n0 / a2, n1 / a2, n2 / a2) if a2 > 0 else (0.0, 0.0, 0.0)
         fn[f, 0], fn[f, 1], fn[f, 2] = u0, u1, u2
+        la, lb, lc = ax * ax + ay * ay + az * az, bx * bx + by * by + bz * bz, cx * cx + cy * cy + cz * cz
+        den = np.sqrt(la * lb * lc)
+        smin[f] = a2 * np.sqrt(min(la, min(lb, lc))) / den if den > 0 else 0.0
         d = -(u0 * P[i, 0] + u1 * P[i, 1] + u2 * P[i, 2])
         q = (u0 * u0, u0 * u1, u0 * u2, u0 * d, u1 * u1, u1 * u2, u1 * d, u2 * u2, u2 * d, d * d)
         l00 = (ax * ax + bx * bx + cx * cx) / 3.0
@@ -368,7 +372,7 @@ def surface_fields(P, T, ea, eb, tol, h_max, c2):
                 M[v, idx] = (m00 * T0[p] * T0[q] + m01 * (T0[p] * T1[q] + T1[p] * T0[q]) + m11 * T1[p] * T1[q]
                              + lam_n * nrm[v, p] * nrm[v, q])
                 idx += 1
-    return Q, M, fn, nrm, kappa, mean_area
+    return Q, M, fn, smin, nrm, kappa, mean_area
 
 
 @njit(cache=True)
@@ -405,14 +409,19 @@ def feature_planes(Q, P, fn, fa, fb, fface, mean_area):
 
 
 @njit(cache=True)
-def dihedral_cos(fn, ef0, ef1, count):
+def dihedral_cos(fn, ef0, ef1, count, smin, sliver):
     """(E,) cosine of the angle between the unit normals fn (F, 3) of the two faces
-    of each manifold interior edge (count == 2); 1.0 elsewhere."""
+    of each manifold interior edge (count == 2); 1.0 elsewhere, and 1.0 where either
+    face is a sliver (sine of its smallest angle smin (F,) below ``sliver``): the
+    normal of a needle is noise, and calling its edges creases would lock the
+    very faces that most need collapsing."""
     E = ef0.shape[0]
     out = np.ones(E)
     for e in range(E):
         if count[e] == 2:
             f, g = ef0[e], ef1[e]
+            if smin[f] < sliver or smin[g] < sliver:
+                continue
             out[e] = fn[f, 0] * fn[g, 0] + fn[f, 1] * fn[g, 1] + fn[f, 2] * fn[g, 2]
     return out
 
@@ -493,7 +502,7 @@ def _edge_cost(a, b, P, QM, cls, fnb, qscale, sw, X):
 # --------------------------------------------------------------------------- queue
 # Bucket priority queue: costs are binned by log2 with RES bins per octave
 # (bin width 2^(1/16) - 1 = 4.4 %); each bin is a stack of blocks of BLOCK
-# entries (key = a * n + b with a < b, version stamp ver[a] << 32 | ver[b] at
+# entries (key = a << 32 | b with a < b, version stamp ver[a] << 32 | ver[b] at
 # push time), so pushes and pops walk memory sequentially. Within a bin the
 # order is the reverse push order, deterministic. A removed point's version is
 # bumped, so a stale entry is one whose stamp differs (dead ends included).
@@ -531,7 +540,7 @@ def _stamp(ver, a, b):
     return (ver[a] << 32) | ver[b]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def init_queue(head, gocc, blocks, bnext, bcount, st):
     """Empty queue: every block free."""
     head[:] = -1
@@ -572,7 +581,7 @@ def compact_queue(head, gocc, blocks, bnext, bcount, st, ver, n):
             b = chain[i]
             for j in range(bcount[b]):
                 key = blocks[b, j, 0]
-                if blocks[b, j, 1] == _stamp(ver, key // n, key % n):
+                if blocks[b, j, 1] == _stamp(ver, key >> 32, key & 0xFFFFFFFF):
                     tmp[cnt, 0] = key
                     tmp[cnt, 1] = blocks[b, j, 1]
                     cnt += 1
@@ -619,7 +628,7 @@ def _append(head, gocc, blocks, bnext, bcount, st, k, key, stamp):
 @njit(cache=True, inline="always")
 def _push(head, gocc, blocks, bnext, bcount, st, cost, a, b, ver, n):
     k = _bin(cost)
-    if not _append(head, gocc, blocks, bnext, bcount, st, k, a * n + b, _stamp(ver, a, b)):
+    if not _append(head, gocc, blocks, bnext, bcount, st, k, (a << 32) | b, _stamp(ver, a, b)):
         st[10] = 3  # pragma: no cover - callers keep >= RESERVE free blocks
         return
     if k < st[8]:
@@ -746,18 +755,20 @@ def compact_refs(start, cnt, refs, fdead, vdead):
     return s
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, nogil=True)
 def fill_queue(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, qscale, sw, mark, work,
-               head, gocc, blocks, bnext, bcount, st):
-    """Empty the queue, then push every live edge (a < b) with a finite cost.
+               region, r, head, gocc, blocks, bnext, bcount, st):
+    """Empty the queue, then push every live edge (a < b) with a finite cost whose
+    point a is in ``region`` r (region (n,) int8; r < 0: every edge).
     work (2, 3) float64 scratch. Compiled without reference counting (the
-    sweep kernels allocate nothing)."""
+    sweep kernels allocate nothing) and without the GIL (two regions may be
+    swept by two threads)."""
     n = P.shape[0]
     X = work[0]
     init_queue(head, gocc, blocks, bnext, bcount, st)
     mark[:] = 0
     for a in range(n):
-        if vdead[a]:
+        if vdead[a] or (r >= 0 and region[a] != r):
             continue
         stamp = a + 1  # mark[w] == a + 1: edge (a, w) already pushed in this sweep
         for t in range(cnt[a]):
@@ -775,28 +786,32 @@ def fill_queue(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, qscale, 
     mark[:] = 0
 
 
-@njit(cache=True, _nrt=False)
-def collapse_greedy(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, parent, mark, work,
+@njit(cache=True, _nrt=False, nogil=True)
+def collapse_greedy(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, parent, mark, nbuf, work,
                     head, gocc, blocks, bnext, bcount, st, target, qscale, sw, maxn, floor):
     """Cheapest-first collapses until ``st[2]`` (live faces) <= ``target`` or the queue
     is empty. Everything is updated in place.
 
-    st (12,) int64 state: queue entries, end of ``refs``, live faces, collapses
+    st (13,) int64 state: queue entries, end of ``refs``, live faces, collapses
     done, rejected pops, link stamp counter, pops, pushes, lowest bin, free
     block list, status (0 target or empty queue, 1 compact the queue, 2 compact
-    the refs: :func:`compact_queue`, :func:`compact_refs`), free blocks.
-    mark (n,) int64 scratch (zeros); work (2, 3) float64 scratch.
+    the refs: :func:`compact_queue`, :func:`compact_refs`), free blocks, end of
+    the part of ``refs`` this sweep may append to.
+    mark (n,) int64 scratch (zeros); nbuf (n,) int64 scratch; work (2, 3)
+    float64 scratch.
     parent (n,) int64: the point each removed point merged into (-1: alive).
     Returns the number of collapses done by this call."""
     n = P.shape[0]
     rend, nface = st[1], st[2]
     stamp = st[5]
     cosmax = np.cos(np.radians(maxn))
+    cos2max = cosmax * cosmax  # maxn < 90 degrees
     sfloor = np.sin(np.radians(floor)) if floor > 0 else 0.0
+    sfloor2 = sfloor * sfloor
     X = work[0]
     Y = work[1]
     done = 0
-    cap_refs = refs.shape[0]
+    cap_refs = st[12]  # end of this sweep's part of refs
     st[10] = 0
     while nface > target:
         # room for one collapse, else back to the caller to compact (allocations
@@ -810,7 +825,7 @@ def collapse_greedy(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, par
         key, stamp_e = _pop(head, gocc, blocks, bnext, bcount, st)
         if key < 0:
             break
-        a, b = key // n, key % n
+        a, b = key >> 32, key & 0xFFFFFFFF
         if stamp_e != _stamp(ver, a, b):
             continue
         cost, u, v = _edge_cost(a, b, P, QM, cls, fnb, qscale, sw, X)
@@ -864,21 +879,23 @@ def collapse_greedy(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, par
                 ax, ay, az = P[i0, 0], P[i0, 1], P[i0, 2]
                 bx, by, bz = P[i1, 0], P[i1, 1], P[i1, 2]
                 cx, cy, cz = P[i2, 0], P[i2, 1], P[i2, 2]
-                s_old, a_old, o0, o1, o2, _ = _tri(ax, ay, az, bx, by, bz, cx, cy, cz)
+                s_old, a_old, o0, o1, o2, _ = _tri2(ax, ay, az, bx, by, bz, cx, cy, cz)
                 if i0 == u or i0 == v:
                     ax, ay, az = x0, x1, x2
                 elif i1 == u or i1 == v:
                     bx, by, bz = x0, x1, x2
                 else:
                     cx, cy, cz = x0, x1, x2
-                s_new, a_new, m0, m1, m2, l2s = _tri(ax, ay, az, bx, by, bz, cx, cy, cz)
-                if a_new <= 1e-10 * max(l2s, 1e-300):
+                s_new, a_new, m0, m1, m2, l2s = _tri2(ax, ay, az, bx, by, bz, cx, cy, cz)
+                # squared forms (no square roots): degenerate, normal turn, smallest angle
+                if a_new <= 1e-20 * max(l2s * l2s, 1e-300):
                     ok = False
                     break
-                if (m0 * o0 + m1 * o1 + m2 * o2) < cosmax * max(a_new * a_old, 1e-300):
+                dot = m0 * o0 + m1 * o1 + m2 * o2
+                if dot < 0.0 or dot * dot < cos2max * max(a_new * a_old, 1e-300):
                     ok = False
                     break
-                if sfloor > 0 and s_new < min(s_old, sfloor) - 1e-12:
+                if sfloor2 > 0 and s_new < min(s_old, sfloor2) * (1.0 - 1e-12) - 1e-24:
                     ok = False
                     break
             if not ok:
@@ -917,22 +934,22 @@ def collapse_greedy(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, par
         # point: locked, as a point with one feature edge is from the start
         w_changed = -1
         if cls[u] == 1:
+            # fnb is updated by match, not by class: in the two-region phase the
+            # points next to the other region are locked but keep their curve
             w = fnb[u, 0] if fnb[u, 1] == v else fnb[u, 1]
-            if cls[w] == 1:
-                if fnb[w, 0] == u:
-                    fnb[w, 0] = v
-                elif fnb[w, 1] == u:
-                    fnb[w, 1] = v
-                if fnb[w, 0] == fnb[w, 1]:
-                    cls[w] = 2
-                    w_changed = w
-            if cls[v] == 1:
-                if fnb[v, 0] == u:
-                    fnb[v, 0] = w
-                elif fnb[v, 1] == u:
-                    fnb[v, 1] = w
-                if fnb[v, 0] == fnb[v, 1]:
-                    cls[v] = 2
+            if fnb[w, 0] == u:
+                fnb[w, 0] = v
+            elif fnb[w, 1] == u:
+                fnb[w, 1] = v
+            if cls[w] == 1 and fnb[w, 0] == fnb[w, 1]:
+                cls[w] = 2
+                w_changed = w
+            if fnb[v, 0] == u:
+                fnb[v, 0] = w
+            elif fnb[v, 1] == u:
+                fnb[v, 1] = w
+            if cls[v] == 1 and fnb[v, 0] == fnb[v, 1]:
+                cls[v] = 2
         P[v, 0], P[v, 1], P[v, 2] = X[0], X[1], X[2]
         for t in range(10):
             QM[v, t] += QM[u, t]
@@ -941,13 +958,17 @@ def collapse_greedy(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, par
         ver[u] += 1  # every queued edge of u is stale
         ver[v] += 1
         done += 1
-        # ---- push the edges of v's new star (and of w's when its class changed)
+        # ---- push the edges of v's new star (and of w's when its class changed).
+        # Two passes: gather the distinct neighbours and touch their records (the
+        # loads are independent, so their cache misses overlap), then the costs.
         for x in (v, w_changed):
             if x < 0:
                 continue
             if x != v:
                 ver[x] += 1
             stamp += 1
+            k = 0
+            touch = 0.0
             for t in range(cnt[x]):
                 f = refs[start[x] + t]
                 if fdead[f]:
@@ -957,10 +978,16 @@ def collapse_greedy(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, par
                     if w == x or mark[w] == stamp:
                         continue
                     mark[w] = stamp
-                    lo, hi = (x, w) if x < w else (w, x)
-                    cost, _, _ = _edge_cost(lo, hi, P, QM, cls, fnb, qscale, sw, Y)
-                    if cost < np.inf:
-                        _push(head, gocc, blocks, bnext, bcount, st, cost, lo, hi, ver, n)
+                    nbuf[k] = w
+                    k += 1
+                    touch += QM[w, 0] + QM[w, 15] + P[w, 0]
+            work[1, 2] = touch
+            for j in range(k):
+                w = nbuf[j]
+                lo, hi = (x, w) if x < w else (w, x)
+                cost, _, _ = _edge_cost(lo, hi, P, QM, cls, fnb, qscale, sw, Y)
+                if cost < np.inf:
+                    _push(head, gocc, blocks, bnext, bcount, st, cost, lo, hi, ver, n)
     st[1], st[2] = rend, nface
     st[3] += done
     st[5] = stamp

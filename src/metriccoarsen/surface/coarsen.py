@@ -36,6 +36,7 @@ Why a compiled sequential kernel: see :mod:`._greedy`.
 from __future__ import annotations
 
 import warnings
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,6 +53,7 @@ class TriOptions:
     feature_angle: float = 60.0
     max_normal_deg: float = 60.0
     angle_floor_deg: float = 10.0
+    sliver_deg: float = 1.0  # faces with a smaller angle give no creases (their normal is noise)
     smooth_iter: int = 1
     shape_weight: float = 0.02
     max_passes: int = 200  # queue refills (phases)
@@ -96,6 +98,26 @@ def _diagonal(P):
     """Bounding-box diagonal of points (N, 3), column by column (faster than an
     axis-0 reduction)."""
     return float(np.sqrt(sum((P[:, i].max() - P[:, i].min()) ** 2 for i in range(P.shape[1]))))
+
+
+_TWO_REGION_MIN_FACES = 200_000  # below, one thread is as fast (thread start, seam sweep)
+
+
+def _new_state(refs_end, refs_cap, faces):
+    """State vector of :func:`._greedy.collapse_greedy` (13,) int64."""
+    st = np.zeros(13, np.int64)
+    st[1], st[2], st[12] = refs_end, faces, refs_cap
+    return st
+
+
+def _new_queue(n_edges):
+    """Bucket queue arrays sized for twice ``n_edges`` entries (see :mod:`._greedy`)."""
+    from . import _greedy as G
+
+    cap = 2 * n_edges + 1024
+    nblk = cap // G.BLOCK + G.NBINS + G.RESERVE + 16  # after compaction >= RESERVE free
+    return (np.full(G.NBINS, -1, np.int64), np.zeros(G.NGROUPS, np.int64), np.empty((nblk, G.BLOCK, 2), np.int64),
+            np.empty(nblk, np.int64), np.zeros(nblk, np.int64))
 
 
 def _curve_neighbours(fa, fb, curve, n):
@@ -148,7 +170,7 @@ def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges
     F0 = len(T)
 
     def refs_of(T):
-        return G.build_refs(T, n, max(8 * len(T), 3 * len(T) + 2 * G.REFS_RESERVE) + 64)
+        return G.build_refs(T, n, max(12 * len(T), 3 * len(T) + 4 * G.REFS_RESERVE) + 64)
 
     start, vcnt, refs, rend = refs_of(T)
     dbl = G.doubled_faces(T, start, vcnt, refs)
@@ -162,12 +184,13 @@ def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges
     ea, eb, cnt, ef0, ef1 = G.edges_from_refs(T, start, vcnt, refs, n)
     bbox = _diagonal(P)
     c2 = max(F0 / max(o.target_faces, 1), 1.0)  # area factor = length factor^2
-    Q, M, fn, _, _, mean_area = G.surface_fields(P, T, ea, eb, float(o.tol), bbox, c2)
+    Q, M, fn, smin, _, _, mean_area = G.surface_fields(P, T, ea, eb, float(o.tol), bbox, c2)
     feat = np.zeros(len(ea), bool)
     if o.preserve_boundary:
         feat |= cnt == 1
     if o.preserve_features:
-        feat |= G.dihedral_cos(fn, ef0, ef1, cnt) < np.cos(np.radians(o.feature_angle))
+        feat |= G.dihedral_cos(fn, ef0, ef1, cnt, smin, np.sin(np.radians(o.sliver_deg))) < np.cos(
+            np.radians(o.feature_angle))
     if extra_feature_edges is not None and len(extra_feature_edges):
         x = np.asarray(extra_feature_edges, np.int64)
         feat |= in_sorted(pack(ea, eb, n), np.unique(pack(x[:, 0], x[:, 1], n)))
@@ -197,34 +220,89 @@ def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges
     vdead = np.zeros(n, bool)
     ver = np.zeros(n, np.int64)
     parent = np.full(n, -1, np.int64)
-    mark = np.zeros(n, np.int64)
-    cap = 2 * len(ea) + 1024
-    nblk = cap // G.BLOCK + G.NBINS + G.RESERVE + 16  # after compaction >= RESERVE free
-    queue = (np.full(G.NBINS, -1, np.int64), np.zeros(G.NGROUPS, np.int64), np.empty((nblk, G.BLOCK, 2), np.int64), np.empty(nblk, np.int64),
-             np.zeros(nblk, np.int64))
-    st = np.array([0, rend, F0, 0, 0, 0, 0, 0, 0, 0, 0, 0], np.int64)
-    work = np.zeros((2, 3))
-    floor, maxn = float(o.angle_floor_deg), float(o.max_normal_deg)
-    relaxed = 0
-    target = int(o.target_faces)
-    chunk = max((F0 - target) // 20, 1000)
     QM = np.ascontiguousarray(np.concatenate([Q, M], axis=1))  # (n, 16): one record per point
-    args = (P, QM, T, cls, fnb, start, vcnt, refs, fdead, vdead, ver)
+    shared = (P, QM, T, cls, fnb, start, vcnt, refs, fdead, vdead, ver)
+    E = len(ea)
+    target = int(o.target_faces)
+    floor, maxn = float(o.angle_floor_deg), float(o.max_normal_deg)
+    sw = o.shape_weight
+
+    def report(removed):
+        if progress is not None:
+            progress(min(1.0, removed / max(F0 - target, 1)))
+
+    # ---------------------------------------------------------------- two regions
+    # Large meshes: the first and the second half of the points in Z-order are
+    # swept at the same time by two threads, each with its own queue and part of
+    # refs; the points with a neighbour in the other half are locked then, so no
+    # collapse touches a face or a point list of the other half (the two sweeps
+    # read and write disjoint data: the result does not depend on the timing).
+    # The last part of the work, the seam included, is one sequential sweep.
+    rend0 = rend
+    if F0 >= _TWO_REGION_MIN_FACES and F0 - target > 0.2 * F0:
+        region = (np.arange(n) >= n // 2).astype(np.int8)
+        seam = np.zeros(n, bool)
+        cross = region[ea] != region[eb]
+        seam[ea[cross]] = True
+        seam[eb[cross]] = True
+        cls_par = cls.copy()
+        cls_par[seam] = 2
+        seg = (len(refs) - rend0) // 2
+        share = 0.8 * (F0 - target)
+        nf_r = np.bincount(region[T[:, 0]], minlength=2)
+        jobs = []
+        for r in range(2):
+            st_r = _new_state(rend0 + r * seg, rend0 + (r + 1) * seg, F0)
+            sh = (P, QM, T, cls_par, fnb, start, vcnt, refs, fdead, vdead, ver)
+            jobs.append((r, sh, st_r, _new_queue(E), F0 - int(share * nf_r[r] / F0)))
+
+        def run(job):
+            r, sh, st_r, q, tgt = job
+            mark, nbuf, work = np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros((2, 3))
+            G.fill_queue(*sh, qscale, sw, mark, work, region, r, *q, st_r)
+            while st_r[2] > tgt and st_r[0] > 0:
+                G.collapse_greedy(*sh, parent, mark, nbuf, work, *q, st_r, tgt, qscale, sw, maxn, floor)
+                if st_r[10] == 1:
+                    G.compact_queue(*q, st_r, ver, n)  # its own queue: safe in a thread
+                elif st_r[10] == 2:
+                    break  # its part of refs is full: the sequential sweep goes on
+            return st_r
+
+        with ThreadPoolExecutor(max_workers=2) as ex:
+            outs = list(ex.map(run, jobs))
+        removed = sum(F0 - int(x[2]) for x in outs)
+        # classes: the sweeps' changes off the seam; on the seam the original class,
+        # a curve left with one distinct neighbour becoming an end point
+        cls[~seam] = cls_par[~seam]
+        ends = seam & (cls == 1) & (fnb[:, 0] == fnb[:, 1])
+        cls[ends] = 2
+        st_stats = np.sum([x for x in outs], axis=0)
+        rend = G.compact_refs(start, vcnt, refs, fdead, vdead)
+        st = _new_state(rend, len(refs), F0 - removed)
+        st[3:8] = st_stats[3:8]
+        st[5] = 0
+        report(removed)
+    else:
+        st = _new_state(rend0, len(refs), F0)
+    # ---------------------------------------------------------------- one sweep
+    queue = _new_queue(E)
+    mark, nbuf, work = np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros((2, 3))
+    relaxed = 0
+    chunk = max((F0 - target) // 20, 1000)
+    noregion = np.zeros(0, np.int8)
     for phase in range(o.max_passes):
         if st[2] <= target:
             break
-        G.fill_queue(P, QM, T, cls, fnb, start, vcnt, refs, fdead, vdead, ver, qscale,
-                     o.shape_weight, mark, work, *queue, st)
+        G.fill_queue(*shared, qscale, sw, mark, work, noregion, -1, *queue, st)
         before = st[3]
         while st[2] > target and st[0] > 0:
-            G.collapse_greedy(*args, parent, mark, work, *queue, st, max(target, int(st[2]) - chunk), qscale,
-                              o.shape_weight, maxn, floor)
+            G.collapse_greedy(*shared, parent, mark, nbuf, work, *queue, st, max(target, int(st[2]) - chunk),
+                              qscale, sw, maxn, floor)
             if st[10] == 1:
                 G.compact_queue(*queue, st, ver, n)
             elif st[10] == 2:
                 st[1] = G.compact_refs(start, vcnt, refs, fdead, vdead)
-            if progress is not None:
-                progress(min(1.0, (F0 - st[2]) / max(F0 - target, 1)))
+            report(F0 - st[2])
         info["passes"] = phase + 1
         if st[3] == before:
             if relaxed < 2:
