@@ -511,7 +511,14 @@ def _independent_groups(nG, grank, pq, pc, cg, n_cells):
     start winning when a higher neighbour was just blocked, so each iteration
     re-examines the lower neighbours of the groups blocked in the previous one
     (the work is about linear in the pairs however many iterations it takes).
+    From ``_KERNEL_MIN_ROWS`` pairs on, the same set comes from one sequential
+    pass in rank order (``_ckernels.greedy_groups``: a group's iteration
+    follows from its higher-ranked neighbours').
     """
+    if len(pq) >= _KERNEL_MIN_ROWS:
+        from ._ckernels import greedy_groups
+
+        return greedy_groups(nG, grank, pq, pc, cg, n_cells, 64)
     ag, Cg = _local_ids(cg, nG)
     nA = len(ag)
     rk = grank[ag]
