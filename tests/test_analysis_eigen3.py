@@ -157,3 +157,48 @@ def test_analyse_sizes_directions_without_second_eigen_solve():
     b = analyse(m.replace(), hshock=None)
     assert b.hshock_changed == 0
     assert _rel(Mt.point_metric(m.replace()), b.metric).max() == 0.0
+
+
+def _hshock_reference(mesh, M, beta):
+    """The all-edges numpy form of the H-shock sweeps."""
+    from metriccoarsen import topology as T
+
+    E = T.edges(mesh)
+    pts = mesh.points[:, : M.shape[1]]
+    x = pts[E[:, 1]] - pts[E[:, 0]]
+    L = np.sqrt(np.einsum("ei,ei->e", x, x))
+    v = x / L[:, None]
+    P, Q = E[:, 0], E[:, 1]
+    qP0, qQ0 = K.edge_quadratic_forms(M, P, Q, v)
+    logb = np.log(beta)
+    scale = np.ones(len(M))
+    changed = np.zeros(len(M), bool)
+    sweeps = 0
+    for _ in range(100):
+        qP, qQ = qP0 * scale[P], qQ0 * scale[Q]
+        lr = 0.5 * (np.log(qP) - np.log(qQ))
+        l = 0.5 * L * (np.sqrt(qP) + np.sqrt(qQ))
+        bad = np.abs(lr) / l > logb * (1 + 1e-9)
+        if not bad.any():
+            break
+        sweeps += 1
+        leta = l[bad] * logb - np.abs(lr[bad])
+        big = np.where(lr[bad] > 0, Q[bad], P[bad])
+        le = np.zeros(len(M))
+        np.minimum.at(le, big, leta)
+        hit = le < 0
+        scale[hit] *= np.exp(-2.0 * le[hit])
+        changed |= hit
+    return scale, changed, sweeps
+
+
+@pytest.mark.parametrize("dim,beta", [(2, 2.0), (3, 2.0), (3, 1.2), (2, 1.05)])
+def test_hshock_subset_sweeps_bit_identical(dim, beta):
+    m = structured_hybrid(6000, dim=dim)
+    M = Mt.point_metric(m)
+    s_ref, ch_ref, sweeps = _hshock_reference(m, M, beta)
+    if beta < 1.5:
+        assert sweeps >= 3  # several sweeps: the subset path is exercised
+    out, ch = Mt.hshock(m, M, beta=beta)
+    assert np.array_equal(ch, ch_ref) and ch.any()
+    assert np.array_equal(out, M * s_ref[:, None, None])

@@ -559,3 +559,93 @@ def point_eigen3(indptr, indices, data, s, half, correct, hfloor):  # pragma: no
                 Uo[p, i, j] = U[i, j]
         _compose_into(h0 ** -2.0, h1 ** -2.0, h2 ** -2.0, U, M, p)
     return M, h, Uo
+
+
+# ------------------------------------------------------------------ edge / face keys
+@numba.njit(**_JIT)
+def edge_keys(data, E, c0, k1, off):  # pragma: no cover - compiled
+    """Sorted node pairs of the local edges of a block straight into key
+    arrays: data (n, nv) int cell nodes, E (ne, 2) int64 local edges, c0, k1
+    (m,) int32/int64 outputs, row ``off + c * ne + e`` = (min, max) of cell
+    c's edge e (the rows of :func:`edge_pairs`, as two columns)."""
+    n = data.shape[0]
+    ne = E.shape[0]
+    for c in range(n):
+        for e in range(ne):
+            p = data[c, E[e, 0]]
+            q = data[c, E[e, 1]]
+            r = off + c * ne + e
+            if p <= q:
+                c0[r] = p
+                k1[r] = q
+            else:
+                c0[r] = q
+                k1[r] = p
+
+
+@numba.njit(**_JIT)
+def face_keys(data, F, off, gid0, hi, a, c0, k1, k2, own):  # pragma: no cover - compiled
+    """Faces of size k of a block, rows and grouping keys in one pass.
+
+    data (n, nv) int cell nodes; F (nf, k) int64 local faces of one size (k =
+    2, 3 or 4); rows ``off + f * n + c`` (face-major, then cells: the order of
+    ``concatenate([data[:, F[f]] for f])``) receive ``a`` (m, k) int64 the
+    oriented nodes, ``own`` (m,) int64 = gid0 + c, and the keys of the sorted
+    nodes s0 <= s1 <= ...: ``c0 = s0``, ``k1 = s1`` (k = 2) or
+    ``s1 * hi + s2`` (k >= 3), ``k2 = s3`` (k = 4; k2 unused otherwise).
+    hi > every node id.
+    """
+    n = data.shape[0]
+    nf = F.shape[0]
+    k = F.shape[1]
+    t = np.empty(4, np.int64)
+    for f in range(nf):
+        for c in range(n):
+            r = off + f * n + c
+            for j in range(k):
+                v = data[c, F[f, j]]
+                a[r, j] = v
+                t[j] = v
+            for s in range(1, k):
+                x = t[s]
+                u = s - 1
+                while u >= 0 and t[u] > x:
+                    t[u + 1] = t[u]
+                    u -= 1
+                t[u + 1] = x
+            c0[r] = t[0]
+            if k == 2:
+                k1[r] = t[1]
+            else:
+                k1[r] = t[1] * hi + t[2]
+                if k == 4:
+                    k2[r] = t[3]
+            own[r] = gid0 + c
+
+
+# ------------------------------------------------------------------ H-shock
+@numba.njit(**_JIT)
+def hshock_edges(lP, lQ, qP, qQ, L, P, Q, logb, thr, le):  # pragma: no cover - compiled
+    """One H-shock sweep over some edges, after the logarithms (numpy's).
+
+    lP, lQ (m,) ``log(qP)``, ``log(qQ)``; qP, qQ (m,) ``v^T M v`` at both
+    ends; L (m,) edge lengths; P, Q (m,) int64 end points; logb = log beta;
+    thr = ``logb * (1 + 1e-9)``; le (N,) float64, updated in place:
+    ``le[big] = min(le[big], l logb - |lr|)`` over the shocked edges (the
+    point with the larger size), as ``metric.hshock``'s ``np.minimum.at``.
+    The same IEEE operations in the same order as the numpy form:
+    ``lr = 0.5 (lP - lQ)``, ``l = (0.5 L) (sqrt qP + sqrt qQ)``,
+    ``|lr| / l > thr``. Returns the number of shocked edges.
+    """
+    nb = 0
+    for e in range(P.shape[0]):
+        lr = 0.5 * (lP[e] - lQ[e])
+        l = 0.5 * L[e] * (np.sqrt(qP[e]) + np.sqrt(qQ[e]))
+        alr = abs(lr)
+        if alr / l > thr:
+            nb += 1
+            leta = l * logb - alr
+            big = Q[e] if lr > 0 else P[e]
+            if leta < le[big]:
+                le[big] = leta
+    return nb

@@ -350,24 +350,31 @@ def _hshock_scale(mesh, M: np.ndarray, *, beta: float | None, max_sweeps: int):
     # v^T M v from the d(d+1)/2 components, one pass over the edges (numba)
     qP0, qQ0 = K.edge_quadratic_forms(np.ascontiguousarray(M), np.ascontiguousarray(P, dtype=np.int64),
                                       np.ascontiguousarray(Q, dtype=np.int64), np.ascontiguousarray(v))
+    P = np.ascontiguousarray(P, dtype=np.int64)
+    Q = np.ascontiguousarray(Q, dtype=np.int64)
+    thr = logb * (1 + 1e-9)
+    # an edge whose end points kept their scale in a sweep keeps its verdict
+    # (not shocked: a shocked edge changes its larger end), so after the
+    # first sweep only the edges at the points just refined are evaluated
+    sub = None
+    le = np.zeros(len(M))
     for _ in range(int(max_sweeps)):
-        qP = qP0 * scale[P]
-        qQ = qQ0 * scale[Q]
-        # sizes h = q^-1/2; log ratio and metric length
-        lr = 0.5 * (np.log(qP) - np.log(qQ))  # log(h_Q / h_P)
-        l = 0.5 * L * (np.sqrt(qP) + np.sqrt(qQ))
-        logc = np.abs(lr) / l
-        bad = logc > logb * (1 + 1e-9)
-        if not bad.any():
+        if sub is None:
+            qP, qQ, Ls, Ps, Qs = qP0, qQ0, L, P, Q  # scale == 1 everywhere
+        else:
+            Ps, Qs, Ls = P[sub], Q[sub], L[sub]
+            qP = qP0[sub] * scale[Ps]
+            qQ = qQ0[sub] * scale[Qs]
+        # sizes h = q^-1/2; log ratio lr = log(h_Q / h_P) and metric length l;
+        # shocked where |lr| / l > log beta: log eta = l log beta - |lr| (< 0)
+        # at the point with the larger size, the strongest per point (numba)
+        le[:] = 0.0
+        if not K.hshock_edges(np.log(qP), np.log(qQ), qP, qQ, Ls, Ps, Qs, logb, thr, le):
             break
-        # log eta = l (log beta - log c) = l log beta - |lr|  (< 0)
-        leta = l[bad] * logb - np.abs(lr[bad])
-        big = np.where(lr[bad] > 0, Q[bad], P[bad])  # the point with the larger size
-        le = np.zeros(len(M))
-        np.minimum.at(le, big, leta)
         hit = le < 0
         scale[hit] *= np.exp(-2.0 * le[hit])
         changed |= hit
+        sub = np.flatnonzero(hit[P] | hit[Q])
     return scale, changed
 
 

@@ -104,13 +104,25 @@ def edge_index(mesh) -> EdgeIndex:
     """Unique edges of the volume cells (cached)."""
 
     def build():
-        parts, sizes = [], []
-        for b in mesh.cells:
-            e = np.ascontiguousarray(C.EDGES[b.type], dtype=np.int64)
-            parts.append(K.edge_pairs(np.ascontiguousarray(b.data, dtype=np.int64), e))  # sorted pairs
-            sizes.append((len(b), len(e)))
-        allp = np.concatenate(parts) if len(parts) > 1 else parts[0]
-        uniq, inv, _ = unique_rows(allp)
+        # the sorted node pairs of every cell edge written as two key columns
+        # (int32 when they fit), grouped by the counting sort of _group_rows
+        # (the same unique rows, order and inverse as unique_rows)
+        hi = int(mesh.n_points)
+        sizes = [(len(b), len(C.EDGES[b.type])) for b in mesh.cells]
+        m = int(sum(n * ne for n, ne in sizes))
+        it = np.int32 if max(m, hi) < 2**31 - 1 else np.int64
+        c0 = np.empty(m, it)
+        k1 = np.empty(m, it)
+        o = 0
+        for b, (n, ne) in zip(mesh.cells, sizes):
+            K.edge_keys(np.ascontiguousarray(b.data), np.ascontiguousarray(C.EDGES[b.type], dtype=np.int64),
+                        c0, k1, o)
+            o += n * ne
+        order, inv, starts = K.lex_group(c0, k1, np.zeros(0, it), max(hi, 1))
+        first = order[starts[:-1]]
+        uniq = np.empty((len(first), 2), np.int64)
+        uniq[:, 0] = c0[first]
+        uniq[:, 1] = k1[first]
         ce, o = [], 0
         for n, ne in sizes:
             ce.append(inv[o : o + n * ne].reshape(n, ne))
@@ -193,24 +205,49 @@ def face_index(mesh) -> FaceIndex:
     """Unique faces of the volume cells with their cell counts (cached)."""
 
     def build():
-        by_size: dict[int, list] = {}
-        own: dict[int, list] = {}
+        # one compiled pass per block and face size writes the oriented rows,
+        # the owners and the sorted rows' grouping keys (the rows in the order
+        # of concatenating ``b.data[:, f]`` block by block, face by face); the
+        # stable counting sort of _group_rows groups them: the same unique
+        # rows, first occurrences and counts as _group_rows on the sorted rows
+        hi = max(int(mesh.n_points), 1)
         off = cell_offsets(mesh)
+        plan: dict[int, list] = {}
         for bi, b in enumerate(mesh.cells):
-            gid = np.arange(off[bi], off[bi + 1])
+            by_k: dict[int, list] = {}
             for f in C.FACES[b.type]:
-                by_size.setdefault(len(f), []).append(b.data[:, list(f)])
-                own.setdefault(len(f), []).append(gid)
+                by_k.setdefault(len(f), []).append(list(f))
+            for k, fl in by_k.items():
+                plan.setdefault(k, []).append((b, np.array(fl, dtype=np.int64), int(off[bi])))
         faces, sfaces, count, owner = {}, {}, {}, {}
-        for k, parts in by_size.items():
-            a = np.concatenate(parts)
-            o = np.concatenate(own[k])
-            s = K.sort_rows(np.ascontiguousarray(a, dtype=np.int64))
-            u, inv, cnt, first = _group_rows(s)  # first occurrence (stable grouping)
+        for k in plan:  # sizes in order of first appearance, as before
+            m = int(sum(len(b) * len(F) for b, F, _ in plan[k]))
+            it = np.int32 if max(m, hi) < 2**31 - 1 else np.int64
+            a = np.empty((m, k), np.int64)
+            own = np.empty(m, np.int64)
+            c0 = np.empty(m, it)
+            k1 = np.empty(m, it if k == 2 else np.int64)
+            k2 = np.empty(m if k == 4 else 0, it)
+            o = 0
+            for b, F, g0 in plan[k]:
+                K.face_keys(np.ascontiguousarray(b.data), F, o, g0, hi, a, c0, k1, k2, own)
+                o += len(b) * len(F)
+            order, inv, starts = K.lex_group(c0, k1, k2, hi)
+            first = order[starts[:-1]].astype(np.int64)
+            u = np.empty((len(first), k), np.int64)
+            u[:, 0] = c0[first]
+            kf = k1[first].astype(np.int64)
+            if k == 2:
+                u[:, 1] = kf
+            else:
+                u[:, 1] = kf // hi
+                u[:, 2] = kf % hi
+                if k == 4:
+                    u[:, 3] = k2[first]
             faces[k] = a[first]
             sfaces[k] = u
-            count[k] = cnt
-            owner[k] = o[first]
+            count[k] = np.diff(starts)
+            owner[k] = own[first]
         return FaceIndex(faces, sfaces, count, owner)
 
     return _cached(mesh, "face_index", build)
