@@ -202,3 +202,41 @@ def test_hshock_subset_sweeps_bit_identical(dim, beta):
     out, ch = Mt.hshock(m, M, beta=beta)
     assert np.array_equal(ch, ch_ref) and ch.any()
     assert np.array_equal(out, M * s_ref[:, None, None])
+
+
+def _mixed_mesh():
+    """Hexahedra, wedges, tetrahedra and pyramids with shuffled node ids."""
+    m = structured_hybrid(3000, dim=3)
+    perm = np.random.default_rng(3).permutation(m.n_points)
+    pts = np.empty_like(m.points)
+    pts[perm] = m.points
+    w, h = m.cells[0].data, m.cells[1].data
+    cells = [(b.type, perm[b.data]) for b in m.cells]
+    cells += [("tetra", perm[w[:40, :4]]), ("pyramid", perm[h[:30, :5]])]
+    return HybridMesh(points=pts, cells=cells)
+
+
+@pytest.mark.parametrize("make", [_mixed_mesh, lambda: structured_hybrid(2000, dim=2)])
+def test_face_index_matches_unique_rows_formulation(make):
+    from metriccoarsen import topology as T
+
+    m = make()
+    fi = T.face_index(m)
+    off = T.cell_offsets(m)
+    rows, own = {}, {}
+    for bi, b in enumerate(m.cells):
+        for f in C.FACES[b.type]:
+            rows.setdefault(len(f), []).append(b.data[:, list(f)])
+            own.setdefault(len(f), []).append(np.arange(off[bi], off[bi + 1]))
+    assert list(fi.faces) == list(rows)
+    for k in rows:
+        a = np.concatenate(rows[k])
+        u, first, cnt = np.unique(np.sort(a, axis=1), axis=0, return_index=True, return_counts=True)
+        assert np.array_equal(fi.sorted_faces[k], u) and fi.sorted_faces[k].dtype == np.int64
+        assert np.array_equal(fi.faces[k], a[first]) and np.array_equal(fi.count[k], cnt)
+        assert np.array_equal(fi.owner[k], np.concatenate(own[k])[first])
+    ei = T.edge_index(m)
+    allp = np.concatenate([np.sort(b.data[:, C.EDGES[b.type]], axis=2).reshape(-1, 2) for b in m.cells])
+    u, inv = np.unique(allp, axis=0, return_inverse=True)
+    assert np.array_equal(ei.edges, u) and ei.edges.dtype == np.int64
+    assert np.array_equal(np.concatenate([c.ravel() for c in ei.cell_edges]), inv.ravel())
