@@ -245,6 +245,11 @@ def _dedup_sorted(s: np.ndarray):
 _KERNEL_MIN_ROWS = 1 << 16
 
 
+#: from this many cells of one type on, :func:`_inverted_and_sj` of 3D cells
+#: runs the compiled per-cell kernel (bit for bit the same values)
+_GEOM_KERNEL_MIN_CELLS = 4096
+
+
 def _ids(parts: list[np.ndarray]):
     """Common integer ids of the rows of several (n_i, k) sorted node arrays.
 
@@ -1229,6 +1234,11 @@ def _inverted_and_sj(points, cell_type, conn, orient):
     """(inverted (n,) bool, scaled Jacobian (n,)) with one corner-determinant pass;
     the same definitions as geometry.inverted_mask / geometry.scaled_jacobian."""
     if C.CELL_DIM[cell_type] == 3 and points.shape[1] == 3:
+        if len(conn) >= _GEOM_KERNEL_MIN_CELLS:
+            from ._ckernels import inverted_and_sj_3d
+
+            faces = () if cell_type == "tetra" else C.FACES[cell_type]
+            return inverted_and_sj_3d(points, conn, C.CORNERS[cell_type], faces, orient)
         return _inverted_and_sj_3d(points, cell_type, conn, orient)
     if C.CELL_DIM[cell_type] == 2 and points.shape[1] == 2:
         return _inverted_and_sj_2d(points, cell_type, conn, orient)
