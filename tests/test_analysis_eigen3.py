@@ -240,3 +240,24 @@ def test_face_index_matches_unique_rows_formulation(make):
     u, inv = np.unique(allp, axis=0, return_inverse=True)
     assert np.array_equal(ei.edges, u) and ei.edges.dtype == np.int64
     assert np.array_equal(np.concatenate([c.ravel() for c in ei.cell_edges]), inv.ravel())
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_directed_csr_equals_sparse_sum(dim):
+    import scipy.sparse as sp
+
+    from metriccoarsen import layering as Lg
+    from metriccoarsen import topology as T
+
+    m = structured_hybrid(5000, dim=dim)
+    A, src, dst = Lg._directed(m)
+    E = T.edges(m)
+    n, ne = m.n_points, len(E)
+    ids = np.arange(1, 2 * ne + 1, dtype=np.int64)
+    R = sp.coo_matrix((ids, (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])), shape=(n, n)).tocsr()
+    R.sort_indices()
+    for k in ("indptr", "indices", "data"):
+        assert np.array_equal(getattr(A, k), getattr(R, k)) and getattr(A, k).dtype == getattr(R, k).dtype
+    assert A.has_sorted_indices
+    assert np.array_equal(src[A.data - 1], np.repeat(np.arange(n), np.diff(A.indptr)))
+    assert np.array_equal(dst[A.data - 1], A.indices)

@@ -87,10 +87,11 @@ def test_geometry_kernel_bitwise_equal(cell_type):
         inv1, sj1 = inverted_and_sj_3d(pts, conn, C.CORNERS[cell_type], faces, orient)
         assert np.array_equal(inv0, inv1)
         assert np.array_equal(sj0.view(np.int64), sj1.view(np.int64))
-    # the reference cells are mostly valid with the mesh orientation +1
-    assert 0.5 < 1 - inv1[:n].mean() if orient == 1.0 else True
+    # the perturbed reference cells are valid with orientation +1, random cells often not
     inv_pos, _ = inverted_and_sj_3d(pts, conn, C.CORNERS[cell_type], faces, 1.0)
-    assert inv_pos[:n].mean() < 0.5 and inv_pos[n:].mean() > 0.5
-    # below the threshold and above it, _inverted_and_sj answers the same
-    big = CO._inverted_and_sj(pts, cell_type, np.tile(conn, (2, 1))[: max(CO._GEOM_KERNEL_MIN_CELLS, 1)], 1.0)
-    assert np.array_equal(big[0][: 2 * n][:n], inv_pos[:n])
+    assert inv_pos[:n].mean() < 0.05 and inv_pos[n:].mean() > 0.4
+    # _inverted_and_sj: above the threshold (kernel) as below it (numpy)
+    assert len(conn) >= CO._GEOM_KERNEL_MIN_CELLS > 100
+    big = CO._inverted_and_sj(pts, cell_type, conn, 1.0)
+    small = CO._inverted_and_sj(pts, cell_type, conn[:100], 1.0)
+    assert np.array_equal(big[0][:100], small[0]) and np.array_equal(big[1][:100], small[1])

@@ -24,6 +24,7 @@ import math
 import time
 import warnings
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -145,7 +146,8 @@ def coarsen(mesh, *, levels: int = 1, cf: float = 2.0, beta: float | None = None
     analysis = None
     for lev in range(opts.levels):
         t0 = time.perf_counter()
-        coarse, f2c, pp, rep, analysis = coarsen_level(cur, opts, orientation=orientation, analysis=analysis)
+        coarse, f2c, pp, rep, analysis = coarsen_level(cur, opts, orientation=orientation, analysis=analysis,
+                                                       classes_only=lev == opts.levels - 1)
         removed = cur.n_points - coarse.n_points
         rep["time_s"] = round(time.perf_counter() - t0, 4)
         meshes.append(coarse)
@@ -232,9 +234,16 @@ def _compose(f2c_a, pp_a, f2c_b, pp_b):
     return f2c_b[f2c_a], pp_a[pp_b]
 
 
-def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=None):
-    """One level; returns (coarse, fine_to_coarse, point_parent, report, analysis)."""
-    from .analysis import analyse
+def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=None, classes_only: bool = False):
+    """One level; returns (coarse, fine_to_coarse, point_parent, report, analysis).
+
+    ``analysis`` is the coarse mesh's analysis (the next level's input); with
+    ``classes_only`` (the last level: no next level) only the coarse mesh's
+    anisotropy classes are computed for the report
+    (:func:`metriccoarsen.analysis.point_classes`, the same values) and the
+    returned analysis is None.
+    """
+    from .analysis import analyse, point_classes
     from .collapse import collapse
     from . import selection as S
     from . import sheets as SH
@@ -424,10 +433,17 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
                              orientation=orientation)
 
     rep = mesh_info(cur, orientation=orientation)
-    ac = analyse(cur, cf=opts.cf, hshock=opts.hshock, aniso_threshold=opts.aniso_threshold,
-                 class_edges=a.class_edges)
+    if classes_only:
+        ccls, _ = point_classes(cur, hshock=opts.hshock, aniso_threshold=opts.aniso_threshold,
+                                class_edges=a.class_edges)
+        ac = None
+        coarse_classes = SimpleNamespace(aniso_class=ccls)
+    else:
+        ac = analyse(cur, cf=opts.cf, hshock=opts.hshock, aniso_threshold=opts.aniso_threshold,
+                     class_edges=a.class_edges)
+        coarse_classes = ac
     rep.update(level_report(mesh, cur, a, f2c, pp, orientation=orientation, protect=protect0,
-                            coarse_analysis=ac))
+                            coarse_analysis=coarse_classes))
     rep["stages"] = stage_counts
     return cur, f2c, pp, rep, ac
 

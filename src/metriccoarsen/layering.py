@@ -54,6 +54,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
+from . import _akernels as K
 from . import cells as C
 from . import topology as T
 from .errors import ParameterError
@@ -132,6 +133,17 @@ def _directed(mesh):
     # CSR as it stands, the lower one its transpose (a linear conversion), and
     # their sum merges the sorted rows; the matrix the COO triplets give
     m = len(E)
+    if m and bool((E[:, 0] < E[:, 1]).all()):
+        # one compiled counting pass (lower neighbours then upper ones per
+        # row): the same matrix as the sum below, without the sparse sum
+        it = np.int32 if max(2 * m, n + 1) < 2**31 - 1 else np.int64
+        indptr = np.empty(n + 1, it)
+        indices = np.empty(2 * m, it)
+        data = np.empty(2 * m, np.int64)
+        K.directed_csr(np.ascontiguousarray(E, dtype=np.int64), n, indptr, indices, data)
+        A = sp.csr_matrix((data, indices, indptr), shape=(n, n))
+        A.has_sorted_indices = True
+        return A, src, dst
     ptr = np.zeros(n + 1, np.int64)
     np.cumsum(np.bincount(E[:, 0], minlength=n), out=ptr[1:])
     ids = np.arange(1, 2 * m + 1, dtype=np.int64)
