@@ -1,6 +1,6 @@
 """Surface coarsening speed and quality vs fast-simplification and PyMeshLab's QEM.
 
-Usage: .venv/bin/python benchmarks/bench_surface.py [--faces 500000] [--ratio 0.1]
+Usage: .venv/bin/python benchmarks/bench_surface.py [--faces 500000] [--ratio 0.1] [--repeat 5]
        .venv-blender/bin/python benchmarks/bench_surface.py --uv-sphere [--repeat 3]
 
 Builds a bumpy torus with ``--faces`` triangles (a closed genus-1 surface, smooth
@@ -97,6 +97,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--faces", type=int, default=500_000)
     ap.add_argument("--ratio", type=float, default=0.1)
+    ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args()
     P, F = bumpy_torus(args.faces)
     diag = float(np.linalg.norm(P.max(0) - P.min(0)))
@@ -112,23 +113,39 @@ def main():
         rows.append((name, len(Tc), t, max(r1["max"], r2["max"]) / diag, max(r1["mean"], r2["mean"]) / diag,
                      float(a.min()), float(np.mean(a < 10))))
 
+    # the first call of a process loads the compiled kernels from numba's cache
+    # (compiles them once per install): timed apart; then best of --repeat,
+    # ours and fast-simplification interleaved (the machine is shared)
     t = time.perf_counter()
     res = coarsen_surface(P, F, target_ratio=args.ratio)
-    measure("metriccoarsen", res.points, res.faces["triangle"], time.perf_counter() - t)
-    t = time.perf_counter()
-    Pf, Ff = fast_simplification.simplify(P, F, target_reduction=1 - args.ratio)
-    measure("fast_simplification", Pf, Ff, time.perf_counter() - t)
-    ms = pymeshlab.MeshSet()
-    ms.add_mesh(pymeshlab.Mesh(P, F))
-    t = time.perf_counter()
-    ms.meshing_decimation_quadric_edge_collapse(targetfacenum=int(args.ratio * len(F)))
-    tq = time.perf_counter() - t
-    measure("pymeshlab QEM", ms.current_mesh().vertex_matrix(), ms.current_mesh().face_matrix(), tq)
-    print(f"bumpy torus, {len(F)} faces -> {args.ratio:.0%}")
+    first = time.perf_counter() - t
+    ours, fast = [], []
+    for _ in range(args.repeat):
+        t = time.perf_counter()
+        res = coarsen_surface(P, F, target_ratio=args.ratio)
+        ours.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        Pf, Ff = fast_simplification.simplify(P, F, target_reduction=1 - args.ratio)
+        fast.append(time.perf_counter() - t)
+    measure("metriccoarsen", res.points, res.faces["triangle"], min(ours))
+    measure("fast_simplification", Pf, Ff, min(fast))
+    tq = []
+    for _ in range(2):
+        ms = pymeshlab.MeshSet()
+        ms.add_mesh(pymeshlab.Mesh(P, F))
+        t = time.perf_counter()
+        ms.meshing_decimation_quadric_edge_collapse(targetfacenum=int(args.ratio * len(F)))
+        tq.append(time.perf_counter() - t)
+    measure("pymeshlab QEM", ms.current_mesh().vertex_matrix(), ms.current_mesh().face_matrix(), min(tq))
+    print(f"bumpy torus, {len(F)} faces -> {args.ratio:.0%}; time = best of {args.repeat} (QEM: of 2), same run")
     print("| tool | faces | time_s | hausdorff_max | hausdorff_mean | min_angle_deg | frac_below_10 |")
     print("|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r[0]} | {r[1]} | {r[2]:.2f} | {r[3]:.2e} | {r[4]:.2e} | {r[5]:.2f} | {r[6]:.4f} |")
+    print(f"\nmetriccoarsen / fast_simplification: {min(ours) / min(fast):.2f}x (target <= 2); "
+          f"metriccoarsen / PyMeshLab QEM: {min(ours) / min(tq):.2f}x (target < 1); "
+          f"first call of the process {first:.2f} s; all runs ours {[round(x, 2) for x in ours]}, "
+          f"fast-simplification {[round(x, 2) for x in fast]}")
     print(f"passes {res.stats['passes']}, collapses {res.stats['collapses']}")
 
 
