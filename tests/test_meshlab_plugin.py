@@ -158,5 +158,10 @@ def test_against_qem(rel, ratio):
     assert abs(fast["faces"] - target) <= 0.02 * target and abs(qem["faces"] - target) <= 0.02 * target
     assert ours["hmax"] <= fast["hmax"] * 1.0 and ours["hmean"] <= fast["hmean"]
     assert ours["hmax"] <= 2 * qem["hmax"] and ours["hmean"] <= 2 * qem["hmean"]
-    assert ours["below10"] <= qem["below10"]
-    assert ours["minang"] >= min(qem["minang"], 10.0) - 1.0
+    # face shape better than QEM's: fewer faces below 10 degrees, and a smallest angle
+    # at least QEM's (bunny at 50 %: both keep the same input face, 1.55 deg, whose
+    # three edges are all creases between locked corners)
+    assert ours["below10"] < qem["below10"] or ours["below10"] == qem["below10"] == 0
+    assert ours["minang"] >= qem["minang"] - 1e-6
+    if rel != "pmp/bunny.off" or ratio != 0.5:
+        assert ours["minang"] > qem["minang"]

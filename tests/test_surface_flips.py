@@ -170,6 +170,24 @@ def test_dihedral_limit():
     check_invariants(P, T, T2)
 
 
+def test_below_deg_only_flips_bad_pairs():
+    P, T = rhombus(0.2)  # smallest angle atan(0.2) = 11.31 deg, 22.62 after the flip
+    assert improve_by_flips(P, T, [], below_deg=11.3)[1] == 0
+    assert improve_by_flips(P, T, [], below_deg=11.4)[1] == 1
+
+
+def test_max_distance_bounds_the_move_of_the_surface():
+    # c and d lifted by z: the diagonals a-b (z = 0) and c-d (z = zc) are zc apart
+    h, zc = 0.2, 0.01
+    P, T = rhombus(h)
+    P = P.copy()
+    P[2:, 2] = zc
+    assert improve_by_flips(P, T, [], max_dihedral_deg=20.0, max_distance=0.99 * zc)[1] == 0
+    T1, nf = improve_by_flips(P, T, [], max_dihedral_deg=20.0, max_distance=1.01 * zc)
+    assert nf == 1
+    check_invariants(P, T, T1)
+
+
 def test_no_fold_on_nonconvex_quad():
     # d pulled beyond a: quad a, d, b, c is not convex; the flip would invert a face
     P = np.array([[-1.0, 0, 0], [1.0, 0, 0], [0, 0.2, 0], [-1.5, -0.05, 0]])
@@ -258,6 +276,10 @@ def test_bad_input():
         improve_by_flips(P, np.array([[0, 1, 2], [1, 0, 7]]), [])
     with pytest.raises(ParameterError, match="max_dihedral_deg"):
         improve_by_flips(P, T, [], max_dihedral_deg=-1.0)
+    with pytest.raises(ParameterError, match="below_deg"):
+        improve_by_flips(P, T, [], below_deg=0.0)
+    with pytest.raises(ParameterError, match="max_distance"):
+        improve_by_flips(P, T, [], max_distance=-1.0)
 
 
 # --------------------------------------------------------------------------- real mesh

@@ -309,6 +309,8 @@ def coarsen_surface(points, faces, *, target_ratio=0.5, target_faces=None, geom_
         "nonmanifold_edges": st["nonmanifold_edges"],
         "passes": int(passes),
         "collapses": int(collapses),
+        "repair_collapses": int(info.get("repaired", 0)),
+        "flips": int(info.get("flips", 0)),
         "feature_edges_in": int(info["feature_edges_in"]),
         "feature_edges_out": int(len(feat_out)),
         "stalled": bool(stalled),

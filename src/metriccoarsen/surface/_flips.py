@@ -142,7 +142,7 @@ def _cos(u0, u1, u2, un, v0, v1, v2, vn):
 
 
 @njit(cache=True)
-def _flip_sweeps(P, T, FE, EF, EV, locked, hk, hv, shift, mask, n, cosmax, gain, max_sweeps):
+def _flip_sweeps(P, T, FE, EF, EV, locked, hk, hv, shift, mask, n, cosmax, gain, max_sweeps, below, dmax2):
     """Sequential flip sweeps, in place on T, FE, EF, EV, hk, hv. Returns the flip count."""
     E = EV.shape[0]
     flips = 0
@@ -184,7 +184,7 @@ def _flip_sweeps(P, T, FE, EF, EV, locked, hk, hv, shift, mask, n, cosmax, gain,
             m2, q0, q1, q2, qn = _tri(bx, by, bz, ax, ay, az, dx, dy, dz)
             m3, r0, r1, r2, rn = _tri(cx, cy, cz, ax, ay, az, dx, dy, dz)
             m4, s0, s1, s2, sn = _tri(dx, dy, dz, bx, by, bz, cx, cy, cz)
-            if min(m3, m4) <= min(m1, m2) + gain:
+            if min(m3, m4) <= min(m1, m2) + gain or not min(m1, m2) < below:
                 continue
             if _cos(p0, p1, p2, pn, q0, q1, q2, qn) < cosmax:
                 continue
@@ -192,6 +192,15 @@ def _flip_sweeps(P, T, FE, EF, EV, locked, hk, hv, shift, mask, n, cosmax, gain,
                     or _cos(s0, s1, s2, sn, p0, p1, p2, pn) < cosmax
                     or _cos(s0, s1, s2, sn, q0, q1, q2, qn) < cosmax):
                 continue
+            if dmax2 < np.inf:
+                # the surface moves by about the distance between the two diagonals
+                # (a, b) and (c, d): 6 vol(a, b, c, d) / |(b - a) x (d - c)|
+                ex, ey, ez = bx - ax, by - ay, bz - az
+                gx, gy, gz = dx - cx, dy - cy, dz - cz
+                wx, wy, wz = ey * gz - ez * gy, ez * gx - ex * gz, ex * gy - ey * gx
+                h = (cx - ax) * wx + (cy - ay) * wy + (cz - az) * wz
+                if h * h > dmax2 * (wx * wx + wy * wy + wz * wz):
+                    continue
             knew = min(c, d) * n + max(c, d)
             if _h_find(hk, knew, shift, mask) >= 0:
                 continue
@@ -235,7 +244,8 @@ def _flip_sweeps(P, T, FE, EF, EV, locked, hk, hv, shift, mask, n, cosmax, gain,
 # --------------------------------------------------------------------------- public
 
 
-def improve_by_flips(P, T, feature_keys, *, max_dihedral_deg=10.0, min_gain_deg=0.01, max_sweeps=10):
+def improve_by_flips(P, T, feature_keys, *, max_dihedral_deg=10.0, min_gain_deg=0.01, max_sweeps=10,
+                     below_deg=180.0, max_distance=np.inf):
     """Flip edges of a triangle surface to raise its smallest angles.
 
     Parameters
@@ -249,6 +259,10 @@ def improve_by_flips(P, T, feature_keys, *, max_dihedral_deg=10.0, min_gain_deg=
         normals, and between each new face normal and both old ones
     min_gain_deg : float >= 0, a flip must raise the pair's smallest angle by more than this
     max_sweeps : int >= 0, sweeps over all edges (stops earlier when one sweep flips nothing)
+    below_deg : float > 0, only pairs whose smallest angle is below this are flipped
+        (the clean-up of the faces below an angle floor; 180: any pair)
+    max_distance : float >= 0, largest distance between the old and the new diagonal
+        (how far the surface moves); inf: no bound
 
     Returns
     -------
@@ -271,6 +285,10 @@ def improve_by_flips(P, T, feature_keys, *, max_dihedral_deg=10.0, min_gain_deg=
         raise ParameterError(f"max_dihedral_deg must be in [0, 180], got {max_dihedral_deg!r}")
     if not float(min_gain_deg) >= 0.0:
         raise ParameterError(f"min_gain_deg must be >= 0, got {min_gain_deg!r}")
+    if not float(below_deg) > 0.0:
+        raise ParameterError(f"below_deg must be > 0, got {below_deg!r}")
+    if not float(max_distance) >= 0.0:
+        raise ParameterError(f"max_distance must be >= 0, got {max_distance!r}")
     if int(max_sweeps) < 0:
         raise ParameterError(f"max_sweeps must be >= 0, got {max_sweeps!r}")
     F = len(T)
@@ -299,5 +317,6 @@ def improve_by_flips(P, T, feature_keys, *, max_dihedral_deg=10.0, min_gain_deg=
     hk, hv = _build_hash(keys, bits)
     cosmax = float(np.cos(np.radians(float(max_dihedral_deg))))
     flips = _flip_sweeps(P, T, FE, EF, EV, locked, hk, hv, np.int64(64 - bits), np.int64((1 << bits) - 1),
-                         np.int64(n), cosmax, float(np.radians(float(min_gain_deg))), int(max_sweeps))
+                         np.int64(n), cosmax, float(np.radians(float(min_gain_deg))), int(max_sweeps),
+                         float(np.radians(float(below_deg))), float(max_distance) ** 2)
     return T, int(flips)

@@ -787,8 +787,31 @@ def fill_queue(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, qscale, 
 
 
 @njit(cache=True, _nrt=False, nogil=True)
+def fill_repair(P, T, fdead, ver, sfloor2, head, gocc, blocks, bnext, bcount, st):
+    """Empty the queue, then push the edges of every live face whose smallest
+    angle is below the floor (sin^2 < sfloor2), worst faces first (cost = the
+    face's sin^2): the queue of :func:`collapse_greedy`'s repair mode."""
+    n = P.shape[0]
+    init_queue(head, gocc, blocks, bnext, bcount, st)
+    for f in range(T.shape[0]):
+        if fdead[f]:
+            continue
+        i0, i1, i2 = T[f, 0], T[f, 1], T[f, 2]
+        s, _, _, _, _, _ = _tri2(P[i0, 0], P[i0, 1], P[i0, 2], P[i1, 0], P[i1, 1], P[i1, 2],
+                                 P[i2, 0], P[i2, 1], P[i2, 2])
+        if not s < sfloor2:
+            continue
+        for c in range(3):
+            a, b = T[f, c], T[f, (c + 1) % 3]
+            if st[11] < RESERVE:
+                return
+            lo, hi = (a, b) if a < b else (b, a)
+            _push(head, gocc, blocks, bnext, bcount, st, s, lo, hi, ver, n)
+
+
+@njit(cache=True, _nrt=False, nogil=True)
 def collapse_greedy(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, parent, mark, nbuf, work,
-                    head, gocc, blocks, bnext, bcount, st, target, qscale, sw, maxn, floor):
+                    head, gocc, blocks, bnext, bcount, st, target, qscale, sw, maxn, floor, fst, repair):
     """Cheapest-first collapses until ``st[2]`` (live faces) <= ``target`` or the queue
     is empty. Everything is updated in place.
 
@@ -800,6 +823,12 @@ def collapse_greedy(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, par
     mark (n,) int64 scratch (zeros); nbuf (n,) int64 scratch; work (2, 3)
     float64 scratch.
     parent (n,) int64: the point each removed point merged into (-1: alive).
+    fst (2,) float64: fst[0] the largest cost accepted so far (updated),
+    fst[1] the cost cap of the repair mode.
+    repair: the repair mode (queue from :func:`fill_repair`): an edge goes only
+    when its cost is at most fst[1] and every face it leaves has a smallest
+    angle strictly above the worst face of the star it removes (below the
+    floor); nothing is pushed after a collapse.
     Returns the number of collapses done by this call."""
     n = P.shape[0]
     rend, nface = st[1], st[2]
@@ -830,6 +859,9 @@ def collapse_greedy(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, par
             continue
         cost, u, v = _edge_cost(a, b, P, QM, cls, fnb, qscale, sw, X)
         if not cost < np.inf:
+            continue
+        if repair and cost > fst[1]:
+            st[4] += 1
             continue
         # ---- link condition: common neighbours == faces on the edge
         stamp += 1
@@ -864,6 +896,25 @@ def collapse_greedy(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, par
         # ---- geometry of the surviving faces of star(u) + star(v) (each has exactly
         # one corner at u or v, which moves to X)
         x0, x1, x2 = X[0], X[1], X[2]
+        # repair mode: the worst face of the star (the vanishing ones included)
+        # before; every face left must be strictly better, so the star's worst
+        # angle rises. Sweep mode: no face may end below min(its old angle, floor)
+        thr = 0.0
+        if repair:
+            star_min = 1.0
+            for side in range(2):
+                x = u if side == 0 else v
+                for t in range(cnt[x]):
+                    f = refs[start[x] + t]
+                    if fdead[f]:
+                        continue
+                    i0, i1, i2 = T[f, 0], T[f, 1], T[f, 2]
+                    so, _, _, _, _, _ = _tri2(P[i0, 0], P[i0, 1], P[i0, 2], P[i1, 0], P[i1, 1], P[i1, 2],
+                                              P[i2, 0], P[i2, 1], P[i2, 2])
+                    star_min = min(star_min, so)
+            if not star_min < sfloor2:
+                continue
+            thr = star_min * (1.0 + 1e-6) + 1e-24
         ok = True
         for side in range(2):
             x = u if side == 0 else v
@@ -895,7 +946,11 @@ def collapse_greedy(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, par
                 if dot < 0.0 or dot * dot < cos2max * max(a_new * a_old, 1e-300):
                     ok = False
                     break
-                if sfloor2 > 0 and s_new < min(s_old, sfloor2) * (1.0 - 1e-12) - 1e-24:
+                if repair:
+                    if s_new < thr:
+                        ok = False
+                        break
+                elif sfloor2 > 0 and s_new < min(s_old, sfloor2) * (1.0 - 1e-12) - 1e-24:
                     ok = False
                     break
             if not ok:
@@ -958,6 +1013,10 @@ def collapse_greedy(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, par
         ver[u] += 1  # every queued edge of u is stale
         ver[v] += 1
         done += 1
+        if cost > fst[0]:
+            fst[0] = cost
+        if repair:
+            continue
         # ---- push the edges of v's new star (and of w's when its class changed).
         # Two passes: gather the distinct neighbours and touch their records (the
         # loads are independent, so their cache misses overlap), then the costs.

@@ -100,6 +100,9 @@ def _diagonal(P):
     return float(np.sqrt(sum((P[:, i].max() - P[:, i].min()) ** 2 for i in range(P.shape[1]))))
 
 
+_REPAIR_COST = 4.0  # repair collapses: cost cap / largest cost the sweep accepted
+_FLIP_DIHEDRAL = 30.0  # clean-up flips: largest bend (deg) between the two faces
+_FLIP_TOL = 0.5  # clean-up flips: largest distance between the two diagonals / (tol x length factor)
 _TWO_REGION_MIN_FACES = 200_000  # below, one thread is as fast (thread start, seam sweep)
 
 
@@ -239,6 +242,7 @@ def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges
     # read and write disjoint data: the result does not depend on the timing).
     # The last part of the work, the seam included, is one sequential sweep.
     rend0 = rend
+    fst = np.zeros(2)  # largest accepted cost; repair cap
     if F0 >= _TWO_REGION_MIN_FACES and F0 - target > 0.2 * F0:
         region = (np.arange(n) >= n // 2).astype(np.int8)
         seam = np.zeros(n, bool)
@@ -261,13 +265,15 @@ def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges
             mark, nbuf, work = np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros((2, 3))
             G.fill_queue(*sh, qscale, sw, mark, work, region, r, *q, st_r)
             while st_r[2] > tgt and st_r[0] > 0:
-                G.collapse_greedy(*sh, parent, mark, nbuf, work, *q, st_r, tgt, qscale, sw, maxn, floor)
+                G.collapse_greedy(*sh, parent, mark, nbuf, work, *q, st_r, tgt, qscale, sw, maxn, floor,
+                                  fsts[r], False)
                 if st_r[10] == 1:
                     G.compact_queue(*q, st_r, ver, n)  # its own queue: safe in a thread
                 elif st_r[10] == 2:
                     break  # its part of refs is full: the sequential sweep goes on
             return st_r
 
+        fsts = [np.zeros(2), np.zeros(2)]
         with ThreadPoolExecutor(max_workers=2) as ex:
             outs = list(ex.map(run, jobs))
         removed = sum(F0 - int(x[2]) for x in outs)
@@ -281,6 +287,7 @@ def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges
         st = _new_state(rend, len(refs), F0 - removed)
         st[3:8] = st_stats[3:8]
         st[5] = 0
+        fst[0] = max(fsts[0][0], fsts[1][0])
         report(removed)
     else:
         st = _new_state(rend0, len(refs), F0)
@@ -297,7 +304,7 @@ def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges
         before = st[3]
         while st[2] > target and st[0] > 0:
             G.collapse_greedy(*shared, parent, mark, nbuf, work, *queue, st, max(target, int(st[2]) - chunk),
-                              qscale, sw, maxn, floor)
+                              qscale, sw, maxn, floor, fst, False)
             if st[10] == 1:
                 G.compact_queue(*queue, st, ver, n)
             elif st[10] == 2:
@@ -312,6 +319,31 @@ def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges
                 continue
             info["stalled"] = True
             break
+    # ---------------------------------------------------------------- repair
+    # Faces below the angle floor that the sweep kept (needles and caps of the
+    # input next to locked points, or whose collapse cost more than the target
+    # needed): their edges are tried once more, worst face first, with the same
+    # checks and placement, a cost of at most REPAIR_COST x the largest cost the
+    # sweep accepted (the geometric error stays of the sweep's order), and only
+    # when every face left is better than the worst face of the star. At most
+    # 2 % of the target's faces go this way.
+    sfl2 = np.sin(np.radians(o.angle_floor_deg)) ** 2
+    if o.angle_floor_deg > 0 and fst[0] > 0:
+        fst[1] = _REPAIR_COST * fst[0]
+        lowest = max(0, int(st[2]) - max(10, int(0.02 * target)))
+        for _ in range(3):
+            G.fill_repair(P, T, fdead, ver, sfl2, *queue, st)
+            done = st[3]
+            while st[2] > lowest and st[0] > 0:
+                G.collapse_greedy(*shared, parent, mark, nbuf, work, *queue, st, lowest, qscale, sw,
+                                  float(o.max_normal_deg), float(o.angle_floor_deg), fst, True)
+                if st[10] == 1:
+                    G.compact_queue(*queue, st, ver, n)
+                elif st[10] == 2:
+                    st[1] = G.compact_refs(start, vcnt, refs, fdead, vdead)
+            info["repaired"] = info.get("repaired", 0) + int(st[3] - done)
+            if st[3] == done:
+                break
     info["collapses"] = int(st[3])
     info["rejected"] = int(st[4])
     info["pops"], info["pushes"] = int(st[6]), int(st[7])
@@ -344,6 +376,18 @@ def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges
             if not (near & free).any():
                 break
             P = _smooth(P, T, Q4, free & near)
+    if o.angle_floor_deg > 0 and len(T) > 1:
+        # faces still below the floor (both ends of their short edge locked, e.g.
+        # a lone crease edge of a scan): the diagonal of such a face and its
+        # neighbour is swapped when that raises the pair's smallest angle, the two
+        # faces bend by at most FLIP_DIHEDRAL and the two diagonals are within the
+        # geometric tolerance of each other (points never move; feature edges and
+        # borders are never flipped)
+        from ._flips import improve_by_flips
+
+        T, nflip = improve_by_flips(P, T, fk, max_dihedral_deg=_FLIP_DIHEDRAL, below_deg=o.angle_floor_deg,
+                                    max_distance=_FLIP_TOL * float(o.tol) * np.sqrt(c2))
+        info["flips"] = nflip
     info["feature_edges_out"] = int(len(fk))
     if len(T) > o.target_faces * 1.05:
         warnings.warn(
