@@ -27,8 +27,15 @@ Pipeline of one call:
    the queue runs dry first, every edge is pushed again (a *phase*: rejected
    edges may have become valid); after a phase with no collapse the angle floor
    and the normal limit are relaxed twice before the engine reports a stall.
-4. *Compaction*, then ``smooth_iter`` steps of tangential relaxation around the
-   faces still below the angle floor.
+4. *Repair* (same kernel, repair mode): the edges of the faces still below the
+   angle floor are tried once more, worst face first, ignoring the ranking but
+   with every check, a cost of at most 4x the largest the sweep accepted, and
+   only when each face left is better than the worst face of the star (at most
+   2 % of the target's faces; scanned needles next to a locked point).
+5. *Compaction*, then ``smooth_iter`` steps of tangential relaxation around the
+   faces still below the angle floor, then edge flips of the pairs holding such
+   a face (:mod:`._flips`: bend <= 30 deg, the two diagonals within half the
+   tolerance x the coarsening length factor; feature edges never flipped).
 
 Why a compiled sequential kernel: see :mod:`._greedy`.
 """
