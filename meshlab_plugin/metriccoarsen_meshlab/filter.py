@@ -37,6 +37,34 @@ def _length(value, diag, name):
     return v
 
 
+def _polygons(m):
+    """Faces of a PyMeshLab mesh as a list of (k,) int64 arrays: its polygons (triangles
+    and quads from ``polygonal_face_list``), and for every polygon of more than 4
+    points the triangles of ``face_matrix`` that no triangle / quad covers.
+
+    PyMeshLab rebuilds polygons from its triangles' faux edges; where its own
+    triangulation of a quad took a diagonal that is already an edge elsewhere
+    (Suzanne: a flap around edge 70-138), the rebuilt polygon has 8 points and
+    visits some twice, and fan-triangulating it would double faces. Its
+    triangles are the mesh PyMeshLab actually holds.
+    """
+    polys = [np.asarray(f, np.int64) for f in m.polygonal_face_list()]
+    if all(len(f) <= 4 for f in polys):
+        return polys
+    small = [f for f in polys if len(f) <= 4]
+    tri = np.array([f for f in small if len(f) == 3], np.int64).reshape(-1, 3)
+    quad = np.array([f for f in small if len(f) == 4], np.int64).reshape(-1, 4)
+    # every triangle a quad can be split into (both diagonals), and the triangles
+    sub = np.concatenate([tri] + [quad[:, c] for c in ((0, 1, 2), (0, 2, 3), (0, 1, 3), (1, 2, 3))])
+    n = int(m.vertex_number())
+    def key(t):
+        t = np.sort(t, axis=1)
+        return (t[:, 0] * n + t[:, 1]) * n + t[:, 2]
+    T = np.asarray(m.face_matrix(), np.int64)
+    left = T[~np.isin(key(T), key(sub))]
+    return small + list(left)
+
+
 def meshing_decimation_metric_coarsening(ms, targetfacenum: int = 0, targetperc: float = 0.5,
                                          geomtol=None, preserveboundary: bool = True,
                                          preservefeatures: bool = True, featureangle: float = 60.0,
@@ -92,8 +120,7 @@ def meshing_decimation_metric_coarsening(ms, targetfacenum: int = 0, targetperc:
     diag = float(m.bounding_box().diagonal())
     tol = _length(geomtol, diag, "geomtol")
     if keepquads:
-        polys = m.polygonal_face_list()
-        faces = [np.asarray(f, np.int64) for f in polys]
+        faces = _polygons(m)
         nbefore = len(faces)
     else:
         faces = np.asarray(m.face_matrix(), np.int64)
@@ -119,8 +146,9 @@ def meshing_decimation_metric_coarsening(ms, targetfacenum: int = 0, targetperc:
     if "color" in res.point_data:
         kw["v_color_matrix"] = np.clip(res.point_data["color"], 0.0, 1.0)
     if len(quad):
-        # start every quad at its smallest point: PyMeshLab splits along (0, 2), so doubled
-        # quads split alike whatever their rotation or orientation
+        # start every quad at its smallest point, so that doubled quads are given alike
+        # whatever their rotation (PyMeshLab splits each polygon along its shorter
+        # diagonal, measured: the rotation does not choose the diagonal)
         r = np.argmin(quad, axis=1)
         quad = quad[np.arange(len(quad))[:, None], (r[:, None] + np.arange(4)) % 4]
         lst = [np.asarray(f, np.uint32) for f in quad] + [np.asarray(f, np.uint32) for f in tri]
