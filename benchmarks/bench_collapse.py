@@ -12,11 +12,23 @@ accepted, seconds; stage order as in hierarchy.coarsen_level) and the collapse
 share of the level:
 
     python benchmarks/bench_collapse.py --level --sizes 250000,1000000 --dims 2,3
+
+With --record DIR (and --level): every collapse() call of the level is also
+pickled to DIR (its input mesh with its caches, its arguments and its result);
+--replay DIR runs the recorded calls again and compares every output exactly
+(accepted, reason, rounds, fine_to_coarse, point_parent, cell / facet parents,
+the output mesh's points, blocks, zones and data), timing each call:
+
+    python benchmarks/bench_collapse.py --level --sizes 250000 --dims 2 --record /tmp/rec
+    python benchmarks/bench_collapse.py --replay /tmp/rec
 """
 
 from __future__ import annotations
 
 import argparse
+import glob
+import os
+import pickle
 import time
 
 import numpy as np
@@ -49,8 +61,9 @@ def candidates(m: HybridMesh, frac: float, seed: int = 0):
     return u, v, rng.random(len(u))
 
 
-def level(sizes, dims):
-    """Time the collapse() calls of one coarsening level per (dim, size)."""
+def level(sizes, dims, record=None):
+    """Time the collapse() calls of one coarsening level per (dim, size);
+    with ``record`` (a directory) pickle every call and its result there."""
     import metriccoarsen as mc
     from metriccoarsen import collapse as CM
     from metriccoarsen.default_mesh import structured_hybrid
@@ -62,8 +75,13 @@ def level(sizes, dims):
             calls = []
 
             def timed(m, remove, keep, **kw):
+                blob = pickle.dumps((m, remove, keep, kw), protocol=5) if record else None
                 t = time.perf_counter()
                 r = orig(m, remove, keep, **kw)
+                if record:
+                    os.makedirs(record, exist_ok=True)
+                    with open(os.path.join(record, f"{dim}d_{n}_{len(calls):02d}.pkl"), "wb") as fh:
+                        pickle.dump((blob, r), fh, protocol=5)
                 g = kw.get("group")
                 ng = len(np.unique(g)) if g is not None else len(remove)
                 calls.append((m.n_points, len(remove), ng, r.rounds, r.n_accepted, time.perf_counter() - t))
@@ -83,6 +101,73 @@ def level(sizes, dims):
     return 0
 
 
+def _mesh_arrays(m):
+    """Every array of a mesh, flattened into (name, array) pairs (for exact comparison)."""
+    out = [("points", m.points)]
+    for i, b in enumerate(m.cells):
+        out += [(f"cells[{i}].{b.type}", b.data), (f"cell_zone[{i}]", m.cell_zone[i])]
+    for i, b in enumerate(m.facets):
+        out += [(f"facets[{i}].{b.type}", b.data), (f"facet_zone[{i}]", m.facet_zone[i])]
+    for k, v in m.point_data.items():
+        out.append((f"point_data[{k}]", np.asarray(v)))
+    for k, v in m.cell_data.items():
+        out += [(f"cell_data[{k}][{i}]", np.asarray(a)) for i, a in enumerate(v)]
+    return out
+
+
+def compare(ref, got) -> list[str]:
+    """Differences between two CollapseResults (empty when identical)."""
+    diffs = []
+    if ref.rounds != got.rounds:
+        diffs.append(f"rounds {ref.rounds} != {got.rounds}")
+    pairs = [(k, getattr(ref, k), getattr(got, k)) for k in ("accepted", "reason", "fine_to_coarse", "point_parent")]
+    for k in ("cell_parent", "facet_parent"):
+        a, b = getattr(ref, k), getattr(got, k)
+        if len(a) != len(b):
+            diffs.append(f"{k}: {len(a)} blocks != {len(b)}")
+        pairs += [(f"{k}[{i}]", x, y) for i, (x, y) in enumerate(zip(a, b))]
+    ma, mb = _mesh_arrays(ref.mesh), _mesh_arrays(got.mesh)
+    if [n for n, _ in ma] != [n for n, _ in mb]:
+        diffs.append(f"mesh layout {[n for n, _ in ma]} != {[n for n, _ in mb]}")
+    pairs += [(f"mesh.{n}", x, y) for (n, x), (_, y) in zip(ma, mb)]
+    if ref.mesh.zones != got.mesh.zones:
+        diffs.append("mesh.zones differ")
+    for name, x, y in pairs:
+        x, y = np.asarray(x), np.asarray(y)
+        if x.shape != y.shape or x.dtype != y.dtype or not np.array_equal(x, y):
+            diffs.append(f"{name}: {x.dtype}{x.shape} != {y.dtype}{y.shape}")
+    return diffs
+
+
+def replay(dirname, repeat=1) -> int:
+    """Run the recorded collapse() calls again; compare and time them (best of ``repeat``)."""
+    files = sorted(glob.glob(os.path.join(dirname, "*.pkl")))
+    if not files:
+        print(f"no recorded calls in {dirname}")
+        return 1
+    bad, tot = 0, {}
+    for fn in files:
+        with open(fn, "rb") as fh:
+            blob, ref = pickle.load(fh)
+        best, diffs = np.inf, []
+        for _ in range(repeat):
+            m, remove, keep, kw = pickle.loads(blob)  # fresh mesh and caches every time
+            t = time.perf_counter()
+            got = collapse(m, remove, keep, **kw)
+            best = min(best, time.perf_counter() - t)
+            diffs = compare(ref, got)
+        tag = os.path.basename(fn)[:-4]
+        key = tag.rsplit("_", 1)[0]
+        tot[key] = tot.get(key, 0.0) + best
+        print(f"{tag}: {len(remove)} candidates, {got.n_accepted} accepted, {best:.3f} s "
+              + ("identical" if not diffs else "DIFFERENT: " + "; ".join(diffs[:6])))
+        bad += bool(diffs)
+    for k, v in tot.items():
+        print(f"{k}: collapse {v:.2f} s")
+    print("all identical" if not bad else f"{bad} calls differ")
+    return int(bad > 0)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--level", action="store_true")
@@ -92,9 +177,14 @@ def main(argv=None):
     ap.add_argument("--frac", type=float, default=0.25)
     ap.add_argument("--rounds", type=int, default=8)
     ap.add_argument("--profile", action="store_true")
+    ap.add_argument("--record", default=None, help="with --level: pickle every call to this directory")
+    ap.add_argument("--replay", default=None, help="run and compare the calls recorded in this directory")
+    ap.add_argument("--repeat", type=int, default=1, help="with --replay: best of this many runs per call")
     a = ap.parse_args(argv)
+    if a.replay:
+        return replay(a.replay, a.repeat)
     if a.level:
-        return level([int(x) for x in a.sizes.split(",")], [int(x) for x in a.dims.split(",")])
+        return level([int(x) for x in a.sizes.split(",")], [int(x) for x in a.dims.split(",")], a.record)
     t0 = time.perf_counter()
     m = build(a.n)
     u, v, pri = candidates(m, a.frac)

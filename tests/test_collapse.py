@@ -3,11 +3,21 @@
 import numpy as np
 import pytest
 
+from metriccoarsen import collapse as CO
 from metriccoarsen import geometry as G
 from metriccoarsen import topology as T
 from metriccoarsen.collapse import Reason, collapse
 from metriccoarsen.errors import ParameterError
 from metriccoarsen.mesh import HybridMesh, Zone
+
+
+@pytest.fixture(autouse=True, params=["numpy", "kernel"])
+def check_path(request, monkeypatch):
+    """Every test twice: the duplicate-cell and face checks of collapse._check
+    through numpy (the reference) and through the compiled passes."""
+    monkeypatch.setattr(CO, "_CHECK_KERNEL_MIN_CELLS", 0 if request.param == "kernel" else 1 << 62)
+    return request.param
+
 
 # ----------------------------------------------------------------------------- builders
 
@@ -604,3 +614,57 @@ def test_inverted_and_sj_2d_bitwise(cell_type):
             assert 0.05 < inv.mean() < 0.95
         assert np.array_equal(inv, (d * orient <= 0).any(axis=1))
         assert np.array_equal(sj, sj_ref.min(axis=1))
+
+
+def _same_result(a, b):
+    """Two CollapseResults are identical (every array, every block)."""
+    assert a.rounds == b.rounds
+    for k in ("accepted", "reason", "fine_to_coarse", "point_parent"):
+        x, y = getattr(a, k), getattr(b, k)
+        assert x.dtype == y.dtype and np.array_equal(x, y), k
+    for k in ("cell_parent", "facet_parent"):
+        assert len(getattr(a, k)) == len(getattr(b, k))
+        for x, y in zip(getattr(a, k), getattr(b, k)):
+            assert np.array_equal(x, y), k
+    assert a.mesh.fingerprint() == b.mesh.fingerprint()
+    for ba, bb in zip(a.mesh.cells + a.mesh.facets, b.mesh.cells + b.mesh.facets):
+        assert ba.type == bb.type and np.array_equal(ba.data, bb.data)
+
+
+def _random_groups(n, seed, size=3):
+    """Random compound groups of 1..size consecutive candidates."""
+    rng = np.random.default_rng(seed)
+    return np.cumsum(rng.random(n) < 1.0 / size)
+
+
+@pytest.mark.parametrize("case", ["2d", "2d_perturbed", "2d_groups", "3d", "3d_groups", "3d_perturbed"])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_check_kernels_match_numpy(monkeypatch, check_path, case, seed):
+    """The compiled duplicate-cell / face checks give the same accepted sets,
+    reasons, meshes and parent maps as the numpy formulation, on random
+    batches with every kind of rejection (perturbed points, compound groups
+    that merge several edges of one cell, wedges and hexahedra)."""
+    if check_path == "numpy":
+        pytest.skip("one comparison per case")
+    rng = np.random.default_rng(seed)
+    if case.startswith("2d"):
+        m, _ = grid2d(18, 14, tri_frac=0.4, seed=seed)
+    else:
+        m2, _ = grid2d(6, 5, tri_frac=0.5, seed=seed)
+        m = extrude(m2, 4)
+    if case.endswith("perturbed"):
+        inner = ~T.boundary_points(m)
+        m = m.replace(points=m.points + np.where(inner[:, None], rng.uniform(-0.3, 0.3, m.points.shape), 0))
+    rem, kp = random_candidates(m, 0.3, seed)
+    kw = dict(priority=rng.random(len(rem)))
+    if case.endswith("groups"):
+        kw["group"] = _random_groups(len(rem), seed)
+    out = {}
+    for path, thr in (("numpy", 1 << 62), ("kernel", 0)):
+        monkeypatch.setattr(CO, "_CHECK_KERNEL_MIN_CELLS", thr)
+        out[path] = collapse(m.replace(), rem, kp, **kw)
+    _same_result(out["numpy"], out["kernel"])
+    reasons = set(out["kernel"].reason.tolist())
+    assert len(reasons) >= 3
+    if not case.endswith("groups"):
+        assert Reason.ACCEPTED in reasons

@@ -13,11 +13,20 @@ import numpy as np
 _compiled = {}
 
 
+#: small helpers of the kernels, compiled with inline="always" on first use
+#: (replaced in the module namespace, where the kernels look them up)
+_INLINE = ("_sort_small", "_find_or_add", "_grow", "_apply_reason")
+
+
 def _get(name):
     f = _compiled.get(name)
     if f is None:
         from numba import njit
 
+        g = globals()
+        for h in _INLINE:
+            if not hasattr(g[h], "py_func"):
+                g[h] = njit(inline="always", cache=True)(g[h])
         f = njit(cache=True, nogil=True)(_PY[name])
         _compiled[name] = f
     return f
@@ -264,3 +273,451 @@ def inverted_and_sj_3d(points, conn, corners, faces, orient):
                           np.ascontiguousarray(corners, dtype=np.int64), fa, fs, len(faces) == 0,
                           float(orient), inv, sj)
     return inv, sj
+
+
+# --------------------------------------------------------------------------- _check: duplicate cells, faces
+#
+# Both checks identify rows of sorted node ids (cells, faces) through a table
+# chained by the row's smallest node: ``head[n]`` is the last id whose row
+# starts with node n, ``nxt[id]`` the id before it with the same first node.
+# Walking the cells in order touches nearby heads (the nodes of a mesh are
+# numbered with some locality), unlike a hash of the whole row. Rows are
+# padded with the sentinel point N, which sorts last.
+
+
+def _sort_small(a, m):  # pragma: no cover - compiled, inlined
+    """Insertion sort of a[:m] in place (m <= 8)."""
+    for i in range(1, m):
+        x = a[i]
+        j = i - 1
+        while j >= 0 and a[j] > x:
+            a[j + 1] = a[j]
+            j -= 1
+        a[j + 1] = x
+
+
+def _find_or_add(key, w, head, nxt, rows, nid):  # pragma: no cover - compiled, inlined
+    """Id of the row key[:w]; a new row gets id ``nid`` (the caller counts
+    it: the returned id equals nid; room for it is the caller's business)."""
+    h = key[0]
+    i = head[h]
+    while i >= 0:
+        same = True
+        for j in range(1, w):
+            if rows[i, j] != key[j]:
+                same = False
+                break
+        if same:
+            return i
+        i = nxt[i]
+    for j in range(w):
+        rows[nid, j] = key[j]
+    nxt[nid] = head[h]
+    head[h] = nid
+    return nid
+
+
+def _grow(rows, nxt, nid, need):  # pragma: no cover - compiled, inlined
+    """rows / nxt with room for ``need`` more rows after the first nid (doubled)."""
+    if nid + need <= len(nxt):
+        return rows, nxt
+    cap = 2 * len(nxt) + need
+    r2 = np.empty((cap, rows.shape[1]), rows.dtype)
+    r2[:nid] = rows[:nid]
+    n2 = np.empty(cap, nxt.dtype)
+    n2[:nid] = nxt[:nid]
+    return r2, n2
+
+
+def _apply_reason(i, r, gmin, gmax, flag, final):  # pragma: no cover - compiled, inlined
+    """A bad row id: one group involved -> its final reason (unless it has one),
+    several -> deferred (flag bit 4; the owners are marked afterwards)."""
+    if gmax[i] >= 0:
+        if gmin[i] == gmax[i]:
+            g = gmin[i]
+            if final[g] < 0:
+                final[g] = r
+        else:
+            flag[i] |= 4
+
+
+def _dup_check_py(N, nc, no, rc, inP, final, defer, reason):  # pragma: no cover - compiled
+    """Duplicate cells of ``collapse._check`` (step 3a).
+
+    nc : (a, W) int64 new cells (alive, not illegal), padded with N; no : (a,)
+    int64 owner groups; rc : (b, W) int64 the other current cells of the
+    neighbourhood; inP : (N + 1,) bool. A new cell with every entry in P and a
+    rest cell with every entry in P are rows; a new cell whose sorted nodes
+    occur more than once fails (``reason``) when only one group owns such
+    new cells, else those groups are deferred. final (nG,) int16 and defer
+    (nG,) bool are updated in place.
+    """
+    W = nc.shape[1]
+    head = np.full(N + 1, -1, np.int64)
+    cap = max(len(nc) + len(rc), 16)
+    rows = np.empty((cap, W), np.int32)
+    nxt = np.empty(cap, np.int64)
+    nid = 0
+    key = np.empty(W, np.int64)
+    a_id = np.full(len(nc), -1, np.int64)
+    r_id = np.full(len(rc), -1, np.int64)
+    for i in range(len(nc)):
+        ok = True
+        for j in range(W):
+            key[j] = nc[i, j]
+            if not inP[key[j]]:
+                ok = False
+                break
+        if not ok:
+            continue
+        _sort_small(key, W)
+        a_id[i] = _find_or_add(key, W, head, nxt, rows, nid)
+        if a_id[i] == nid:
+            nid += 1
+    for i in range(len(rc)):
+        ok = True
+        for j in range(W):
+            key[j] = rc[i, j]
+            if not inP[key[j]]:
+                ok = False
+                break
+        if not ok:
+            continue
+        _sort_small(key, W)
+        # a rest cell only matters when it equals a new cell: look up, never add
+        h = key[0]
+        k = head[h]
+        while k >= 0:
+            same = True
+            for j in range(1, W):
+                if rows[k, j] != key[j]:
+                    same = False
+                    break
+            if same:
+                r_id[i] = k
+                break
+            k = nxt[k]
+    cnt = np.zeros(nid, np.int64)
+    gmin = np.full(nid, np.iinfo(np.int64).max, np.int64)
+    gmax = np.full(nid, -1, np.int64)
+    flag = np.zeros(nid, np.uint8)
+    for i in range(len(nc)):
+        k = a_id[i]
+        if k >= 0:
+            cnt[k] += 1
+            g = no[i]
+            if g >= 0:
+                gmin[k] = min(gmin[k], g)
+                gmax[k] = max(gmax[k], g)
+    for i in range(len(rc)):
+        if r_id[i] >= 0:
+            cnt[r_id[i]] += 1
+    for k in range(nid):
+        if cnt[k] > 1:
+            _apply_reason(k, reason, gmin, gmax, flag, final)
+    for i in range(len(nc)):
+        k = a_id[i]
+        if k >= 0 and flag[k] & 4 and no[i] >= 0:
+            defer[no[i]] = True
+
+
+def _face_check_py(N, dim, FT, FS, NF, NN, oc, ot, oo, nc, nt, no, rc, rt, fc, ft, fo,
+                   inP, moved, remap, final, defer, r_nm, r_bnd):  # pragma: no cover - compiled
+    """Face checks of ``collapse._check`` (step 3b), every face size at once.
+
+    FT : (n_types, 6, 4) int64 local nodes of each face of each cell type,
+    FS : (n_types, 6) int64 face sizes, NF : (n_types,) number of faces,
+    NN : (n_types,) nodes per type. oc, ot, oo : old changed cells (n, W)
+    int64, their types and owner groups; nc, nt, no : the new changed cells
+    (alive, not illegal); rc, rt : the other current cells of the
+    neighbourhood; fc, ft, fo : the touched facets after the remap (alive,
+    not illegal), their types and owners. inP, moved : (N + 1,) bool, the
+    points of P (faces outside P are not rows) and the moved points; remap :
+    (N + 1,) int64.
+
+    The rows: old faces (owner), rest faces, new faces (owner), the image of
+    each old face (remapped, repeats dropped, kept when it has >= dim nodes;
+    an old face without a moved point is its own image) and the facets
+    (owner). Counts: old = old + rest faces, new = new + rest faces; an old
+    face is a boundary face when its old count is 1. Bad rows, per face
+    size from the largest: non-manifold (a new face with new count > 2,
+    ``r_nm``), then boundary (``r_bnd``): a new face with new count 1 that
+    is no image of an old boundary face, an image of an old boundary face
+    whose new count is not 1, a facet whose new count is not 1. A bad row
+    owned (through the old, new, boundary-image and facet entries) by one
+    group fails it unless it has a reason; by several defers them all.
+    """
+    W4 = 4
+    head = np.full(N + 1, -1, np.int64)
+    cap = max(2 * (len(oc) + len(rc)) + len(fc), 16)
+    rows = np.empty((cap, W4), np.int32)
+    nxt = np.empty(cap, np.int64)
+    nid = 0
+    key = np.empty(W4, np.int64)
+    img = np.empty(W4, np.int64)
+    # old faces: entry ids and their images
+    mo = 0
+    for i in range(len(oc)):
+        mo += NF[ot[i]]
+    o_id = np.empty(mo, np.int64)
+    o_img = np.empty(mo, np.int64)
+    o_own = np.empty(mo, np.int64)
+    e = 0
+    for i in range(len(oc)):
+        if nid + 12 > len(nxt):
+            rows, nxt = _grow(rows, nxt, nid, 12)
+        t = ot[i]
+        for f in range(NF[t]):
+            m = FS[t, f]
+            ok = True
+            for j in range(W4):
+                if j < m:
+                    key[j] = oc[i, FT[t, f, j]]
+                    if not inP[key[j]]:
+                        ok = False
+                        break
+                else:
+                    key[j] = N
+            if not ok:
+                continue
+            _sort_small(key, m)
+            fid = _find_or_add(key, W4, head, nxt, rows, nid)
+            if fid == nid:
+                nid += 1
+            o_id[e] = fid
+            o_own[e] = oo[i]
+            mv = False
+            for j in range(m):
+                if moved[key[j]]:
+                    mv = True
+            if not mv:
+                o_img[e] = fid
+            else:
+                for j in range(m):
+                    img[j] = remap[key[j]]
+                _sort_small(img, m)
+                d = 1
+                for j in range(1, m):
+                    if img[j] != img[d - 1]:
+                        img[d] = img[j]
+                        d += 1
+                if d >= dim:
+                    for j in range(d, W4):
+                        img[j] = N
+                    o_img[e] = _find_or_add(img, W4, head, nxt, rows, nid)
+                    if o_img[e] == nid:
+                        nid += 1
+                else:
+                    o_img[e] = -1
+            e += 1
+    mo = e
+    # rest and new faces, facets
+    mr = 0
+    for i in range(len(rc)):
+        mr += NF[rt[i]]
+    r_id = np.empty(mr, np.int64)
+    e = 0
+    for i in range(len(rc)):
+        if nid + 12 > len(nxt):
+            rows, nxt = _grow(rows, nxt, nid, 12)
+        t = rt[i]
+        for f in range(NF[t]):
+            m = FS[t, f]
+            ok = True
+            for j in range(W4):
+                if j < m:
+                    key[j] = rc[i, FT[t, f, j]]
+                    if not inP[key[j]]:
+                        ok = False
+                        break
+                else:
+                    key[j] = N
+            if not ok:
+                continue
+            _sort_small(key, m)
+            r_id[e] = _find_or_add(key, W4, head, nxt, rows, nid)
+            if r_id[e] == nid:
+                nid += 1
+            e += 1
+    mr = e
+    mn = 0
+    for i in range(len(nc)):
+        mn += NF[nt[i]]
+    n_id = np.empty(mn, np.int64)
+    n_own = np.empty(mn, np.int64)
+    e = 0
+    for i in range(len(nc)):
+        if nid + 12 > len(nxt):
+            rows, nxt = _grow(rows, nxt, nid, 12)
+        t = nt[i]
+        for f in range(NF[t]):
+            m = FS[t, f]
+            ok = True
+            for j in range(W4):
+                if j < m:
+                    key[j] = nc[i, FT[t, f, j]]
+                    if not inP[key[j]]:
+                        ok = False
+                        break
+                else:
+                    key[j] = N
+            if not ok:
+                continue
+            _sort_small(key, m)
+            n_id[e] = _find_or_add(key, W4, head, nxt, rows, nid)
+            if n_id[e] == nid:
+                nid += 1
+            n_own[e] = no[i]
+            e += 1
+    mn = e
+    f_id = np.empty(len(fc), np.int64)
+    f_own = np.empty(len(fc), np.int64)
+    e = 0
+    for i in range(len(fc)):
+        if nid + 12 > len(nxt):
+            rows, nxt = _grow(rows, nxt, nid, 12)
+        m = NN[ft[i]]
+        ok = True
+        for j in range(W4):
+            if j < m:
+                key[j] = fc[i, j]
+                if not inP[key[j]]:
+                    ok = False
+                    break
+            else:
+                key[j] = N
+        if not ok:
+            continue
+        _sort_small(key, m)
+        f_id[e] = _find_or_add(key, W4, head, nxt, rows, nid)
+        if f_id[e] == nid:
+            nid += 1
+        f_own[e] = fo[i]
+        e += 1
+    mf = e
+    # counts, boundary images, owners
+    cnt_old = np.zeros(nid, np.int32)
+    cnt_new = np.zeros(nid, np.int32)
+    inB = np.zeros(nid, np.bool_)
+    gmin = np.full(nid, np.iinfo(np.int64).max, np.int64)
+    gmax = np.full(nid, -1, np.int64)
+    flag = np.zeros(nid, np.uint8)
+    for e in range(mo):
+        cnt_old[o_id[e]] += 1
+    for e in range(mr):
+        cnt_old[r_id[e]] += 1
+        cnt_new[r_id[e]] += 1
+    for e in range(mn):
+        cnt_new[n_id[e]] += 1
+    for e in range(mo):
+        k = o_id[e]
+        g = o_own[e]
+        if g >= 0:
+            gmin[k] = min(gmin[k], g)
+            gmax[k] = max(gmax[k], g)
+        b = o_img[e]
+        if cnt_old[k] == 1 and b >= 0:
+            inB[b] = True
+            if g >= 0:
+                gmin[b] = min(gmin[b], g)
+                gmax[b] = max(gmax[b], g)
+            if cnt_new[b] != 1:
+                flag[b] |= 2
+    for e in range(mn):
+        k = n_id[e]
+        g = n_own[e]
+        if g >= 0:
+            gmin[k] = min(gmin[k], g)
+            gmax[k] = max(gmax[k], g)
+    for e in range(mf):
+        k = f_id[e]
+        g = f_own[e]
+        if g >= 0:
+            gmin[k] = min(gmin[k], g)
+            gmax[k] = max(gmax[k], g)
+        if cnt_new[k] != 1:
+            flag[k] |= 2
+    for e in range(mn):
+        k = n_id[e]
+        if cnt_new[k] > 2:
+            flag[k] |= 1
+        elif cnt_new[k] == 1 and not inB[k]:
+            flag[k] |= 2
+    # reasons, per face size from the largest: non-manifold, then boundary
+    size = np.empty(nid, np.int8)
+    for k in range(nid):
+        s = 0
+        for j in range(W4):
+            if rows[k, j] != N:
+                s += 1
+        size[k] = s
+    for s in range(W4, 0, -1):
+        for k in range(nid):
+            if size[k] == s and flag[k] & 1:
+                _apply_reason(k, r_nm, gmin, gmax, flag, final)
+        for k in range(nid):
+            if size[k] == s and flag[k] & 2:
+                _apply_reason(k, r_bnd, gmin, gmax, flag, final)
+    # deferrals: every owner of an entry of a row owned by several groups
+    for e in range(mo):
+        g = o_own[e]
+        if g >= 0:
+            if flag[o_id[e]] & 4:
+                defer[g] = True
+            b = o_img[e]
+            if b >= 0 and cnt_old[o_id[e]] == 1 and flag[b] & 4:
+                defer[g] = True
+    for e in range(mn):
+        if n_own[e] >= 0 and flag[n_id[e]] & 4:
+            defer[n_own[e]] = True
+    for e in range(mf):
+        if f_own[e] >= 0 and flag[f_id[e]] & 4:
+            defer[f_own[e]] = True
+
+
+_PY["dup_check"] = _dup_check_py
+_PY["face_check"] = _face_check_py
+
+
+def dup_check(N, nc, no, rc, inP, final, defer, reason):
+    """Duplicate-cell check of ``collapse._check``; see ``_dup_check_py``.
+    Updates final (nG,) int16 and defer (nG,) bool in place."""
+    c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
+    W = nc.shape[1]
+    rc = rc.reshape(-1, W) if len(rc) else np.zeros((0, W), np.int64)
+    _get("dup_check")(int(N), c64(nc), c64(no), c64(rc), inP, final, defer, int(reason))
+
+
+def _face_tables():
+    """(FT (n_types, 6, 4), FS (n_types, 6), NF (n_types,), NN (n_types,)) int64
+    face tables of cells.TYPE_ORDER (``line`` has no faces)."""
+    from . import cells as C
+
+    nt = len(C.TYPE_ORDER)
+    FT = np.zeros((nt, 6, 4), np.int64)
+    FS = np.zeros((nt, 6), np.int64)
+    NF = np.zeros(nt, np.int64)
+    NN = np.zeros(nt, np.int64)
+    for i, t in enumerate(C.TYPE_ORDER):
+        NN[i] = C.NUM_NODES[t]
+        faces = C.FACES[t] if C.CELL_DIM[t] > 1 else ()
+        NF[i] = len(faces)
+        for j, f in enumerate(faces):
+            FT[i, j, : len(f)] = f
+            FS[i, j] = len(f)
+    return FT, FS, NF, NN
+
+
+_FT = None
+
+
+def face_check(N, dim, oc, ot, oo, nc, nt, no, rc, rt, fc, ft, fo, inP, moved, remap, final, defer, r_nm, r_bnd):
+    """Face checks of ``collapse._check``; see ``_face_check_py``.
+    Updates final (nG,) int16 and defer (nG,) bool in place."""
+    global _FT
+    if _FT is None:
+        _FT = _face_tables()
+    c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
+    _get("face_check")(int(N), int(dim), *_FT, c64(oc), c64(ot), c64(oo), c64(nc), c64(nt), c64(no),
+                       c64(rc), c64(rt), c64(fc), c64(ft), c64(fo), inP, moved, c64(remap),
+                       final, defer, int(r_nm), int(r_bnd))

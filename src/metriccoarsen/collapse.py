@@ -245,6 +245,12 @@ def _dedup_sorted(s: np.ndarray):
 _KERNEL_MIN_ROWS = 1 << 16
 
 
+#: from this many changed and neighbouring cells on, the duplicate-cell and
+#: face checks of :func:`_check` run as compiled passes
+#: (``_ckernels.dup_check`` / ``face_check``; below it :func:`_check_faces_np`)
+_CHECK_KERNEL_MIN_CELLS = 4096
+
+
 #: from this many cells of one type on, :func:`_inverted_and_sj` of 3D cells
 #: runs the compiled per-cell kernel (bit for bit the same values)
 _GEOM_KERNEL_MIN_CELLS = 4096
@@ -1064,6 +1070,69 @@ def _check(st, mesh, points, rec, sub, remap, indptr, indices, dim, surface, ori
     if len(fa):
         inP[st.fconn[fa[final[fown] < 0]].ravel()] = True
     inP[N] = True  # the padding sentinel
+    if len(Acells) + len(rest) >= _CHECK_KERNEL_MIN_CELLS:
+        # the same checks in two compiled passes (_ckernels.dup_check /
+        # face_check: rows identified through a table chained by their first
+        # node, every face size at once, the same reasons and deferrals)
+        from ._ckernels import dup_check, face_check
+
+        dup_check(N, conn_new, Aown_new, conn_rest, inP, final, defer, Reason.DUPLICATE_CELL)
+        moved_pt = np.zeros(N + 1, bool)
+        us_ = rec["us"]
+        moved_pt[us_[remap[us_] != us_]] = True
+        if len(fa):
+            alive_f = st.falive[fa] & (fkind != ILLEGAL)
+            frows = fa[alive_f]
+            fc, ft, fo_ = st.fconn[frows], st.ftype[frows], fown[alive_f]
+        else:
+            fc = np.zeros((0, st.fconn.shape[1]), np.int64)
+            ft = fo_ = np.zeros(0, np.int64)
+        face_check(N, dim, old_conn, old_type, Aown, conn_new, st.ctype[Acells[newA_ok]], Aown_new,
+                   conn_rest, st.ctype[rest], fc, ft, fo_, inP, moved_pt, remap, final, defer,
+                   Reason.NONMANIFOLD_FACE, Reason.BOUNDARY)
+    else:
+        _check_faces_np(st, rec, remap, dim, N, inP, old_conn, old_type, Aown, Acells, newA_ok,
+                        Aown_new, conn_new, conn_rest, rest, open_, fa, fkind, fown, final, fail_ids)
+    # 4. geometry, on the cells of groups that passed so far
+    chk = newA_ok & (final[Aown] < 0) & ~defer[Aown]
+    ca = Acells[chk]
+    if len(ca):
+        oc, ot = old_conn[chk], old_type[chk]
+        ntype = st.ctype[ca]
+        inv = np.zeros(len(ca), bool)
+        low = np.zeros(len(ca), bool)
+        sgn = orient if mesh.gdim == 2 else 1.0
+        for tc in _codes(ntype):
+            t = _TYPES[int(tc)]
+            k = C.NUM_NODES[t]
+            loc = np.flatnonzero(ntype == tc)
+            conn = st.conn[ca[loc], :k]
+            inv_t, sj = _inverted_and_sj(points, t, conn, orient)
+            sj = sj * sgn
+            inv[loc] = inv_t
+            if surface:
+                nrm_new = _mean_normal(points, conn)
+            # the old cell's value only matters where the new one is below the floor
+            need = (sj < mq) | surface
+            for to in _codes(ot[loc[need]]):
+                t0 = _TYPES[int(to)]
+                k0 = C.NUM_NODES[t0]
+                j = np.flatnonzero(need & (ot[loc] == to))
+                c0 = oc[loc[j], :k0]
+                sj0 = G.scaled_jacobian(points, t0, c0) * sgn
+                low[loc[j]] = sj[j] < np.minimum(mq, sj0)
+                if surface:
+                    n0 = _mean_normal(points, c0)
+                    inv[loc[j]] |= (nrm_new[j] * n0).sum(axis=1) <= 0
+        fail(Aown[chk][inv], Reason.INVERTED)
+        fail(Aown[chk][low & ~inv], Reason.LOW_QUALITY)
+    return final, defer
+
+
+def _check_faces_np(st, rec, remap, dim, N, inP, old_conn, old_type, Aown, Acells, newA_ok,
+                    Aown_new, conn_new, conn_rest, rest, open_, fa, fkind, fown, final, fail_ids):
+    """Steps 3a / 3b of :func:`_check` (duplicate cells, faces) in numpy; the
+    reference formulation of _ckernels.dup_check / face_check (small inputs)."""
     isn = np.ones(N + 1, bool)
     isn[N] = False
     nn_new = _count_in(isn, conn_new)
@@ -1194,40 +1263,8 @@ def _check(st, mesh, points, rec, sub, remap, indptr, indices, dim, surface, ori
         # tagged facets: a face of exactly one cell
         bad = np.unique(iff[cnt_new[iff] != 1])
         fail_ids(bad, lists, Reason.BOUNDARY)
-    # 4. geometry, on the cells of groups that passed so far
-    chk = newA_ok & (final[Aown] < 0) & ~defer[Aown]
-    ca = Acells[chk]
-    if len(ca):
-        oc, ot = old_conn[chk], old_type[chk]
-        ntype = st.ctype[ca]
-        inv = np.zeros(len(ca), bool)
-        low = np.zeros(len(ca), bool)
-        sgn = orient if mesh.gdim == 2 else 1.0
-        for tc in _codes(ntype):
-            t = _TYPES[int(tc)]
-            k = C.NUM_NODES[t]
-            loc = np.flatnonzero(ntype == tc)
-            conn = st.conn[ca[loc], :k]
-            inv_t, sj = _inverted_and_sj(points, t, conn, orient)
-            sj = sj * sgn
-            inv[loc] = inv_t
-            if surface:
-                nrm_new = _mean_normal(points, conn)
-            # the old cell's value only matters where the new one is below the floor
-            need = (sj < mq) | surface
-            for to in _codes(ot[loc[need]]):
-                t0 = _TYPES[int(to)]
-                k0 = C.NUM_NODES[t0]
-                j = np.flatnonzero(need & (ot[loc] == to))
-                c0 = oc[loc[j], :k0]
-                sj0 = G.scaled_jacobian(points, t0, c0) * sgn
-                low[loc[j]] = sj[j] < np.minimum(mq, sj0)
-                if surface:
-                    n0 = _mean_normal(points, c0)
-                    inv[loc[j]] |= (nrm_new[j] * n0).sum(axis=1) <= 0
-        fail(Aown[chk][inv], Reason.INVERTED)
-        fail(Aown[chk][low & ~inv], Reason.LOW_QUALITY)
-    return final, defer
+
+
 
 
 def _inverted_and_sj(points, cell_type, conn, orient):
