@@ -37,10 +37,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
 
-from . import cells as C
+from . import _akernels as K
 from . import geometry as G
 from . import topology as T
 
@@ -103,14 +101,13 @@ def metric_edge_length(points: np.ndarray, M: np.ndarray, e: np.ndarray) -> np.n
     """Metric length of edges, (E,): mean of the lengths in the two end metrics.
 
     points (N, g); M (N, d, d); e (E, 2). Surfaces (g = 3, d = 3) and planar
-    meshes (g = d) alike.
+    meshes (g = d) alike. One compiled pass over the edges
+    (:func:`metriccoarsen._akernels.metric_edge_length`), bit for bit the
+    numpy form ``0.5 * (sqrt(einsum("ei,eij,ej->e", v, M[a], v)) + ...)``.
     """
-    v = points[e[:, 1]] - points[e[:, 0]]
-    d = M.shape[1]
-    v = v[:, :d]
-    la = np.sqrt(np.einsum("ei,eij,ej->e", v, M[e[:, 0]], v))
-    lb = np.sqrt(np.einsum("ei,eij,ej->e", v, M[e[:, 1]], v))
-    return 0.5 * (la + lb)
+    return K.metric_edge_length(np.ascontiguousarray(points, dtype=np.float64),
+                                np.ascontiguousarray(M, dtype=np.float64),
+                                np.ascontiguousarray(e, dtype=np.int64).reshape(-1, 2))
 
 
 def luby_mis(n: int, edges: np.ndarray, priority: np.ndarray, *, active: np.ndarray, forced: np.ndarray) -> np.ndarray:
@@ -127,26 +124,11 @@ def luby_mis(n: int, edges: np.ndarray, priority: np.ndarray, *, active: np.ndar
     if len(edges) == 0:
         state[state == 0] = 1
         return state == 1
-    a, b = edges[:, 0], edges[:, 1]
-    A = sp.csr_matrix((np.ones(2 * len(a)), (np.r_[a, b], np.r_[b, a])), shape=(n, n))
     pr = priority + 1e-12 * np.arange(n) / max(n, 1)  # strict ties broken by index
-    # neighbours of forced points are out
-    out = A @ forced.astype(np.float64) > 0
-    state[(state == 0) & out] = -1
-    for _ in range(200):
-        und = state == 0
-        if not und.any():
-            break
-        # max priority among undecided neighbours
-        pu = np.where(und, pr, -np.inf)
-        nb = np.full(n, -np.inf)
-        np.maximum.at(nb, a, pu[b])
-        np.maximum.at(nb, b, pu[a])
-        win = und & (pr > nb)
-        state[win] = 1
-        lose = (A @ win.astype(np.float64)) > 0
-        state[(state == 0) & lose] = -1
-    state[state == 0] = 1
+    # the rounds in one compiled pass over the undecided points (the same
+    # rounds, winners and losers as the vectorised form, 200 rounds at most)
+    K.luby_rounds(np.ascontiguousarray(edges, dtype=np.int64).reshape(-1, 2), np.ascontiguousarray(pr, dtype=np.float64),
+                  state, np.ascontiguousarray(forced, dtype=np.bool_), 200)
     return state == 1
 
 
@@ -156,21 +138,11 @@ def nearest_target(remove_mask: np.ndarray, keep_mask: np.ndarray, edges: np.nda
 
     Returns (remove, keep) int64 arrays (points with no such neighbour are left out).
     """
-    a = np.r_[edges[:, 0], edges[:, 1]]
-    b = np.r_[edges[:, 1], edges[:, 0]]
-    L = np.r_[length, length]
-    ok = remove_mask[a] & keep_mask[b]
-    a, b, L = a[ok], b[ok], L[ok]
-    if len(a) == 0:
-        z = np.zeros(0, np.int64)
-        return z, z
-    order = np.lexsort((b, L, a))
-    a, b = a[order], b[order]
-    start = np.r_[True, a[1:] != a[:-1]]
-    idx = np.flatnonzero(start)
-    pos = np.arange(len(a)) - np.repeat(idx, np.diff(np.r_[idx, len(a)]))
-    sel = pos == rank
-    return a[sel].astype(np.int64), b[sel].astype(np.int64)
+    # one compiled pass: the (remove, keep) directed edges by removed point,
+    # each row sorted by (length, neighbour) as ``np.lexsort((b, L, a))``
+    return K.nearest_target(np.ascontiguousarray(remove_mask, dtype=np.bool_), np.ascontiguousarray(keep_mask, dtype=np.bool_),
+                            np.ascontiguousarray(edges, dtype=np.int64).reshape(-1, 2),
+                            np.ascontiguousarray(length, dtype=np.float64), int(rank))
 
 
 def boundary_edge_mask(mesh, e: np.ndarray) -> np.ndarray:
@@ -192,7 +164,10 @@ def boundary_edge_mask(mesh, e: np.ndarray) -> np.ndarray:
     n = int(max(e.max(initial=0), fe.max(initial=0))) + 1
     ek = e[:, 0] * n + e[:, 1]
     fk = np.unique(fe[:, 0] * n + fe[:, 1])
-    return np.isin(ek, fk)
+    # membership by binary search in the (few) sorted facet keys: np.isin's
+    # answer without sorting the edge keys
+    pos = np.minimum(np.searchsorted(fk, ek), max(len(fk) - 1, 0))
+    return fk[pos] == ek if len(fk) else np.zeros(len(e), bool)
 
 
 def corner_points(mesh, *, turning_angle: float = 30.0, feature_angle: float = 45.0) -> np.ndarray:
@@ -307,18 +282,26 @@ def chord_candidates(mesh, layer: np.ndarray, h_dir: np.ndarray, *, aligned: flo
     # same layer being connected when they share a cell (not only an edge: at a
     # trailing edge the rows continue through fans of triangles whose points of
     # one row need not share an edge with the ring's last point)
-    n = mesh.n_points
-    is_rem = np.zeros(n, bool)
-    is_rem[rem] = True
-    pc = T.point_cells(mesh)[rem]  # (R, n_cells)
-    share = (pc @ pc.T).tocoo()
-    same = layer[rem[share.row]] == layer[rem[share.col]]
-    R = len(rem)
-    G = sp.csr_matrix((np.ones(int(same.sum())), (share.row[same], share.col[same])), shape=(R, R))
-    _, grp = connected_components(G, directed=False)
-    _, grp = np.unique(grp, return_inverse=True)
+    # (union-find over the cells, compiled; components numbered by their
+    # smallest removed point as connected_components numbers them)
+    grp = chord_groups(mesh, rem, layer)
     pr = 2.0 + 1.0 / (1.0 + layer[rem].astype(np.float64))  # inner layers first
     return Candidates(rem.astype(np.int64), tgt.astype(np.int64), grp.astype(np.int64), pr, np.zeros(len(rem), np.int8))
+
+
+def chord_groups(mesh, rem: np.ndarray, layer: np.ndarray) -> np.ndarray:
+    """(R,) int64 group of each point of ``rem`` (R,): the connected pieces of
+    the graph joining two points of ``rem`` with the same ``layer`` when they
+    share a cell, numbered by their first point in ``rem``."""
+    n = mesh.n_points
+    rid = np.full(n, -1, np.int64)
+    rid[rem] = np.arange(len(rem))
+    lay = np.ascontiguousarray(np.asarray(layer)[rem], dtype=np.int64)
+    parent = np.arange(len(rem), dtype=np.int64)
+    for b in mesh.cells:
+        if len(b):
+            K.union_cells(np.ascontiguousarray(b.data), rid, lay, parent)
+    return K.forest_labels(parent)
 
 
 def spacing_conflicts(mesh, M: np.ndarray, *, beta: float, e: np.ndarray | None = None):
@@ -331,11 +314,8 @@ def spacing_conflicts(mesh, M: np.ndarray, *, beta: float, e: np.ndarray | None 
     if e is None:
         e = T.edges(mesh)
     L = metric_edge_length(mesh.points, M, e)
-    nn = np.full(mesh.n_points, np.inf)
-    np.minimum.at(nn, e[:, 0], L)
-    np.minimum.at(nn, e[:, 1], L)
-    sp_ = 0.5 * nn
-    return L < beta * (sp_[e[:, 0]] + sp_[e[:, 1]]), L
+    # nearest-neighbour distances and the test in one compiled pass each
+    return K.spacing_mask(np.ascontiguousarray(e, dtype=np.int64), L, int(mesh.n_points), float(beta)), L
 
 
 def mis_candidates(mesh, *, conflict: np.ndarray, length: np.ndarray, active: np.ndarray,
@@ -408,8 +388,6 @@ def structured_layers(mesh, layer: np.ndarray, *, wake: np.ndarray | None = None
 
     Wake points keep their layering. Returns the new (N,) layer array.
     """
-    from scipy.sparse.csgraph import shortest_path
-
     layer = np.asarray(layer).copy()
     n = mesh.n_points
     wake = np.zeros(n, bool) if wake is None else np.asarray(wake, bool)
@@ -418,32 +396,34 @@ def structured_layers(mesh, layer: np.ndarray, *, wake: np.ndarray | None = None
         return layer
     structured = {"quad", "hexahedron", "wedge"}
     only_struct = np.ones(n, bool)
-    parts = []
+    has_struct = False
     for b in mesh.cells:
         if not len(b):
             continue
         if b.type in structured:
-            e = C.EDGES[b.type]
-            parts.append(b.data[:, e].reshape(-1, 2))
+            has_struct = True
         else:
             only_struct[b.data.ravel()] = False
-    if not parts:
+    if not has_struct:
         return layer
     layered = (layer > 0) & ~wake
     region = layered | (only_struct & ~wake)
-    se = np.sort(np.concatenate(parts), axis=1)
-    se = se[region[se[:, 0]] & region[se[:, 1]]]
+    # the structured-cell edges are edges of the mesh: mark their ids
+    ei = T.edge_index(mesh)
+    ae = ei.edges
+    in_struct = np.zeros(len(ae), bool)
+    for b, ce in zip(mesh.cells, ei.cell_edges):
+        if len(b) and b.type in structured:
+            in_struct[ce.ravel()] = True
+    r0, r1 = region[ae[:, 0]], region[ae[:, 1]]
     # inside the metric-layered rows, triangle edges count too: a trailing-edge
     # fan of triangles continues the rings, ring k at distance k from the wall
-    ae = T.edges(mesh)
-    se = np.concatenate([se, ae[layered[ae[:, 0]] & layered[ae[:, 1]]]])
-    # multi-source BFS: a virtual node n joined to every seed
-    rows = np.r_[se[:, 0], np.full(len(seeds), n)]
-    cols = np.r_[se[:, 1], seeds]
-    A = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n + 1, n + 1))
-    d = shortest_path(A, directed=False, unweighted=True, indices=[n])[0][:n]
-    reached = np.isfinite(d) & region
-    layer[reached] = d[reached].astype(np.int64)  # distance 1 from the virtual node = the wall row
+    use = (in_struct & r0 & r1) | (layered[ae[:, 0]] & layered[ae[:, 1]])
+    # multi-source breadth-first levels (compiled): 1 at the seeds, the
+    # distance from a virtual node joined to every seed
+    d = K.bfs_levels(ae, use, np.ascontiguousarray(seeds, dtype=np.int64), n)
+    reached = (d > 0) & region
+    layer[reached] = d[reached]  # distance 1 from the virtual node = the wall row
     return layer
 
 

@@ -201,15 +201,48 @@ class FaceIndex:
     owner: dict
 
 
+def _edge_faces(mesh) -> bool:
+    """True when every block's faces are its edges, in the same order (2D cells)."""
+    for b in mesh.cells:
+        F = C.FACES.get(b.type)
+        if F is None or b.dim != 2 or not np.array_equal(np.asarray(F), C.EDGES[b.type]):
+            return False
+    return len(mesh.cells) > 0
+
+
+def _face_index_from_edges(mesh) -> FaceIndex:
+    """2D: the faces are the edges; their grouping is the edge index's (the
+    same sorted unique rows), first occurrences taken face-major per block as
+    the general build orders its rows."""
+    ei = edge_index(mesh)
+    E = len(ei.edges)
+    off = cell_offsets(mesh)
+    seen = np.zeros(E, bool)
+    faces = np.empty((E, 2), np.int64)
+    owner = np.empty(E, np.int64)
+    cnt = np.zeros(E, np.int64)
+    for bi, (b, ce) in enumerate(zip(mesh.cells, ei.cell_edges)):
+        if not len(b):
+            continue
+        ce = np.ascontiguousarray(ce, dtype=np.int64)
+        K.face_firsts(ce, np.ascontiguousarray(b.data), np.ascontiguousarray(C.EDGES[b.type], dtype=np.int64),
+                      int(off[bi]), seen, faces, owner)
+        cnt += np.bincount(ce.ravel(), minlength=E)
+    return FaceIndex({2: faces}, {2: ei.edges.copy()}, {2: cnt}, {2: owner})
+
+
 def face_index(mesh) -> FaceIndex:
     """Unique faces of the volume cells with their cell counts (cached)."""
 
     def build():
-        # one compiled pass per block and face size writes the oriented rows,
-        # the owners and the sorted rows' grouping keys (the rows in the order
-        # of concatenating ``b.data[:, f]`` block by block, face by face); the
-        # stable counting sort of _group_rows groups them: the same unique
-        # rows, first occurrences and counts as _group_rows on the sorted rows
+        if _edge_faces(mesh):
+            return _face_index_from_edges(mesh)
+        # one compiled pass per block and face size writes the sorted rows'
+        # grouping keys (the rows in the order of concatenating
+        # ``b.data[:, f]`` block by block, face by face); the stable counting
+        # sort of _group_rows groups them: the same unique rows, first
+        # occurrences and counts as _group_rows on the sorted rows. The
+        # oriented rows and owners are read back for the first occurrences only
         hi = max(int(mesh.n_points), 1)
         off = cell_offsets(mesh)
         plan: dict[int, list] = {}
@@ -223,14 +256,12 @@ def face_index(mesh) -> FaceIndex:
         for k in plan:  # sizes in order of first appearance, as before
             m = int(sum(len(b) * len(F) for b, F, _ in plan[k]))
             it = np.int32 if max(m, hi) < 2**31 - 1 else np.int64
-            a = np.empty((m, k), np.int64)
-            own = np.empty(m, np.int64)
             c0 = np.empty(m, it)
             k1 = np.empty(m, it if k == 2 else np.int64)
             k2 = np.empty(m if k == 4 else 0, it)
             o = 0
             for b, F, g0 in plan[k]:
-                K.face_keys(np.ascontiguousarray(b.data), F, o, g0, hi, a, c0, k1, k2, own)
+                K.face_key_cols(np.ascontiguousarray(b.data), F, o, hi, c0, k1, k2)
                 o += len(b) * len(F)
             order, inv, starts = K.lex_group(c0, k1, k2, hi)
             first = order[starts[:-1]].astype(np.int64)
@@ -244,10 +275,23 @@ def face_index(mesh) -> FaceIndex:
                 u[:, 2] = kf % hi
                 if k == 4:
                     u[:, 3] = k2[first]
-            faces[k] = a[first]
+            # oriented nodes and owner of every first occurrence: row r of a
+            # block's range is face (r - o) // n of cell (r - o) % n
+            fk = np.empty((len(first), k), np.int64)
+            ow = np.empty(len(first), np.int64)
+            o = 0
+            for b, F, g0 in plan[k]:
+                n = len(b)
+                sel = np.flatnonzero((first >= o) & (first < o + n * len(F)))
+                r = first[sel] - o
+                c = r % n if n else r
+                fk[sel] = b.data[c[:, None], F[r // max(n, 1)]]
+                ow[sel] = g0 + c
+                o += n * len(F)
+            faces[k] = fk
             sfaces[k] = u
             count[k] = np.diff(starts)
-            owner[k] = own[first]
+            owner[k] = ow
         return FaceIndex(faces, sfaces, count, owner)
 
     return _cached(mesh, "face_index", build)
@@ -255,8 +299,12 @@ def face_index(mesh) -> FaceIndex:
 
 def boundary_faces(mesh) -> dict:
     """dict face-size -> (F_k, k) outward boundary faces (faces of exactly one cell)."""
-    fi = face_index(mesh)
-    return {k: fi.faces[k][fi.count[k] == 1] for k in fi.faces}
+    def build():
+        fi = face_index(mesh)
+        return {k: fi.faces[k][fi.count[k] == 1] for k in fi.faces}
+
+    # cached; a new dict each call (the arrays are shared, read them only)
+    return dict(_cached(mesh, "boundary_faces", build))
 
 
 def boundary_points(mesh) -> np.ndarray:

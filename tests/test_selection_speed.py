@@ -1,0 +1,214 @@
+"""The compiled selection paths equal the vectorised numpy forms they replace
+(bit for bit: lengths, conflicts, independent sets, targets, chord groups,
+structured layers)."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+from scipy.sparse.csgraph import connected_components
+
+from metriccoarsen import selection as S
+from metriccoarsen import topology as T
+from metriccoarsen.analysis import analyse
+from metriccoarsen.default_mesh import structured_hybrid
+
+
+# ------------------------------------------------------------ reference forms
+def _ref_metric_edge_length(points, M, e):
+    v = points[e[:, 1]] - points[e[:, 0]]
+    d = M.shape[1]
+    v = v[:, :d]
+    la = np.sqrt(np.einsum("ei,eij,ej->e", v, M[e[:, 0]], v))
+    lb = np.sqrt(np.einsum("ei,eij,ej->e", v, M[e[:, 1]], v))
+    return 0.5 * (la + lb)
+
+
+def _ref_spacing(n, e, L, beta):
+    nn = np.full(n, np.inf)
+    np.minimum.at(nn, e[:, 0], L)
+    np.minimum.at(nn, e[:, 1], L)
+    sp_ = 0.5 * nn
+    return L < beta * (sp_[e[:, 0]] + sp_[e[:, 1]])
+
+
+def _ref_luby(n, edges, priority, *, active, forced):
+    state = np.zeros(n, np.int8)
+    state[~active] = -1
+    state[forced] = 1
+    if len(edges) == 0:
+        state[state == 0] = 1
+        return state == 1
+    a, b = edges[:, 0], edges[:, 1]
+    A = sp.csr_matrix((np.ones(2 * len(a)), (np.r_[a, b], np.r_[b, a])), shape=(n, n))
+    pr = priority + 1e-12 * np.arange(n) / max(n, 1)
+    out = A @ forced.astype(np.float64) > 0
+    state[(state == 0) & out] = -1
+    for _ in range(200):
+        und = state == 0
+        if not und.any():
+            break
+        pu = np.where(und, pr, -np.inf)
+        nb = np.full(n, -np.inf)
+        np.maximum.at(nb, a, pu[b])
+        np.maximum.at(nb, b, pu[a])
+        win = und & (pr > nb)
+        state[win] = 1
+        lose = (A @ win.astype(np.float64)) > 0
+        state[(state == 0) & lose] = -1
+    state[state == 0] = 1
+    return state == 1
+
+
+def _ref_nearest_target(remove_mask, keep_mask, edges, length, rank=0):
+    a = np.r_[edges[:, 0], edges[:, 1]]
+    b = np.r_[edges[:, 1], edges[:, 0]]
+    L = np.r_[length, length]
+    ok = remove_mask[a] & keep_mask[b]
+    a, b, L = a[ok], b[ok], L[ok]
+    if len(a) == 0:
+        z = np.zeros(0, np.int64)
+        return z, z
+    order = np.lexsort((b, L, a))
+    a, b = a[order], b[order]
+    start = np.r_[True, a[1:] != a[:-1]]
+    idx = np.flatnonzero(start)
+    pos = np.arange(len(a)) - np.repeat(idx, np.diff(np.r_[idx, len(a)]))
+    sel = pos == rank
+    return a[sel].astype(np.int64), b[sel].astype(np.int64)
+
+
+# ------------------------------------------------------------ meshes
+@pytest.fixture(scope="module", params=[2, 3])
+def case(request):
+    m = structured_hybrid(6000, dim=request.param)
+    return m, analyse(m)
+
+
+def test_metric_edge_length_bit_identical(case):
+    m, a = case
+    e = T.edges(m)
+    for M in (a.metric, a.coarse_metric):
+        assert np.array_equal(S.metric_edge_length(m.points, M, e), _ref_metric_edge_length(m.points, M, e))
+
+
+def test_metric_edge_length_planar_points_with_z():
+    rng = np.random.default_rng(1)
+    pts = rng.standard_normal((500, 3))
+    A = rng.standard_normal((500, 2, 2))
+    M = A @ A.transpose(0, 2, 1)
+    e = np.sort(rng.integers(0, 500, (3000, 2)), axis=1)
+    assert np.array_equal(S.metric_edge_length(pts, M, e), _ref_metric_edge_length(pts, M, e))
+
+
+def test_spacing_conflicts_bit_identical(case):
+    m, a = case
+    e = T.edges(m)
+    conf, L = S.spacing_conflicts(m, a.coarse_metric, beta=1.5, e=e)
+    assert np.array_equal(L, _ref_metric_edge_length(m.points, a.coarse_metric, e))
+    assert np.array_equal(conf, _ref_spacing(m.n_points, e, L, 1.5))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_luby_mis_matches_rounds(seed):
+    rng = np.random.default_rng(seed)
+    n = 3000
+    e = rng.integers(0, n, (9000, 2))
+    pr = S.hash_priority(n, seed)
+    pr[rng.random(n) < 0.1] += 1.0  # priority classes, ties inside
+    pr[:50] = 0.25  # exact ties: broken by index
+    active = rng.random(n) < 0.9
+    forced = active & (rng.random(n) < 0.05)
+    got = S.luby_mis(n, e, pr, active=active, forced=forced)
+    assert np.array_equal(got, _ref_luby(n, e, pr, active=active, forced=forced))
+    assert got.any() and not got.all()
+
+
+@pytest.mark.parametrize("rank", [0, 1, 2])
+def test_nearest_target_matches_lexsort(rank):
+    rng = np.random.default_rng(rank)
+    n = 2000
+    e = rng.integers(0, n, (8000, 2))
+    L = rng.integers(0, 5, len(e)).astype(float)  # many ties: broken by the neighbour
+    L[:20] = np.nan
+    rm = rng.random(n) < 0.5
+    km = ~rm | (rng.random(n) < 0.2)
+    r, t = S.nearest_target(rm, km, e, L, rank=rank)
+    r0, t0 = _ref_nearest_target(rm, km, e, L, rank=rank)
+    assert np.array_equal(r, r0) and np.array_equal(t, t0)
+
+
+def test_boundary_edge_mask_matches_isin(case):
+    m, _ = case
+    e = T.edges(m)
+    got = S.boundary_edge_mask(m, e)
+    parts = []
+    for b in m.facets:
+        k = b.data.shape[1]
+        loc = np.c_[np.arange(k), np.roll(np.arange(k), -1)]
+        parts.append(b.data if k == 2 else b.data[:, loc].reshape(-1, 2))
+    fe = np.sort(np.concatenate(parts), axis=1)
+    n = int(max(e.max(), fe.max())) + 1
+    assert np.array_equal(got, np.isin(e[:, 0] * n + e[:, 1], fe[:, 0] * n + fe[:, 1]))
+    assert got.any()
+
+
+def _ref_chord_groups(mesh, rem, layer):
+    pc = T.point_cells(mesh)[rem]
+    share = (pc @ pc.T).tocoo()
+    same = layer[rem[share.row]] == layer[rem[share.col]]
+    R = len(rem)
+    A = sp.csr_matrix((np.ones(int(same.sum())), (share.row[same], share.col[same])), shape=(R, R))
+    _, grp = connected_components(A, directed=False)
+    return np.unique(grp, return_inverse=True)[1]
+
+
+def test_chord_groups_match_connected_components(case):
+    m, a = case
+    rng = np.random.default_rng(3)
+    rem = np.flatnonzero(rng.random(m.n_points) < 0.4)
+    layer = rng.integers(1, 4, m.n_points)
+    assert np.array_equal(S.chord_groups(m, rem, layer), _ref_chord_groups(m, rem, layer))
+
+
+def _ref_structured_layers(mesh, layer, wake):
+    from scipy.sparse.csgraph import shortest_path
+
+    from metriccoarsen import cells as C
+
+    layer = np.asarray(layer).copy()
+    n = mesh.n_points
+    seeds = np.flatnonzero((layer == 1) & ~wake)
+    only_struct = np.ones(n, bool)
+    parts = []
+    for b in mesh.cells:
+        if b.type in {"quad", "hexahedron", "wedge"}:
+            parts.append(b.data[:, C.EDGES[b.type]].reshape(-1, 2))
+        else:
+            only_struct[b.data.ravel()] = False
+    layered = (layer > 0) & ~wake
+    region = layered | (only_struct & ~wake)
+    se = np.sort(np.concatenate(parts), axis=1)
+    se = se[region[se[:, 0]] & region[se[:, 1]]]
+    ae = T.edges(mesh)
+    se = np.concatenate([se, ae[layered[ae[:, 0]] & layered[ae[:, 1]]]])
+    rows = np.r_[se[:, 0], np.full(len(seeds), n)]
+    cols = np.r_[se[:, 1], seeds]
+    A = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n + 1, n + 1))
+    d = shortest_path(A, directed=False, unweighted=True, indices=[n])[0][:n]
+    reached = np.isfinite(d) & region
+    layer[reached] = d[reached].astype(np.int64)
+    return layer
+
+
+def test_structured_layers_match_shortest_path(case):
+    m, a = case
+    wake = np.asarray(a.wake_layer, bool)
+    got = S.structured_layers(m, a.layer, wake=wake)
+    assert np.array_equal(got, _ref_structured_layers(m, a.layer, wake))
+    assert (got > 0).sum() >= (np.asarray(a.layer) > 0).sum()
+    # a layering with holes and wake points
+    rng = np.random.default_rng(5)
+    lay = np.where(rng.random(m.n_points) < 0.7, np.asarray(a.layer), -1)
+    wk = rng.random(m.n_points) < 0.05
+    assert np.array_equal(S.structured_layers(m, lay, wake=wk), _ref_structured_layers(m, lay, wk))
