@@ -11,9 +11,34 @@ quad) or its area is zero.
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 
 from . import cells as C
+
+#: blocks from this many cells on go through the compiled per-cell kernels of
+#: :mod:`._gkernels` (bit for bit the same values; smaller blocks stay in numpy
+#: and never import numba)
+KERNEL_MIN_CELLS = 4096
+
+
+def _kernels(points: np.ndarray, cell_type: str, conn: np.ndarray):
+    """The :mod:`._gkernels` module if this block takes the compiled path, else None:
+    a large float64 block of planar 2D cells (points (N, 2)) or 3D cells
+    (points (N, 3)) with in-range node indices (anything else keeps numpy's
+    behaviour, errors included)."""
+    if len(conn) < KERNEL_MIN_CELLS or points.ndim != 2 or points.dtype != np.float64:
+        return None
+    if conn.ndim != 2 or conn.dtype.kind not in "iu" or conn.shape[1] != C.NUM_NODES[cell_type]:
+        return None
+    if points.shape[1] != (2 if C.CELL_DIM[cell_type] == 2 else 3) or C.CELL_DIM[cell_type] not in (2, 3):
+        return None
+    if conn.min() < 0 or conn.max() >= len(points):
+        return None
+    from . import _gkernels
+
+    return _gkernels
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -42,6 +67,14 @@ def corner_dets(points: np.ndarray, cell_type: str, conn: np.ndarray) -> np.ndar
     positive for a valid cell. 2D cells in 2D give the z cross product; 2D cells
     in 3D give the dot of the corner normal with the cell's mean normal (>= 0).
     """
+    K = _kernels(points, cell_type, conn)
+    if K is not None:
+        return K.corner_dets(points, cell_type, conn)
+    return _corner_dets_np(points, cell_type, conn)
+
+
+def _corner_dets_np(points, cell_type, conn):
+    """:func:`corner_dets` in numpy over (n, c, 3) arrays (the reference formulation)."""
     cn = C.CORNERS[cell_type]
     p = points[conn]  # (n, k, d)
     k = p[:, cn[:, 0]]
@@ -64,6 +97,14 @@ def signed_measure(points: np.ndarray, cell_type: str, conn: np.ndarray) -> np.n
     outward faces, each face split into triangles around its centroid (exact for
     planar faces, consistent for warped ones). Surfaces: unsigned area.
     """
+    K = _kernels(points, cell_type, conn)
+    if K is not None:
+        return K.signed_measure(points, cell_type, conn)
+    return _signed_measure_np(points, cell_type, conn)
+
+
+def _signed_measure_np(points, cell_type, conn):
+    """:func:`signed_measure` in numpy over (n, k, 3) arrays (the reference formulation)."""
     p = points[conn]
     if C.CELL_DIM[cell_type] == 2:
         q = np.roll(p, -1, axis=1)
@@ -151,11 +192,38 @@ def min_angle_deg(points: np.ndarray, cell_type: str, conn: np.ndarray) -> np.nd
     return np.degrees(np.arccos(np.clip(cos, -1, 1))).min(axis=1)
 
 
+#: per mesh (by identity; mesh arrays are read-only): the (signed, absolute)
+#: sums of :func:`signed_measure` of its non-empty blocks
+_MEASURE_SUMS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def block_measure_sums(mesh) -> tuple:
+    """((signed sum, absolute sum) of :func:`signed_measure`, as Python floats)
+    per non-empty cell block of ``mesh``, computed once per mesh object
+    (``mesh_orientation`` and ``hierarchy.total_measure`` of the same mesh
+    share them)."""
+    try:
+        return _MEASURE_SUMS[mesh]
+    except (KeyError, TypeError):
+        pass
+    out = []
+    for b in mesh.cells:
+        if len(b):
+            v = signed_measure(mesh.points, b.type, b.data)
+            out.append((float(v.sum()), float(abs(v).sum())))
+    out = tuple(out)
+    try:
+        _MEASURE_SUMS[mesh] = out
+    except TypeError:  # not weak-referenceable: no cache
+        pass
+    return out
+
+
 def mesh_orientation(mesh) -> float:
     """+1 or -1: the sign of the total signed area of a planar 2D mesh (1 in 3D)."""
     if mesh.dim == 3 or mesh.gdim == 3:
         return 1.0
-    tot = sum(float(signed_measure(mesh.points, b.type, b.data).sum()) for b in mesh.cells if len(b))
+    tot = sum(s for s, _ in block_measure_sums(mesh))
     return 1.0 if tot >= 0 else -1.0
 
 
@@ -201,6 +269,9 @@ MIRROR = {
 def mirrored_mask(points, cell_type, conn, orientation: float = 1.0) -> np.ndarray:
     """(n,) bool: cells whose corner Jacobians are *all* negative (times
     ``orientation``): mirror images of valid cells, not folded ones."""
+    K = _kernels(points, cell_type, conn)
+    if K is not None:
+        return K.mirrored(points, cell_type, conn, orientation)
     return ((corner_dets(points, cell_type, conn) * orientation) < 0).all(axis=1)
 
 
@@ -230,57 +301,87 @@ def reorient_mirrored(mesh, orientation: float | None = None):
     return (mesh.replace(cells=tuple(blocks)) if n else mesh), n
 
 
+def _quality_scale(cell_type: str) -> float:
+    """Factor making the equilateral triangle / regular tet's scaled Jacobian 1."""
+    return 2.0 / np.sqrt(3.0) if cell_type == "triangle" else (np.sqrt(2.0) if cell_type == "tetra" else 1.0)
+
+
 def _block_quality(points, cell_type, conn, orientation, chunk=131072):
-    """(inverted count, min scaled Jacobian, max aspect ratio) of one block,
-    computed in chunks with per-corner / per-face loops over small (n, 3)
-    arrays (the quality pass of ``info`` on 1M 3D cells in a few seconds)."""
+    """(inverted count, min scaled Jacobian, max aspect ratio) of one block.
+
+    Large planar 2D and 3D blocks: per-cell values from one compiled pass
+    (``_gkernels.block_quality``, the operations of :func:`_block_quality_np`),
+    reduced over the same chunks as there (so NaN, which a chunk's min / max
+    propagates and the running Python min / max then skips, acts alike).
+    """
+    K = _kernels(points, cell_type, conn)
+    if K is None:
+        return _block_quality_np(points, cell_type, conn, orientation, chunk)
+    inv, sj, ar = K.block_quality(points, cell_type, conn, orientation, _quality_scale(cell_type))
+    msj, mar = np.inf, 0.0
+    for s in range(0, len(conn), chunk):
+        msj = min(msj, float(sj[s:s + chunk].min()))
+        mar = max(mar, float(ar[s:s + chunk].max()))
+    return int(inv.sum()), msj, mar
+
+
+def _block_quality_np(points, cell_type, conn, orientation, chunk=131072):
+    """:func:`_block_quality` in numpy (the reference formulation), chunk by chunk."""
+    inv, msj, mar = 0, np.inf, 0.0
+    for s in range(0, len(conn), chunk):
+        bad, sj, ar = _cells_quality_np(points, cell_type, conn[s:s + chunk], orientation)
+        inv += int(bad.sum())
+        msj = min(msj, float(sj.min()))
+        mar = max(mar, float(ar.max()))
+    return inv, msj, mar
+
+
+def _cells_quality_np(points, cell_type, c, orientation):
+    """Per cell of ``c`` (m, k): (inverted (m,) bool, scaled Jacobian (m,),
+    aspect ratio (m,)), with per-corner / per-face loops over small (m, 3)
+    arrays (the reference formulation of ``_gkernels.block_quality``)."""
     cn = C.CORNERS[cell_type]
     dim = C.CELL_DIM[cell_type]
     E = C.EDGES[cell_type]
-    scale = 2.0 / np.sqrt(3.0) if cell_type == "triangle" else (np.sqrt(2.0) if cell_type == "tetra" else 1.0)
-    inv, msj, mar = 0, np.inf, 0.0
+    scale = _quality_scale(cell_type)
     planar = points.shape[1] == 2
-    for s in range(0, len(conn), chunk):
-        c = conn[s:s + chunk]
-        P = [points[c[:, j]] for j in range(c.shape[1])]  # k arrays (m, g)
-        n = len(c)
-        bad = np.zeros(n, bool)
-        sj = np.full(n, np.inf)
-        if dim == 2 and not planar:
-            dets = corner_dets(points, cell_type, c)
-            bad = (dets <= 0).any(axis=1)
-            sj = _scaled_from_dets(points, cell_type, c, dets)
-        else:
-            for row in cn:
-                k = P[row[0]]
-                a = P[row[1]] - k
-                b = P[row[2]] - k
-                if dim == 2:
-                    d = (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]) * orientation
-                    den = np.sqrt((a * a).sum(1) * (b * b).sum(1))
-                else:
-                    e = P[row[3]] - k
-                    d = (_cross(a, b) * e).sum(1) * orientation
-                    den = np.sqrt((a * a).sum(1) * (b * b).sum(1) * (e * e).sum(1))
-                bad |= d <= 0
-                np.minimum(sj, d / np.maximum(den, 1e-300), out=sj)
-            sj = sj * scale
-            if dim == 3 and cell_type != "tetra":
-                cc = sum(P) / len(P)
-                for face in C.FACES[cell_type]:
-                    m = sum(P[j] for j in face) / len(face)
-                    w = cc - m
-                    for i in range(len(face)):
-                        a = P[face[i]] - m
-                        b = P[face[(i + 1) % len(face)]] - m
-                        bad |= (_cross(a, b) * w).sum(1) >= 0
-        lmin = np.full(n, np.inf)
-        lmax = np.zeros(n)
-        for i, j in E:
-            L = np.sqrt(((P[j] - P[i]) ** 2).sum(1))
-            np.minimum(lmin, L, out=lmin)
-            np.maximum(lmax, L, out=lmax)
-        inv += int(bad.sum())
-        msj = min(msj, float(sj.min()))
-        mar = max(mar, float((lmax / np.maximum(lmin, 1e-300)).max()))
-    return inv, msj, mar
+    P = [points[c[:, j]] for j in range(c.shape[1])]  # k arrays (m, g)
+    n = len(c)
+    bad = np.zeros(n, bool)
+    sj = np.full(n, np.inf)
+    if dim == 2 and not planar:
+        dets = corner_dets(points, cell_type, c)
+        bad = (dets <= 0).any(axis=1)
+        sj = _scaled_from_dets(points, cell_type, c, dets)
+    else:
+        for row in cn:
+            k = P[row[0]]
+            a = P[row[1]] - k
+            b = P[row[2]] - k
+            if dim == 2:
+                d = (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]) * orientation
+                den = np.sqrt((a * a).sum(1) * (b * b).sum(1))
+            else:
+                e = P[row[3]] - k
+                d = (_cross(a, b) * e).sum(1) * orientation
+                den = np.sqrt((a * a).sum(1) * (b * b).sum(1) * (e * e).sum(1))
+            bad |= d <= 0
+            np.minimum(sj, d / np.maximum(den, 1e-300), out=sj)
+        sj = sj * scale
+        if dim == 3 and cell_type != "tetra":
+            # sub-tets (cell centroid, face centroid, face edge): (a x b) . (cc - m) < 0 when valid
+            cc = sum(P) / len(P)
+            for face in C.FACES[cell_type]:
+                m = sum(P[j] for j in face) / len(face)
+                w = cc - m
+                for i in range(len(face)):
+                    a = P[face[i]] - m
+                    b = P[face[(i + 1) % len(face)]] - m
+                    bad |= (_cross(a, b) * w).sum(1) >= 0
+    lmin = np.full(n, np.inf)
+    lmax = np.zeros(n)
+    for i, j in E:
+        L = np.sqrt(((P[j] - P[i]) ** 2).sum(1))
+        np.minimum(lmin, L, out=lmin)
+        np.maximum(lmax, L, out=lmax)
+    return bad, sj, lmax / np.maximum(lmin, 1e-300)

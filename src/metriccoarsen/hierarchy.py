@@ -527,7 +527,9 @@ def _cap(c, n_points, min_points):
 
 
 def total_measure(mesh) -> float:
-    return float(sum(abs(G.signed_measure(mesh.points, b.type, b.data)).sum() for b in mesh.cells if len(b)))
+    """Sum of the cells' absolute areas / volumes (block by block; once per mesh
+    object, shared with ``geometry.mesh_orientation``)."""
+    return float(sum(a for _, a in G.block_measure_sums(mesh)))
 
 
 def level_report(fine, coarse, a, f2c, pp, *, orientation, protect, coarse_analysis) -> dict:
