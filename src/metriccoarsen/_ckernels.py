@@ -421,15 +421,16 @@ def _dup_check_py(N, nc, no, rc, inP, final, defer, reason):  # pragma: no cover
             defer[no[i]] = True
 
 
-def _face_check_py(N, dim, FT, FS, NF, NN, oc, ot, oo, nc, nt, no, rc, rt, fc, ft, fo,
+def _face_check_py(N, dim, FT, FS, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, rc, rt, fc, ft, fo,
                    inP, moved, remap, final, defer, r_nm, r_bnd):  # pragma: no cover - compiled
     """Face checks of ``collapse._check`` (step 3b), every face size at once.
 
     FT : (n_types, 6, 4) int64 local nodes of each face of each cell type,
     FS : (n_types, 6) int64 face sizes, NF : (n_types,) number of faces,
     NN : (n_types,) nodes per type. oc, ot, oo : old changed cells (n, W)
-    int64, their types and owner groups; nc, nt, no : the new changed cells
-    (alive, not illegal); rc, rt : the other current cells of the
+    int64, their types and owner groups; opn : (n,) bool, the owner has no
+    reason yet; newrow : (n,) int64, the row of nc of each old cell or -1;
+    nc, nt, no : the new changed cells (alive, not illegal); rc, rt : the other current cells of the
     neighbourhood; fc, ft, fo : the touched facets after the remap (alive,
     not illegal), their types and owners. inP, moved : (N + 1,) bool, the
     points of P (faces outside P are not rows) and the moved points; remap :
@@ -446,6 +447,10 @@ def _face_check_py(N, dim, FT, FS, NF, NN, oc, ot, oo, nc, nt, no, rc, rt, fc, f
     whose new count is not 1, a facet whose new count is not 1. A bad row
     owned (through the old, new, boundary-image and facet entries) by one
     group fails it unless it has a reason; by several defers them all.
+
+    A cell of an open group that only moves (same type, its new nodes the
+    remapped old ones in the same order) has the images of its old faces as
+    its new faces: they are taken from the old faces, not looked up again.
     """
     W4 = 4
     head = np.full(N + 1, -1, np.int64)
@@ -462,11 +467,19 @@ def _face_check_py(N, dim, FT, FS, NF, NN, oc, ot, oo, nc, nt, no, rc, rt, fc, f
     o_id = np.empty(mo, np.int64)
     o_img = np.empty(mo, np.int64)
     o_own = np.empty(mo, np.int64)
+    mn = 0
+    for i in range(len(nc)):
+        mn += NF[nt[i]]
+    n_id = np.empty(mn, np.int64)
+    n_own = np.empty(mn, np.int64)
+    done = np.zeros(len(nc), np.bool_)  # new cells whose faces are the old ones' images
+    en = 0
     e = 0
     for i in range(len(oc)):
         if nid + 12 > len(nxt):
             rows, nxt = _grow(rows, nxt, nid, 12)
         t = ot[i]
+        e0 = e
         for f in range(NF[t]):
             m = FS[t, f]
             ok = True
@@ -510,6 +523,21 @@ def _face_check_py(N, dim, FT, FS, NF, NN, oc, ot, oo, nc, nt, no, rc, rt, fc, f
                 else:
                     o_img[e] = -1
             e += 1
+        j = newrow[i]
+        if j >= 0 and opn[i] and nt[j] == t and e - e0 == NF[t]:
+            same = True
+            for c in range(NN[t]):
+                if nc[j, c] != remap[oc[i, c]]:
+                    same = False
+            for q in range(e0, e):
+                if o_img[q] < 0:
+                    same = False
+            if same:
+                for q in range(e0, e):
+                    n_id[en] = o_img[q]
+                    n_own[en] = no[j]
+                    en += 1
+                done[j] = True
     mo = e
     # rest and new faces, facets
     mr = 0
@@ -540,13 +568,10 @@ def _face_check_py(N, dim, FT, FS, NF, NN, oc, ot, oo, nc, nt, no, rc, rt, fc, f
                 nid += 1
             e += 1
     mr = e
-    mn = 0
+    e = en
     for i in range(len(nc)):
-        mn += NF[nt[i]]
-    n_id = np.empty(mn, np.int64)
-    n_own = np.empty(mn, np.int64)
-    e = 0
-    for i in range(len(nc)):
+        if done[i]:
+            continue
         if nid + 12 > len(nxt):
             rows, nxt = _grow(rows, nxt, nid, 12)
         t = nt[i]
@@ -711,13 +736,15 @@ def _face_tables():
 _FT = None
 
 
-def face_check(N, dim, oc, ot, oo, nc, nt, no, rc, rt, fc, ft, fo, inP, moved, remap, final, defer, r_nm, r_bnd):
+def face_check(N, dim, oc, ot, oo, opn, newrow, nc, nt, no, rc, rt, fc, ft, fo, inP, moved, remap, final, defer,
+               r_nm, r_bnd):
     """Face checks of ``collapse._check``; see ``_face_check_py``.
     Updates final (nG,) int16 and defer (nG,) bool in place."""
     global _FT
     if _FT is None:
         _FT = _face_tables()
     c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
-    _get("face_check")(int(N), int(dim), *_FT, c64(oc), c64(ot), c64(oo), c64(nc), c64(nt), c64(no),
+    _get("face_check")(int(N), int(dim), *_FT, c64(oc), c64(ot), c64(oo), np.ascontiguousarray(opn, np.bool_),
+                       c64(newrow), c64(nc), c64(nt), c64(no),
                        c64(rc), c64(rt), c64(fc), c64(ft), c64(fo), inP, moved, c64(remap),
                        final, defer, int(r_nm), int(r_bnd))

@@ -800,7 +800,9 @@ def collapse(
             ff = np.flatnonzero(final_fail >= 0)
             for r_ in _codes(final_fail[ff]):
                 g = ff[final_fail[ff] == r_]
-                cm = np.isin(gid, g) & (reason < 0)
+                gm = np.zeros(nG, bool)
+                gm[g] = True
+                cm = gm[gid] & (reason < 0)
                 reason[cm] = r_
                 gfinal[g] = r_
             bad_rows = bad[rec["Aown"]]
@@ -1087,7 +1089,9 @@ def _check(st, mesh, points, rec, sub, remap, indptr, indices, dim, surface, ori
         else:
             fc = np.zeros((0, st.fconn.shape[1]), np.int64)
             ft = fo_ = np.zeros(0, np.int64)
-        face_check(N, dim, old_conn, old_type, Aown, conn_new, st.ctype[Acells[newA_ok]], Aown_new,
+        newrow = np.full(len(Acells), -1, np.int64)
+        newrow[newA_ok] = np.arange(len(conn_new))
+        face_check(N, dim, old_conn, old_type, Aown, open_, newrow, conn_new, st.ctype[Acells[newA_ok]], Aown_new,
                    conn_rest, st.ctype[rest], fc, ft, fo_, inP, moved_pt, remap, final, defer,
                    Reason.NONMANIFOLD_FACE, Reason.BOUNDARY)
     else:
