@@ -142,34 +142,43 @@ def _folded(P, k, faces, fsize):  # pragma: no cover - compiled
             mz += P[q, 2]
         mx, my, mz = mx / m, my / m, mz / m
         wx, wy, wz = ccx - mx, ccy - my, ccz - mz
-        for j in range(m):
-            qa = faces[f, j]
-            qb = faces[f, j + 1] if j + 1 < m else faces[f, 0]
-            ax, ay, az = P[qa, 0] - mx, P[qa, 1] - my, P[qa, 2] - mz
-            bx, by, bz = P[qb, 0] - mx, P[qb, 1] - my, P[qb, 2] - mz
+        # fan triangles (m, f_j, f_j+1): a = f_j - m, b = f_j+1 - m; each
+        # difference is computed once and used as b, then as a
+        q = faces[f, 0]
+        fx, fy, fz = P[q, 0] - mx, P[q, 1] - my, P[q, 2] - mz
+        ax, ay, az = fx, fy, fz
+        for j in range(1, m + 1):
+            if j < m:
+                q = faces[f, j]
+                bx, by, bz = P[q, 0] - mx, P[q, 1] - my, P[q, 2] - mz
+            else:
+                bx, by, bz = fx, fy, fz
             if ((ay * bz - az * by) * wx + (az * bx - ax * bz) * wy) + (ax * by - ay * bx) * wz >= 0:
                 return True
+            ax, ay, az = bx, by, bz
     return False
 
 
 @_inline
 def _aspect(P, edges):  # pragma: no cover - compiled
-    """Longest over shortest edge, lmax / max(lmin, 1e-300) (NaN-propagating as np.minimum/maximum)."""
-    lmin = np.inf
-    lmax = 0.0
+    """Longest over shortest edge, lmax / max(lmin, 1e-300) (NaN-propagating as np.minimum/maximum).
+
+    The extremes are taken over the squared lengths and square-rooted once:
+    sqrt is correctly rounded and non-decreasing, so min_e sqrt(s_e) is
+    sqrt(min_e s_e) exactly (and NaN stays NaN)."""
+    smin = np.inf
+    smax = 0.0
     g = P.shape[1]
     for e in range(edges.shape[0]):
         i, j = edges[e, 0], edges[e, 1]
-        s = 0.0
         dx = P[j, 0] - P[i, 0]
         s = dx * dx
         for x in range(1, g):
             dx = P[j, x] - P[i, x]
             s = s + dx * dx
-        L = np.sqrt(s)
-        lmin = _nmin(lmin, L)
-        lmax = _nmax(lmax, L)
-    return lmax / _nmax(lmin, 1e-300)
+        smin = _nmin(smin, s)
+        smax = _nmax(smax, s)
+    return np.sqrt(smax) / _nmax(np.sqrt(smin), 1e-300)
 
 
 @_inline
@@ -204,16 +213,15 @@ def _measure(P, k, faces, fsize):  # pragma: no cover - compiled
     return vol
 
 
-
 # ---------------------------------------------------------------- kernels
 
 
-@_kernel
-def _quality_kernel(points, conn, corners, faces, fsize, edges, orient, scale, inv, sj, ar):  # pragma: no cover
+@_inline
+def _quality_loop(points, conn, corners, faces, fsize, edges, orient, scale, inv, sj, ar):  # pragma: no cover
     """Per cell of a planar 2D (points (N, 2)) or 3D block: inv (n,) bool a
     non-positive oriented corner determinant or (3D, not tetra: fsize non-empty)
     sub-tet; sj (n,) minimum scaled corner Jacobian times ``scale``; ar (n,)
-    aspect ratio. As geometry._block_quality."""
+    aspect ratio. As geometry._cells_quality_np."""
     n, k = conn.shape
     P = np.empty((k, points.shape[1]))
     for i in range(n):
@@ -232,14 +240,64 @@ def _quality_kernel(points, conn, corners, faces, fsize, edges, orient, scale, i
         ar[i] = _aspect(P, edges)
 
 
-@_kernel
-def _measure_kernel(points, conn, faces, fsize, out):  # pragma: no cover - compiled
+@_inline
+def _measure_loop(points, conn, faces, fsize, out):  # pragma: no cover - compiled
     """out (n,) signed area (points (N, 2)) or volume (3D cells) per cell."""
     n, k = conn.shape
     P = np.empty((k, points.shape[1]))
     for i in range(n):
         _gather(points, conn, i, P)
         out[i] = _measure(P, k, faces, fsize)
+
+
+# The two heavy kernels branch on the cell type to copies of their loop over
+# that type's tables as global (compile-time constant) arrays, which lets the
+# compiler unroll the corner / face / edge loops.
+_TRI, _QUAD, _TET, _PYR, _WEDGE, _HEX = (tables(t) for t in ("triangle", "quad", "tetra", "pyramid",
+                                                             "wedge", "hexahedron"))
+_TRI_C, _TRI_F, _TRI_S, _TRI_E = _TRI
+_QUAD_C, _QUAD_F, _QUAD_S, _QUAD_E = _QUAD
+_TET_C, _TET_F, _TET_S, _TET_E = _TET
+_PYR_C, _PYR_F, _PYR_S, _PYR_E = _PYR
+_WEDGE_C, _WEDGE_F, _WEDGE_S, _WEDGE_E = _WEDGE
+_HEX_C, _HEX_F, _HEX_S, _HEX_E = _HEX
+_NO_S = _TET_S[:0].copy()  # tetrahedra: no sub-tet check in the quality pass
+#: cell type -> the ``ctype`` argument of the type-branching kernels
+CTYPE = {"triangle": 0, "quad": 1, "tetra": 2, "pyramid": 3, "wedge": 4, "hexahedron": 5}
+
+
+@_kernel
+def _quality_kernel(points, conn, ctype, orient, scale, inv, sj, ar):  # pragma: no cover - compiled
+    """_quality_loop over the tables of cell type ``ctype`` (``CTYPE``)."""
+    if ctype == 0:
+        _quality_loop(points, conn, _TRI_C, _TRI_F, _TRI_S, _TRI_E, orient, scale, inv, sj, ar)
+    elif ctype == 1:
+        _quality_loop(points, conn, _QUAD_C, _QUAD_F, _QUAD_S, _QUAD_E, orient, scale, inv, sj, ar)
+    elif ctype == 2:
+        _quality_loop(points, conn, _TET_C, _TET_F, _NO_S, _TET_E, orient, scale, inv, sj, ar)
+    elif ctype == 3:
+        _quality_loop(points, conn, _PYR_C, _PYR_F, _PYR_S, _PYR_E, orient, scale, inv, sj, ar)
+    elif ctype == 4:
+        _quality_loop(points, conn, _WEDGE_C, _WEDGE_F, _WEDGE_S, _WEDGE_E, orient, scale, inv, sj, ar)
+    else:
+        _quality_loop(points, conn, _HEX_C, _HEX_F, _HEX_S, _HEX_E, orient, scale, inv, sj, ar)
+
+
+@_kernel
+def _measure_kernel(points, conn, ctype, out):  # pragma: no cover - compiled
+    """_measure_loop over the tables of cell type ``ctype`` (``CTYPE``)."""
+    if ctype == 0:
+        _measure_loop(points, conn, _TRI_F, _TRI_S, out)
+    elif ctype == 1:
+        _measure_loop(points, conn, _QUAD_F, _QUAD_S, out)
+    elif ctype == 2:
+        _measure_loop(points, conn, _TET_F, _TET_S, out)
+    elif ctype == 3:
+        _measure_loop(points, conn, _PYR_F, _PYR_S, out)
+    elif ctype == 4:
+        _measure_loop(points, conn, _WEDGE_F, _WEDGE_S, out)
+    else:
+        _measure_loop(points, conn, _HEX_F, _HEX_S, out)
 
 
 @_kernel
@@ -276,7 +334,6 @@ def _mirrored_kernel(points, conn, corners, orient, out):  # pragma: no cover - 
 
 
 
-
 # ---------------------------------------------------------------- wrappers
 
 
@@ -288,23 +345,19 @@ def block_quality(points, cell_type, conn, orient, scale):
     """(inv (n,) bool, sj (n,) float64, ar (n,) float64) per cell; see ``_quality_kernel``.
     points : (N, 2) for 2D cells, (N, 3) for 3D cells; conn : (n, k) int."""
     points, conn = _args(points, conn)
-    corners, faces, fsize, edges = tables(cell_type)
-    if cell_type == "tetra":
-        fsize = fsize[:0]
     n = len(conn)
     inv, sj, ar = np.empty(n, np.bool_), np.empty(n), np.empty(n)
     if n:
-        _quality_kernel(points, conn, corners, faces, fsize, edges, float(orient), float(scale), inv, sj, ar)
+        _quality_kernel(points, conn, CTYPE[cell_type], float(orient), float(scale), inv, sj, ar)
     return inv, sj, ar
 
 
 def signed_measure(points, cell_type, conn):
     """(n,) float64 signed area (points (N, 2), 2D cells) or volume (3D cells)."""
     points, conn = _args(points, conn)
-    _, faces, fsize, _ = tables(cell_type)
     out = np.empty(len(conn))
     if len(conn):
-        _measure_kernel(points, conn, faces, fsize, out)
+        _measure_kernel(points, conn, CTYPE[cell_type], out)
     return out
 
 
