@@ -74,6 +74,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, dijkstra
 
+from . import _skernels as K
 from . import topology as T
 from .errors import ParameterError
 from .selection import Candidates, corner_points, hash_priority, luby_mis, metric_edge_length
@@ -98,17 +99,28 @@ UNSTRUCTURED_TYPES = ("triangle", "tetra", "pyramid")
 
 
 # --------------------------------------------------------------------------- helpers
-def _edge_lookup(E: np.ndarray, n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Edge ids of the point pairs (a, b) in the sorted unique edges ``E`` (E, 2);
-    -1 where the pair is no edge."""
-    lo = np.minimum(a, b).astype(np.int64)
-    hi = np.maximum(a, b).astype(np.int64)
-    ek = E[:, 0] * n + E[:, 1]  # sorted (edges are lexicographically sorted)
-    k = lo * n + hi
-    pos = np.searchsorted(ek, k)
-    pos = np.minimum(pos, len(ek) - 1)
-    ok = ek[pos] == k
-    return np.where(ok, pos, -1)
+def _edge_table(mesh):
+    """Cached lookup table of ``topology.edges(mesh)`` (E, 2) (lexicographically
+    sorted pairs lo < hi): (ptr (N + 1,) int64, hi (E,) int64), the edges whose
+    smaller point is ``p`` being ``ptr[p]:ptr[p + 1]``."""
+    key = "sheets.edge_table"
+    if key not in mesh.cache:
+        E = T.edges(mesh)
+        n = mesh.n_points
+        ptr = np.zeros(n + 1, np.int64)
+        if len(E):
+            np.cumsum(np.bincount(E[:, 0], minlength=n), out=ptr[1:])
+        mesh.cache[key] = (ptr, np.ascontiguousarray(E[:, 1], dtype=np.int64))
+    return mesh.cache[key]
+
+
+def _edge_lookup(mesh, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(m,) int64 edge ids (``topology.edges`` order) of the point pairs
+    (a, b) (m,), either order; -1 where the pair is no edge."""
+    ptr, hi = _edge_table(mesh)
+    a = np.ascontiguousarray(a, dtype=np.int64).ravel()
+    b = np.ascontiguousarray(b, dtype=np.int64).ravel()
+    return K.lookup_edges(ptr, hi, a, b)
 
 
 def _quad_faces(mesh, *, types=None) -> np.ndarray:
@@ -136,12 +148,10 @@ def _quad_faces(mesh, *, types=None) -> np.ndarray:
     return F[keep] if not keep.all() else F
 
 
-def _face_edge_ids(E: np.ndarray, n: int, Q: np.ndarray) -> np.ndarray:
+def _face_edge_ids(mesh, Q: np.ndarray) -> np.ndarray:
     """(F, 4) edge ids of the quad faces' edges f0-f1, f1-f2, f2-f3, f3-f0 (-1: none)."""
-    if not len(Q):
-        return np.zeros((0, 4), np.int64)
-    ids = _edge_lookup(E, n, Q.ravel(), np.roll(Q, -1, axis=1).ravel())
-    return ids.reshape(len(Q), 4)
+    ptr, hi = _edge_table(mesh)
+    return K.cyclic_edge_ids(ptr, hi, np.ascontiguousarray(Q, dtype=np.int64))
 
 
 def _quad_topology(mesh):
@@ -149,57 +159,46 @@ def _quad_topology(mesh):
     over all quad faces)."""
     key = "sheets.quad_topology"
     if key not in mesh.cache:
-        E = T.edges(mesh)
-        Q = _quad_faces(mesh)
-        qe = _face_edge_ids(E, mesh.n_points, Q)
-        r, c, _ = _side_links(E, mesh.n_points, Q, qe=qe)
-        mesh.cache[key] = (Q, qe, _end_components(len(E), r, c))
+        Q = np.ascontiguousarray(_quad_faces(mesh), dtype=np.int64)
+        qe = _face_edge_ids(mesh, Q)
+        mesh.cache[key] = (Q, qe, _end_components(len(T.edges(mesh)), Q, qe))
     return mesh.cache[key]
 
 
-def _side_links(E: np.ndarray, n: int, Q: np.ndarray, eligible: np.ndarray | None = None, *, qe=None):
-    """End-node links across the quad faces ``Q`` (F, 4).
-
-    Returns (rows, cols) int64 arrays of links between edge-end nodes
-    ``2 e + s`` and (F', 2) edge ids of the two opposite-edge pairs' first edges
-    per face (``f0-f1`` and ``f1-f2``; used for crossings), for the faces kept.
-    """
-    f0, f1, f2, f3 = (Q[:, i] for i in range(4))
-    if qe is None:
-        qe = _face_edge_ids(E, n, Q)
-    e01, e12, e23, e30 = (qe[:, i] for i in range(4))
-    ok = (e01 >= 0) & (e12 >= 0) & (e23 >= 0) & (e30 >= 0)
-    rows, cols = [], []
-    # pair 1: f0-f1 opposite f2-f3 (f0 ~ f3, f1 ~ f2); pair 2: f1-f2 opposite f3-f0 (f1 ~ f0, f2 ~ f3)
-    for ea, eb, xa, xb, ya, yb in ((e01, e23, f0, f1, f3, f2), (e12, e30, f1, f2, f0, f3)):
-        m = ok if eligible is None else ok & eligible[np.maximum(ea, 0)] & eligible[np.maximum(eb, 0)]
-        ea_, eb_ = ea[m], eb[m]
-        sa = (xa[m] > xb[m]).astype(np.int64)  # end bit of xa in edge ea (1: the larger id)
-        sb = (ya[m] > yb[m]).astype(np.int64)  # end bit of ya (xa's partner) in edge eb
-        rows += [2 * ea_ + sa, 2 * ea_ + 1 - sa]
-        cols += [2 * eb_ + sb, 2 * eb_ + 1 - sb]
-    cross = np.c_[e01[ok], e12[ok]]
-    r = np.concatenate(rows) if rows else np.zeros(0, np.int64)
-    c = np.concatenate(cols) if cols else np.zeros(0, np.int64)
-    return r, c, cross
+def _quad_edges(mesh):
+    """Cached facts of the quad faces' edges: ((E,) bool edges of a quad face,
+    number of classes holding one, (F', 2) int64 edge ids ``f0-f1``, ``f1-f2``
+    of the faces whose four edges exist: the first edges of a face's two
+    opposite-edge pairs, where a sheet through one pair crosses a sheet
+    through the other)."""
+    key = "sheets.quad_edges"
+    if key not in mesh.cache:
+        _, qe, _ = _quad_topology(mesh)
+        cls = edge_classes(mesh)
+        has_q, k, cross = K.quad_edge_facts(qe, cls, int(cls.max()) + 1 if len(cls) else 0)
+        has_q.flags.writeable = False
+        cross.flags.writeable = False
+        mesh.cache[key] = (has_q, int(k), cross)
+    return mesh.cache[key]
 
 
-def _end_components(nE: int, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-    """(2 nE,) component label of every edge-end node."""
-    nn = 2 * nE
-    G = sp.csr_matrix((np.ones(len(rows), np.int8), (rows, cols)), shape=(nn, nn))
-    _, lab = connected_components(G, directed=False)
-    return lab.astype(np.int64)
+def _end_components(nE: int, Q: np.ndarray, qe: np.ndarray, eligible: np.ndarray | None = None) -> np.ndarray:
+    """(2 nE,) int64 component label of every edge-end node ``2 e + s``, the
+    ends linked across the quad faces ``Q`` (F, 4) with edge ids ``qe`` (F, 4)
+    (across ``f0 f1 f2 f3`` holding the opposite edges ``f0-f1`` and
+    ``f2-f3``: ``f0 ~ f3``, ``f1 ~ f2``; likewise for ``f1-f2`` / ``f3-f0``).
+    With ``eligible`` (nE,) bool, a pair links only when both its edges are
+    eligible. Labels follow the order of each component's smallest node (as
+    scipy's ``connected_components``)."""
+    el = np.zeros(0, bool) if eligible is None else np.ascontiguousarray(eligible, dtype=bool)
+    return K.end_components(int(nE), Q, qe, el)
 
 
 def _classes_from_ends(lab: np.ndarray):
-    """Class id per edge from its two end components: (ids (E,), n_classes, moebius (E,) bool)."""
-    c0, c1 = lab[0::2], lab[1::2]
-    lo, hi = np.minimum(c0, c1), np.maximum(c0, c1)
-    key = lo * (int(lab.max()) + 1 if len(lab) else 1) + hi
-    _, ids = np.unique(key, return_inverse=True)
-    ids = ids.ravel().astype(np.int64)
-    return ids, (int(ids.max()) + 1 if len(ids) else 0), c0 == c1
+    """Class id per edge from its two end components: (ids (E,), n_classes, moebius (E,) bool).
+    Ids rank the unordered pairs of end components lexicographically."""
+    ids, k = K.rank_ends(lab, np.arange(len(lab) // 2, dtype=np.int64))
+    return ids, int(k), lab[0::2] == lab[1::2]
 
 
 def edge_classes(mesh) -> np.ndarray:
@@ -227,6 +226,13 @@ def _pyramid_slots(mesh) -> list:
     cell split into six pyramids around a centre point (their common apex,
     which is a node of no other cell). A sheet crosses such a slot like a
     hexahedron, the apex merging into a kept corner."""
+    key = "sheets.pyramid_slots"
+    if key not in mesh.cache:
+        mesh.cache[key] = _find_pyramid_slots(mesh)
+    return mesh.cache[key]
+
+
+def _find_pyramid_slots(mesh) -> list:
     out = [np.zeros(len(b), bool) for b in mesh.cells]
     pyr = [i for i, b in enumerate(mesh.cells) if b.type == "pyramid" and len(b)]
     if not pyr:
@@ -252,15 +258,10 @@ def _zone_bits(n_rows: int, masks) -> np.ndarray:
     W = max((ncol + 63) // 64, 1)
     bits = np.zeros((n_rows, W), np.uint64)
     for c, rows in masks:
-        m = np.zeros(n_rows, bool)
-        m[rows] = True
-        bits[m, c // 64] |= np.uint64(1) << np.uint64(c % 64)
+        # repeated rows all write the same value (bit set or not, OR is idempotent)
+        col = bits[:, c // 64]
+        col[rows] |= np.uint64(1) << np.uint64(c % 64)
     return bits
-
-
-def _subset(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise ``a ⊆ b`` of (m, W) uint64 bit sets: (m,) bool."""
-    return ((a & ~b) == 0).all(axis=1)
 
 
 @dataclass(frozen=True)
@@ -310,14 +311,14 @@ def _build_rules(mesh, *, feature_angle: float, turning_angle: float) -> _Rules:
         if not len(f):
             continue
         if k == 2:
-            be_ids.append(_edge_lookup(E, n, f[:, 0], f[:, 1]))
+            be_ids.append(_edge_lookup(mesh, f[:, 0], f[:, 1]))
             continue
         p = mesh.points[f]
         c = p.mean(axis=1, keepdims=True)
         nrm = np.cross(p - c, np.roll(p, -1, axis=1) - c).sum(axis=1)
         nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
         nxt = np.roll(np.arange(k), -1)
-        be_ids.append(_edge_lookup(E, n, f.ravel(), f[:, nxt].ravel()))
+        be_ids.append(_edge_lookup(mesh, f.ravel(), f[:, nxt].ravel()))
         be_nrm.append(np.repeat(nrm, k, axis=0))
     bedge = np.zeros(nE, bool)
     ids = np.concatenate(be_ids) if be_ids else np.zeros(0, np.int64)
@@ -330,7 +331,7 @@ def _build_rules(mesh, *, feature_angle: float, turning_angle: float) -> _Rules:
             continue
         k = b.data.shape[1]
         nxt = np.roll(np.arange(k), -1)
-        eid = _edge_lookup(E, n, b.data.ravel(), b.data[:, nxt].ravel()).reshape(len(b), k)
+        eid = _edge_lookup(mesh, b.data.ravel(), b.data[:, nxt].ravel()).reshape(len(b), k)
         for zid in np.unique(fz):
             sel = fz == zid
             col = bzone_cols[int(zid)]
@@ -413,13 +414,13 @@ def _build_rules(mesh, *, feature_angle: float, turning_angle: float) -> _Rules:
 
 
 def _removable(R: _Rules, e: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """(m,) bool: point ``p[i]`` may be merged along edge ``e[i]`` into its other end."""
-    ok = ~R.hard[p]
-    ok &= ~R.bnd[p] | R.bedge[e]
-    ok &= ~R.curve[p] | R.fedge[e]
-    ok &= _subset(R.pz[p], R.ez[e])
-    ok &= _subset(R.pcz[p], R.ecz[e])
-    return ok
+    """(m,) bool: point ``p[i]`` may be merged along edge ``e[i]`` into its
+    other end: not hard, a boundary point along a boundary edge, a feature
+    curve point along a feature edge, and the edge in every boundary / cell
+    zone of the point."""
+    e = np.ascontiguousarray(e, dtype=np.int64).ravel()
+    p = np.ascontiguousarray(p, dtype=np.int64).ravel()
+    return K.removable(R.hard, R.bnd, R.bedge, R.curve, R.fedge, R.pz, R.ez, R.pcz, R.ecz, e, p)
 
 
 def sheet_protect(mesh, *, feature_angle: float = 45.0, turning_angle: float = 30.0) -> np.ndarray:
@@ -553,10 +554,8 @@ def plan_sheets(mesh, *, active=None, max_fraction: float = 0.5, metric=None, se
     ei = T.edge_index(mesh)
     cls = edge_classes(mesh)
     # classes that have a quad face: their edges' ends are linked
-    has_q = np.zeros(nE, bool)
     Qall, qe_all, lab_all = _quad_topology(mesh)
-    has_q[qe_all[qe_all >= 0]] = True
-    n_classes = int(len(np.unique(cls[has_q])))
+    has_q, n_classes, cross = _quad_edges(mesh)
     # 1. structured edges: in no tetrahedron, pyramid or triangle, in a quad face
     elig = has_q.copy()
     if edge_mask is not None:
@@ -574,76 +573,39 @@ def plan_sheets(mesh, *, active=None, max_fraction: float = 0.5, metric=None, se
             ape_c.append(np.repeat(b.data[sl][:, 4], 4))
     ape_e = np.concatenate(ape_e) if ape_e else np.zeros(0, np.int64)
     ape_c = np.concatenate(ape_c) if ape_c else np.zeros(0, np.int64)
-    Q = Qall
     if (elig == has_q).all():
         lab = lab_all  # nothing dropped: the pieces are the classes
-        ok4 = (qe_all >= 0).all(axis=1)
-        cross = qe_all[ok4][:, :2]
     else:
-        r, c, cross = _side_links(E, n, Q, elig, qe=qe_all)
-        lab = _end_components(nE, r, c)
-    piece_all, _, moeb_e = _classes_from_ends(lab)
-    # renumber the pieces of eligible edges 0..P-1
-    ue, piece = np.unique(piece_all[elig], return_inverse=True)
-    piece = piece.ravel().astype(np.int64)
-    P = len(ue)
+        lab = _end_components(nE, Qall, qe_all, elig)
+    # pieces of the eligible edges, numbered 0..P-1 by their (sorted) pair of end components
     pe = np.flatnonzero(elig)  # edge of each eligible entry
-    # split classes: a class losing edges, or holding several pieces
+    piece, P = K.rank_ends(lab, pe)
+    P = int(P)
+    # split classes: a class losing edges, or holding several pieces (a piece lies in one class)
     cls_e = cls[pe]
-    pieces_per_class = np.bincount(cls_e[_first_per_group(piece, cls_e)], minlength=int(cls.max()) + 1)
-    lost = np.zeros(int(cls.max()) + 1, bool)
+    ncls = int(cls.max()) + 1
+    cls_of_piece = np.zeros(P, np.int64)
+    cls_of_piece[piece] = cls_e
+    pieces_per_class = np.bincount(cls_of_piece, minlength=ncls)
+    lost = np.zeros(ncls, bool)
     lost[cls[has_q & ~elig]] = True
-    has_el = np.zeros(len(lost), bool)
+    has_el = np.zeros(ncls, bool)
     has_el[cls_e] = True
     n_split = int(((pieces_per_class > 1) | (lost & has_el)).sum())
     empty = SheetPlan(Candidates.empty(), np.zeros(0, np.int64), n_classes, P, n_split, 0, 0, 0, 0, 0, 0, 0)
     if P == 0:
         return empty
-    # 2. sides: reference component = end 0 of the piece's first edge
-    ref = np.full(P, -1, np.int64)
-    firstpos = _first_per_group(piece)
-    ref[piece[firstpos]] = lab[2 * pe[firstpos]]
-    sA = np.where(lab[2 * pe] == ref[piece], 0, 1)  # end bit of the A side
-    a_pt = E[pe, sA]
-    b_pt = E[pe, 1 - sA]
-    bad = np.zeros(P, bool)
-    bad[piece[moeb_e[pe]]] = True
-    # a point on both sides of one piece
-    kA = piece * n + a_pt
-    kB = piece * n + b_pt
-    # (piece, point) keys met twice: a point on both sides (bad piece) or used by
-    # two edges of one side (that side cannot be removed); usually none, so one
-    # sort finds them and only they are looked at further
-    Ks = np.sort(np.r_[kA, kB])
-    dk = np.unique(Ks[1:][Ks[1:] == Ks[:-1]])
-    multiA = np.zeros(len(pe), bool)
-    multiB = np.zeros(len(pe), bool)
-    if len(dk):
-        iA = np.flatnonzero(np.isin(kA, dk))
-        iB = np.flatnonzero(np.isin(kB, dk))
-        both = np.intersect1d(kA[iA], kB[iB])
-        bad[np.asarray(both // n, np.int64)] = True
-        uA, cA = np.unique(kA[iA], return_counts=True)
-        uB, cB = np.unique(kB[iB], return_counts=True)
-        multiA[iA] = np.isin(kA[iA], uA[cA > 1])
-        multiB[iB] = np.isin(kB[iB], uB[cB > 1])
+    # 2. sides: A = the end component of end 0 of the piece's first edge; bad:
+    # Moebius pieces and points on both sides; multiA/B: a point used by two
+    # edges of one side (that side cannot be removed)
+    a_pt, b_pt, bad, multiA, multiB = K.piece_sides(piece, pe, lab, E, P, n)
     n_moebius = int(bad.sum())
-    # inactive
-    inact = np.zeros(P, bool)
-    inact[piece[~(active[a_pt] & active[b_pt])]] = True
-    inact &= ~bad
-    # removal rules
+    # inactive pieces and the removal rules of each side
     R = _rules(mesh, protect=protect, feature_angle=feature_angle, turning_angle=turning_angle)
-    okA = _removable(R, pe, a_pt) & ~multiA
-    okB = _removable(R, pe, b_pt) & ~multiB
-    canA = np.bincount(piece, weights=~okA, minlength=P) == 0
-    canB = np.bincount(piece, weights=~okB, minlength=P) == 0
-    nbA = np.bincount(piece, weights=R.bnd[a_pt], minlength=P)
-    nbB = np.bincount(piece, weights=R.bnd[b_pt], minlength=P)
-    minA = np.full(P, n, np.int64)
-    minB = np.full(P, n, np.int64)
-    np.minimum.at(minA, piece, a_pt)
-    np.minimum.at(minB, piece, b_pt)
+    inact, canA, canB, nbA, nbB, minA, minB = K.side_rules(
+        piece, pe, a_pt, b_pt, multiA, multiB, np.ascontiguousarray(active), P, n,
+        R.hard, R.bnd, R.bedge, R.curve, R.fedge, R.pz, R.ez, R.pcz, R.ecz)
+    inact &= ~bad
     no_side = ~(canA | canB) & ~bad & ~inact
     ok = ~bad & ~inact & (canA | canB)
     # metric length
@@ -673,22 +635,15 @@ def plan_sheets(mesh, *, active=None, max_fraction: float = 0.5, metric=None, se
     loc[cand] = np.arange(n_el)
     ent = ok[piece]
     pl = loc[piece[ent]]
-    pts = np.r_[a_pt[ent], b_pt[ent]]
-    SP = sp.csr_matrix((np.ones(len(pts), np.float32), (np.r_[pl, pl], pts)), shape=(n_el, n))
-    SP.sum_duplicates()
-    SP.data[:] = 1.0
-    A = (SP @ SP.T).tocoo()
-    off = A.row < A.col
-    ti, tj = A.row[off].astype(np.int64), A.col[off].astype(np.int64)
+    # touching pairs (ti < tj) and, per pair, whether each one's A / B side touches the other
+    ti, tj, uA, uB, vA, vB = K.piece_graph(pl, a_pt[ent], b_pt[ent], n_el, n)
     # crossings: the two opposite-edge pairs of one quad face in two eligible pieces
     pe_loc = np.full(nE, -1, np.int64)
     pe_loc[pe] = loc[piece]
-    cx = pe_loc[cross]
-    cx = cx[(cx[:, 0] >= 0) & (cx[:, 1] >= 0) & (cx[:, 0] != cx[:, 1])]
-    cmin, cmax = np.minimum(cx[:, 0], cx[:, 1]), np.maximum(cx[:, 0], cx[:, 1])
-    is_cross = np.isin(ti * n_el + tj, np.unique(cmin * n_el + cmax))
+    is_cross = K.crossing_flags(cross, pe_loc, n_el, ti, tj)
     # parity of the breadth-first level in the parallel graph, rooted at a family's end
-    pi, pj = ti[~is_cross], tj[~is_cross]
+    par = ~is_cross
+    pi, pj = ti[par], tj[par]
     Gp = sp.csr_matrix((np.ones(len(pi)), (pi, pj)), shape=(n_el, n_el))
     Gp = Gp + Gp.T
     ncomp, comp = connected_components(Gp, directed=False)
@@ -715,19 +670,13 @@ def plan_sheets(mesh, *, active=None, max_fraction: float = 0.5, metric=None, se
     # block every kept layer absorbs exactly one removed layer; then the larger min id
     tA, tB = np.zeros(P), np.zeros(P)
     if len(pi):
-        ent_m = np.flatnonzero(ent)[m]
-        rows = loc[piece[ent_m]]
-        SA = sp.csr_matrix((np.ones(len(rows), np.float32), (rows, a_pt[ent_m])), shape=(n_el, n))
-        SB = sp.csr_matrix((np.ones(len(rows), np.float32), (rows, b_pt[ent_m])), shape=(n_el, n))
-        MA = (SA @ SP.T).tocsr()
-        MB = (SB @ SP.T).tocsr()
+        # both directions of every parallel pair, from the chosen piece qi towards qj
         qi, qj = np.r_[pi, pj], np.r_[pj, pi]
+        hitA, hitB = np.r_[uA[par], vA[par]], np.r_[uB[par], vB[par]]
         keep_pair = take[qi]
-        qi, qj = qi[keep_pair], qj[keep_pair]
+        qi, qj, hitA, hitB = qi[keep_pair], qj[keep_pair], hitA[keep_pair], hitB[keep_pair]
     if len(pi) and len(qi):
         d = np.sign(lev[qj] - lev[qi]).astype(np.float64)
-        hitA = np.asarray(MA[qi, qj]).ravel() > 0
-        hitB = np.asarray(MB[qi, qj]).ravel() > 0
         np.add.at(tA, cand[qi], d * hitA)
         np.add.at(tB, cand[qi], d * hitB)
     prefer_A = (nbA < nbB) | ((nbA == nbB) & ((tA > tB) | ((tA == tB) & (minA > minB))))
@@ -761,7 +710,7 @@ def plan_sheets(mesh, *, active=None, max_fraction: float = 0.5, metric=None, se
             np.maximum.at(gmax, cc, gg)
             ap = np.unique(cc)
             ap = ap[(gmin[ap] == gmax[ap]) & active[ap]]
-            eid = _edge_lookup(E, n, ap, kmin[ap])
+            eid = _edge_lookup(mesh, ap, kmin[ap])
             ok_ap = (eid >= 0)
             ok_ap[ok_ap] &= _removable(R, eid[ok_ap], ap[ok_ap])
             ap, eid = ap[ok_ap], eid[ok_ap]
