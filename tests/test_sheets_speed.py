@@ -17,6 +17,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, dijkstra
 
 from metriccoarsen import _skernels as K
+from metriccoarsen import selection as S
 from metriccoarsen import sheets as SH
 from metriccoarsen import topology as T
 from metriccoarsen.default_mesh import naca0012, structured_hybrid
@@ -313,6 +314,119 @@ def ref_plan_sheets(mesh, *, active=None, max_fraction=0.5, metric=None, seed=0,
     return SH.SheetPlan(cands, sedges, n_proposed=len(chosen), n_capped=n_capped, **base)
 
 
+def ref_build_rules(mesh, *, feature_angle=45.0, turning_angle=30.0):
+    """The former sheets._build_rules, operation for operation."""
+    n = mesh.n_points
+    E = T.edges(mesh)
+    nE = len(E)
+    bnd = T.boundary_points(mesh).copy()
+    bf = T.boundary_faces(mesh)
+    # boundary edges with the normals of their boundary faces (3D) / the faces themselves (2D)
+    be_ids, be_nrm = [], []
+    for k, f in bf.items():
+        if not len(f):
+            continue
+        if k == 2:
+            be_ids.append(ref_edge_lookup(E, n, f[:, 0], f[:, 1]))
+            continue
+        p = mesh.points[f]
+        c = p.mean(axis=1, keepdims=True)
+        nrm = np.cross(p - c, np.roll(p, -1, axis=1) - c).sum(axis=1)
+        nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
+        nxt = np.roll(np.arange(k), -1)
+        be_ids.append(ref_edge_lookup(E, n, f.ravel(), f[:, nxt].ravel()))
+        be_nrm.append(np.repeat(nrm, k, axis=0))
+    bedge = np.zeros(nE, bool)
+    ids = np.concatenate(be_ids) if be_ids else np.zeros(0, np.int64)
+    bedge[ids[ids >= 0]] = True
+    # boundary zones: points (topology.point_zones columns) and edges (an edge of a facet of the zone)
+    bzone_cols = {z.id: j for j, z in enumerate(mesh.zones)}
+    pmask, emask = [], []
+    for b, fz in zip(mesh.facets, mesh.facet_zone):
+        if not len(b):
+            continue
+        k = b.data.shape[1]
+        nxt = np.roll(np.arange(k), -1)
+        eid = ref_edge_lookup(E, n, b.data.ravel(), b.data[:, nxt].ravel()).reshape(len(b), k)
+        for zid in np.unique(fz):
+            sel = fz == zid
+            col = bzone_cols[int(zid)]
+            pmask.append((col, b.data[sel].ravel()))
+            e_ = eid[sel].ravel() if k > 2 else eid[sel][:, 0]
+            emask.append((col, e_[e_ >= 0]))
+    pz = ref_zone_bits(n, pmask)
+    ez = ref_zone_bits(nE, emask)
+    if pz.shape[1] != ez.shape[1]:
+        W = max(pz.shape[1], ez.shape[1])
+        pz = np.pad(pz, ((0, 0), (0, W - pz.shape[1])))
+        ez = np.pad(ez, ((0, 0), (0, W - ez.shape[1])))
+    # cell zones
+    ei = T.edge_index(mesh)
+    czids = np.unique(np.concatenate([np.asarray(z) for z in mesh.cell_zone])) if mesh.cell_zone else np.zeros(0)
+    if len(czids) > 1:
+        ccol = {int(z): j for j, z in enumerate(czids)}
+        pm, em = [], []
+        for b, cz, ce in zip(mesh.cells, mesh.cell_zone, ei.cell_edges):
+            for zid in np.unique(cz):
+                sel = cz == zid
+                pm.append((ccol[int(zid)], b.data[sel].ravel()))
+                em.append((ccol[int(zid)], ce[sel].ravel()))
+        pcz = ref_zone_bits(n, pm)
+        ecz = ref_zone_bits(nE, em)
+    else:
+        pcz = np.zeros((n, 1), np.uint64)
+        ecz = np.zeros((nE, 1), np.uint64)
+    # features and hard points
+    fedge = np.zeros(nE, bool)
+    if mesh.dim == 2:
+        hard = S.corner_points(mesh, turning_angle=turning_angle).copy()
+        curve = np.zeros(n, bool)
+    else:
+        if be_nrm:
+            ids3 = ids  # 3D: every boundary face has a normal
+            nr = np.concatenate(be_nrm)
+            okk = ids3 >= 0
+            ids3, nr = ids3[okk], nr[okk]
+            order = np.argsort(ids3, kind="stable")
+            s = ids3[order]
+            cnt = np.bincount(s, minlength=nE)
+            first = np.r_[True, s[1:] != s[:-1]] if len(s) else np.zeros(0, bool)
+            fi_ = np.flatnonzero(first)
+            two = cnt[s[fi_]] == 2
+            i0, i1 = order[fi_[two]], order[fi_[two] + 1]
+            cos = (nr[i0] * nr[i1]).sum(1)
+            fedge[s[fi_[two]][cos < np.cos(np.radians(feature_angle))]] = True
+            fedge |= bedge & (cnt != 2)  # non-manifold boundary edges
+        # zone junction edges: in facets of two or more boundary zones
+        nz_e = np.zeros(nE, np.int64)
+        for _, e_ in emask:
+            m = np.zeros(nE, bool)
+            m[e_] = True
+            nz_e += m
+        fedge |= nz_e >= 2
+        fe = E[fedge]
+        deg = np.bincount(fe.ravel(), minlength=n)
+        # straightness of the curve at degree-2 points: sum of unit tangents away from p
+        d = mesh.points[fe[:, 1]] - mesh.points[fe[:, 0]]
+        d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-300)
+        tsum = np.zeros((n, 3))
+        np.add.at(tsum, fe[:, 0], d)
+        np.add.at(tsum, fe[:, 1], -d)
+        # |u1 + u2| = 2 cos(theta / 2), theta the angle between the two edges at p
+        half = np.clip(np.linalg.norm(tsum, axis=1) / 2.0, 0.0, 1.0)
+        turn = 180.0 - 2.0 * np.degrees(np.arccos(half))
+        hard = (deg >= 1) & ((deg != 2) | (turn > turning_angle))
+        # three or more boundary zones meet at a point
+        nzp = np.zeros(n, np.int64)
+        for _, p_ in pmask:
+            m = np.zeros(n, bool)
+            m[p_] = True
+            nzp += m
+        hard |= nzp >= 3
+        curve = (deg == 2) & ~hard
+    return SH._Rules(hard, curve, bnd, bedge, fedge, pz, ez, pcz, ecz)
+
+
 # ----------------------------------------------------------------------------- meshes
 def hex_block(nx, ny, nz):
     x, y, z = np.meshgrid(np.arange(nx + 1.0), np.arange(ny + 1.0), np.arange(nz + 1.0), indexing="ij")
@@ -344,14 +458,16 @@ def slotted_block():
     keep[[slot, tet_hex]] = False
     P = np.r_[pts, centre[None]]
     cells = [("hexahedron", hexes[keep]), ("pyramid", pyr), ("tetra", tets)]
-    m0 = HybridMesh(points=P, cells=cells, facets=[], cell_zone=tuple(np.zeros(len(c[1]), np.int64) for c in cells),
-                    facet_zone=(), zones=[Zone("fluid", "cell", 0)])
+    # two cell zones: x below / above 2.5 (the zone interface crosses the sheets along x)
+    cz = tuple((P[c[1]].mean(axis=1)[:, 0] > 2.5).astype(np.int64) for c in cells)
+    m0 = HybridMesh(points=P, cells=cells, facets=[], cell_zone=cz, facet_zone=(),
+                    zones=[Zone("left", "cell", 0), Zone("right", "cell", 1)])
     bf = T.boundary_faces(m0)
     quads, tris = bf[4], bf[3]
-    zq = (P[quads].mean(axis=1)[:, 0] > 2.0).astype(np.int64) + 1
-    zones = [Zone("fluid", "cell", 0), Zone("a", "boundary", 1), Zone("b", "boundary", 2)]
+    zq = (P[quads].mean(axis=1)[:, 0] > 2.0).astype(np.int64) + 2
+    zones = [Zone("left", "cell", 0), Zone("right", "cell", 1), Zone("a", "boundary", 2), Zone("b", "boundary", 3)]
     return HybridMesh(points=P, cells=cells, facets=[("quad", quads), ("triangle", tris)],
-                      cell_zone=m0.cell_zone, facet_zone=(zq, np.ones(len(tris), np.int64)), zones=zones)
+                      cell_zone=cz, facet_zone=(zq, np.full(len(tris), 2, np.int64)), zones=zones)
 
 
 def moebius():
@@ -421,6 +537,18 @@ def test_topology_kernels_match_reference(name):
     np.testing.assert_array_equal(has_q, ref_has)
     assert k == len(np.unique(SH.edge_classes(mesh)[ref_has]))
     np.testing.assert_array_equal(cross, ref_side_links(E, n, Q, qe=qe)[2])
+
+
+@pytest.mark.parametrize("name", list(MESHES))
+def test_rules_match_reference(name):
+    mesh = MESHES[name]
+    for fa, ta in ((45.0, 30.0), (20.0, 5.0)):
+        got = SH._build_rules(mesh, feature_angle=fa, turning_angle=ta)
+        ref = ref_build_rules(mesh, feature_angle=fa, turning_angle=ta)
+        for f in ("hard", "curve", "bnd", "bedge", "fedge", "pz", "ez", "pcz", "ecz"):
+            np.testing.assert_array_equal(getattr(got, f), getattr(ref, f), err_msg=f)
+    if name == "slot":
+        assert got.pcz.any() and got.hard.any() and got.fedge.any()
 
 
 @pytest.mark.parametrize("seed", range(4))
@@ -585,6 +713,9 @@ def test_plan_sheets_matches_reference_real(rel):
     import metriccoarsen as mc
 
     mesh = mc.read(shared_mesh(rel))
+    got, ref = SH._build_rules(mesh, feature_angle=45.0, turning_angle=30.0), ref_build_rules(mesh)
+    for f in ("hard", "curve", "bnd", "bedge", "fedge", "pz", "ez", "pcz", "ecz"):
+        np.testing.assert_array_equal(getattr(got, f), getattr(ref, f), err_msg=f)
     rng = np.random.default_rng(2)
     for opts in _options(mesh, rng):
         _same_plan(SH.plan_sheets(mesh, **opts), ref_plan_sheets(mesh, **opts))

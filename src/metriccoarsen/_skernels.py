@@ -559,3 +559,17 @@ def piece_graph(pl, a_pt, b_pt, n_el, n):  # pragma: no cover - compiled
         vA[t] = (tf[t] & 4) != 0
         vB[t] = (tf[t] & 8) != 0
     return ti[:T].copy(), tj[:T].copy(), uA, uB, vA, vB
+
+
+@numba.njit(**_JIT)
+def sets_per_item(n, vals, sid):  # pragma: no cover - compiled
+    """(n,) int64 number of distinct sets holding every item: vals (m,) int64
+    items in [0, n), sid (m,) int64 their set, each set's items contiguous."""
+    cnt = np.zeros(n, np.int64)
+    last = np.full(n, -1, np.int64)
+    for i in range(vals.shape[0]):
+        v = vals[i]
+        if last[v] != sid[i]:
+            last[v] = sid[i]
+            cnt[v] += 1
+    return cnt

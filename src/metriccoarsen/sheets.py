@@ -299,6 +299,29 @@ def _rules(mesh, *, protect, feature_angle: float, turning_angle: float) -> _Rul
     return _Rules(R.hard | protect, R.curve, R.bnd, R.bedge, R.fedge, R.pz, R.ez, R.pcz, R.ecz)
 
 
+def _cell_zone_ids(mesh) -> np.ndarray:
+    """Sorted distinct cell-zone ids of the mesh (np.unique of all cell zones;
+    blocks holding a single zone are read from their min and max)."""
+    if not mesh.cell_zone:
+        return np.zeros(0)
+    zs = [np.asarray(z) for z in mesh.cell_zone]
+    if all(z.dtype.kind in "iu" for z in zs):
+        one = [z for z in zs if len(z)]
+        if all(z.min() == z.max() for z in one):
+            return np.unique(np.array([z[0] for z in one], dtype=np.result_type(*zs)))
+    return np.unique(np.concatenate(zs))
+
+
+def _sets_per_item(n: int, sets) -> np.ndarray:
+    """(n,) int64: in how many of the index arrays ``sets`` each item 0..n-1
+    occurs (repeats within one array count once)."""
+    if not sets:
+        return np.zeros(n, np.int64)
+    vals = np.concatenate([np.asarray(x, np.int64).ravel() for x in sets])
+    sid = np.repeat(np.arange(len(sets), dtype=np.int64), [np.asarray(x).size for x in sets])
+    return K.sets_per_item(n, vals, sid)
+
+
 def _build_rules(mesh, *, feature_angle: float, turning_angle: float) -> _Rules:
     n = mesh.n_points
     E = T.edges(mesh)
@@ -346,7 +369,7 @@ def _build_rules(mesh, *, feature_angle: float, turning_angle: float) -> _Rules:
         ez = np.pad(ez, ((0, 0), (0, W - ez.shape[1])))
     # cell zones
     ei = T.edge_index(mesh)
-    czids = np.unique(np.concatenate([np.asarray(z) for z in mesh.cell_zone])) if mesh.cell_zone else np.zeros(0)
+    czids = _cell_zone_ids(mesh)
     if len(czids) > 1:
         ccol = {int(z): j for j, z in enumerate(czids)}
         pm, em = [], []
@@ -382,12 +405,7 @@ def _build_rules(mesh, *, feature_angle: float, turning_angle: float) -> _Rules:
             fedge[s[fi_[two]][cos < np.cos(np.radians(feature_angle))]] = True
             fedge |= bedge & (cnt != 2)  # non-manifold boundary edges
         # zone junction edges: in facets of two or more boundary zones
-        nz_e = np.zeros(nE, np.int64)
-        for _, e_ in emask:
-            m = np.zeros(nE, bool)
-            m[e_] = True
-            nz_e += m
-        fedge |= nz_e >= 2
+        fedge |= _sets_per_item(nE, [e_ for _, e_ in emask]) >= 2
         fe = E[fedge]
         deg = np.bincount(fe.ravel(), minlength=n)
         # straightness of the curve at degree-2 points: sum of unit tangents away from p
@@ -397,16 +415,14 @@ def _build_rules(mesh, *, feature_angle: float, turning_angle: float) -> _Rules:
         np.add.at(tsum, fe[:, 0], d)
         np.add.at(tsum, fe[:, 1], -d)
         # |u1 + u2| = 2 cos(theta / 2), theta the angle between the two edges at p
-        half = np.clip(np.linalg.norm(tsum, axis=1) / 2.0, 0.0, 1.0)
-        turn = 180.0 - 2.0 * np.degrees(np.arccos(half))
-        hard = (deg >= 1) & ((deg != 2) | (turn > turning_angle))
+        # (only the points of degree 2 are asked; row-wise, the same values)
+        on2 = np.flatnonzero(deg == 2)
+        half = np.clip(np.linalg.norm(tsum[on2], axis=1) / 2.0, 0.0, 1.0)
+        kink = np.zeros(n, bool)
+        kink[on2] = 180.0 - 2.0 * np.degrees(np.arccos(half)) > turning_angle
+        hard = (deg >= 1) & ((deg != 2) | kink)
         # three or more boundary zones meet at a point
-        nzp = np.zeros(n, np.int64)
-        for _, p_ in pmask:
-            m = np.zeros(n, bool)
-            m[p_] = True
-            nzp += m
-        hard |= nzp >= 3
+        hard |= _sets_per_item(n, [p_ for _, p_ in pmask]) >= 3
         curve = (deg == 2) & ~hard
     for a in (hard, curve, bnd, bedge, fedge, pz, ez, pcz, ecz):
         a.flags.writeable = False
