@@ -212,3 +212,92 @@ def test_structured_layers_match_shortest_path(case):
     lay = np.where(rng.random(m.n_points) < 0.7, np.asarray(a.layer), -1)
     wk = rng.random(m.n_points) < 0.05
     assert np.array_equal(S.structured_layers(m, lay, wake=wk), _ref_structured_layers(m, lay, wk))
+
+
+# ------------------------------------------------------------ analysis inputs of the selection
+def _ref_point_metric_2d(mesh):
+    from metriccoarsen import cells as C
+    from metriccoarsen import metric as Mt
+
+    pts = Mt._coords(mesh)
+    G = []
+    for b in mesh.cells:
+        e = C.EDGES[b.type]
+        x = pts[b.data[:, e[:, 1]]] - pts[b.data[:, e[:, 0]]]
+        G.append(Mt._outer_sum(x) / (len(e) / b.dim))
+    G = np.concatenate(G)
+    n, d = G.shape[0], 2
+    w, V = Mt.sym_eigh(G)
+    w = np.maximum(w, Mt._TINY)
+    s = np.sqrt(w)
+    half = Mt.compose(s, V)
+    A = Mt._mean_matrix(mesh)
+    Hm = (A @ half.reshape(n, d * d)).reshape(-1, d, d)
+    a, U = Mt.sym_eigh(Hm)
+    orphan = ~(np.asarray(A.sum(axis=1)).ravel() > 0)
+    h = np.where(orphan[:, None], 1.0, np.maximum(A @ s, np.sqrt(Mt._TINY)))
+    if orphan.any():
+        U[orphan] = np.eye(d)
+    return Mt.compose(h ** -2.0, U), Mt.compose(1.0 / w, V), h, U
+
+
+def test_point_metric_2d_bit_identical():
+    from metriccoarsen import metric as Mt
+
+    m = structured_hybrid(6000, dim=2)
+    got = Mt._point_metric_parts(m)
+    for g, r in zip(got, _ref_point_metric_2d(m)):
+        assert np.array_equal(g, r)
+
+
+def _ref_hshock_prelude(mesh, M):
+    from metriccoarsen import metric as Mt
+
+    E = T.edges(mesh)
+    pts = Mt._coords(mesh)
+    x = pts[E[:, 1]] - pts[E[:, 0]]
+    L = np.sqrt(np.einsum("ei,ei->e", x, x))
+    v = x / L[:, None]
+    d = v.shape[1]
+    qP = np.zeros(len(E))
+    qQ = np.zeros(len(E))
+    for i in range(d):
+        for j in range(i, d):
+            w = v[:, i] * v[:, j] * (1.0 if i == j else 2.0)
+            qP += M[E[:, 0], i, j] * w
+            qQ += M[E[:, 1], i, j] * w
+    return L, qP, qQ
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_hshock_edge_parts_bit_identical(dim):
+    from metriccoarsen import _akernels as K
+    from metriccoarsen import metric as Mt
+
+    m = structured_hybrid(6000, dim=dim)
+    M = Mt.point_metric(m)
+    got = K.edge_length_forms(Mt._coords(m), np.ascontiguousarray(M), T.edges(m))
+    for g, r in zip(got, _ref_hshock_prelude(m, M)):
+        assert np.array_equal(g, r)
+
+
+# ------------------------------------------------------------ smoothing weights
+def test_smoothing_weight_matrix_is_the_coo_matrix():
+    from metriccoarsen import smoothing as SM
+
+    m = structured_hybrid(6000, dim=2)
+    e = T.edges(m)
+    w = np.random.default_rng(0).random(len(e)) + 0.1
+    n = m.n_points
+    W = SM._weight_matrix(e, w, n)
+    R = sp.csr_matrix((np.r_[w, w], (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])), shape=(n, n))
+    assert np.array_equal(W.indptr, R.indptr) and np.array_equal(W.indices, R.indices)
+    assert np.array_equal(W.data, R.data)
+    assert np.array_equal(np.asarray(W.sum(axis=1)).ravel(), np.asarray(R.sum(axis=1)).ravel())
+    assert np.array_equal(W @ m.points, R @ m.points)
+    # a degenerate edge goes through the COO build
+    e2 = np.r_[e, [[5, 5]]]
+    w2 = np.r_[w, 2.0]
+    W2 = SM._weight_matrix(e2, w2, n)
+    R2 = sp.csr_matrix((np.r_[w2, w2], (np.r_[e2[:, 0], e2[:, 1]], np.r_[e2[:, 1], e2[:, 0]])), shape=(n, n))
+    assert np.array_equal(W2.toarray(), R2.toarray())

@@ -61,7 +61,8 @@ def lex_group(c0, k1, k2, hi):  # pragma: no cover - compiled
     Counting sort on c0 (the keys copied to contiguous sorted arrays), then a
     stable insertion sort of every bucket on (k1, k2); buckets larger than 32
     rows fall back to a stable merge sort (``np.argsort(kind="mergesort")``
-    of the bucket's rank keys). O(m + hi) for the bounded buckets of a mesh.
+    of the bucket's rank keys); each bucket is grouped right after its sort.
+    O(m + hi) for the bounded buckets of a mesh.
     """
     m = c0.shape[0]
     use2 = k2.shape[0] == m
@@ -81,47 +82,60 @@ def lex_group(c0, k1, k2, hi):  # pragma: no cover - compiled
         if use2:
             s2[q] = k2[i]
         pos[c0[i]] = q + 1
-    if not use2:
-        s2 = np.zeros(m, k2.dtype)  # untouched pages: read as zeros
+    inv = np.empty(m, np.int64)
+    starts = np.empty(m + 1, np.int64)
+    g = -1
     for v in range(hi):
         lo = cnt[v]
         up = cnt[v + 1]
         nb = up - lo
-        if nb < 2:
+        if nb == 0:
             continue
         if nb <= 32:
             for q in range(lo + 1, up):
                 x1 = s1[q]
-                x2 = s2[q]
+                x2 = s2[q] if use2 else s2[0]
                 xo = order[q]
                 t = q - 1
-                while t >= lo and (s1[t] > x1 or (s1[t] == x1 and s2[t] > x2)):
-                    s1[t + 1] = s1[t]
-                    s2[t + 1] = s2[t]
-                    order[t + 1] = order[t]
-                    t -= 1
+                if use2:
+                    while t >= lo and (s1[t] > x1 or (s1[t] == x1 and s2[t] > x2)):
+                        s1[t + 1] = s1[t]
+                        s2[t + 1] = s2[t]
+                        order[t + 1] = order[t]
+                        t -= 1
+                    s2[t + 1] = x2
+                else:
+                    while t >= lo and s1[t] > x1:
+                        s1[t + 1] = s1[t]
+                        order[t + 1] = order[t]
+                        t -= 1
                 s1[t + 1] = x1
-                s2[t + 1] = x2
                 order[t + 1] = xo
         else:
             b1 = s1[lo:up].copy()
-            b2 = s2[lo:up].copy()
             bo = order[lo:up].copy()
-            p2 = np.argsort(b2, kind="mergesort")
-            p1 = np.argsort(b1[p2], kind="mergesort")
-            p = p2[p1]
+            if use2:
+                b2 = s2[lo:up].copy()
+                p2 = np.argsort(b2, kind="mergesort")
+                p1 = np.argsort(b1[p2], kind="mergesort")
+                p = p2[p1]
+            else:
+                p = np.argsort(b1, kind="mergesort")
             for q in range(nb):
                 s1[lo + q] = b1[p[q]]
-                s2[lo + q] = b2[p[q]]
+                if use2:
+                    s2[lo + q] = b2[p[q]]
                 order[lo + q] = bo[p[q]]
-    inv = np.empty(m, np.int64)
-    starts = np.empty(m + 1, np.int64)
-    g = -1
-    for q in range(m):
-        if q == 0 or c0[order[q]] != c0[order[q - 1]] or s1[q] != s1[q - 1] or s2[q] != s2[q - 1]:
-            g += 1
-            starts[g] = q
-        inv[order[q]] = g
+        # the bucket's groups right after its sort (c0 == v on all its
+        # rows: no gather of c0 through order)
+        g += 1
+        starts[g] = lo
+        inv[order[lo]] = g
+        for q in range(lo + 1, up):
+            if s1[q] != s1[q - 1] or (use2 and s2[q] != s2[q - 1]):
+                g += 1
+                starts[g] = q
+            inv[order[q]] = g
     starts[g + 1] = m
     return order, inv, starts[: g + 2].copy()
 
@@ -1058,3 +1072,194 @@ def face_key_cols(data, F, off, hi, c0, k1, k2):  # pragma: no cover - compiled
                 k1[r] = t[1] * hi + t[2]
                 if k == 4:
                     k2[r] = t[3]
+
+
+@numba.njit(**_JIT)
+def face_rows(first, data, F, off, gid0, faces, owner):  # pragma: no cover - compiled
+    """Oriented nodes and owners of the first occurrences that fall in one
+    block's rows: first (u,) int64 row of every group; rows ``off + f * n +
+    c`` (n = len(data)) are face F[f] of cell c; faces (u, k) int64, owner
+    (u,) int64 written where ``off <= first[g] < off + nf * n``."""
+    n = data.shape[0]
+    nf, k = F.shape
+    up = off + nf * n
+    for g in range(first.shape[0]):
+        r = first[g]
+        if r < off or r >= up:
+            continue
+        f = (r - off) // n
+        c = (r - off) - f * n
+        for j in range(k):
+            faces[g, j] = data[c, F[f, j]]
+        owner[g] = gid0 + c
+
+
+@numba.njit(**_JIT)
+def face_sorted_rows(first, c0, k1, k2, hi, k):  # pragma: no cover - compiled
+    """(u, k) int64 sorted nodes of the first occurrences from the keys of
+    :func:`face_key_cols` (``k1 = s1 * hi + s2`` for k >= 3)."""
+    u = first.shape[0]
+    out = np.empty((u, k), np.int64)
+    for g in range(u):
+        r = first[g]
+        out[g, 0] = c0[r]
+        x = np.int64(k1[r])
+        if k == 2:
+            out[g, 1] = x
+        else:
+            out[g, 1] = x // hi
+            out[g, 2] = x % hi
+            if k == 4:
+                out[g, 3] = k2[r]
+    return out
+
+
+# ------------------------------------------------------------------ H-shock parts
+@numba.njit(**_JIT)
+def edge_length_forms(pts, M, E):  # pragma: no cover - compiled
+    """Euclidean lengths and end-point quadratic forms of edges, one pass:
+    pts (N, d) float64, M (N, d, d) float64, E (m, 2) int64 ->
+    L (m,) ``sqrt(x . x)`` (x = pts[b] - pts[a], summed left to right as
+    ``np.einsum("ei,ei->e")``), qP, qQ (m,) ``v^T M v`` at both ends with
+    v = x / L (as :func:`edge_quadratic_forms`; NaN where L = 0)."""
+    m = E.shape[0]
+    d = pts.shape[1]
+    L = np.empty(m)
+    qP = np.empty(m)
+    qQ = np.empty(m)
+    x = np.empty(3)
+    v = np.empty(3)
+    for e in range(m):
+        p = E[e, 0]
+        q = E[e, 1]
+        s = 0.0
+        for i in range(d):
+            x[i] = pts[q, i] - pts[p, i]
+            s += x[i] * x[i]
+        le = np.sqrt(s)
+        L[e] = le
+        for i in range(d):
+            v[i] = x[i] / le
+        ap = 0.0
+        aq = 0.0
+        for i in range(d):
+            for j in range(i, d):
+                f = 1.0 if i == j else 2.0
+                w = v[i] * v[j] * f
+                ap += M[p, i, j] * w
+                aq += M[q, i, j] * w
+        qP[e] = ap
+        qQ[e] = aq
+    return L, qP, qQ
+
+
+# ------------------------------------------------------------------ 2D cell metric
+@numba.njit(**_JIT)
+def size_tensors2(pts, data, E, ct, out):  # pragma: no cover - compiled
+    """2D size tensors ``G_T = (sum_e x_e x_e^T) / C_T`` of a block into out
+    (n, 2, 2): pts (N, 2) float64, data (n, nv) cell nodes, E (ne, 2) int64
+    local edges, ct = C_T. The sums run over the edges left to right from 0.0
+    (as ``metric._outer_sum``'s einsum), then one division by ct."""
+    n = data.shape[0]
+    ne = E.shape[0]
+    for c in range(n):
+        s00 = 0.0
+        s01 = 0.0
+        s11 = 0.0
+        for e in range(ne):
+            p = data[c, E[e, 0]]
+            q = data[c, E[e, 1]]
+            x0 = pts[q, 0] - pts[p, 0]
+            x1 = pts[q, 1] - pts[p, 1]
+            s00 += x0 * x0
+            s01 += x0 * x1
+            s11 += x1 * x1
+        out[c, 0, 0] = s00 / ct
+        out[c, 0, 1] = s01 / ct
+        out[c, 1, 0] = s01 / ct
+        out[c, 1, 1] = s11 / ct
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _compose2_cs(w0, w1, cs, sn, out, p):  # pragma: no cover - compiled
+    """``compose`` of one 2x2 matrix with V = [[-sn, cs], [cs, sn]] (the
+    columns of ``metric.sym_eigh``), the same products in the same order."""
+    v00 = -sn
+    v01 = cs
+    v10 = cs
+    v11 = sn
+    a00 = v00 * w0
+    a01 = v01 * w1
+    a10 = v10 * w0
+    a11 = v11 * w1
+    m = a00 * v00
+    m += a01 * v01
+    out[p, 0, 0] = m
+    m = a00 * v10
+    m += a01 * v11
+    out[p, 0, 1] = m
+    out[p, 1, 0] = m
+    m = a10 * v10
+    m += a11 * v11
+    out[p, 1, 1] = m
+
+
+@numba.njit(**_JIT)
+def cell_parts2(w, cs, sn, tiny):  # pragma: no cover - compiled
+    """Cell sizes, ``G^1/2`` and cell metric of 2D size tensors from their
+    eigen-parts: w (n, 2) ascending eigenvalues, cs, sn (n,) cos / sin of the
+    direction angle -> s (n, 2) = sqrt(max(w, tiny)), half (n, 2, 2) =
+    compose(s, V), cellM (n, 2, 2) = compose(1 / max(w, tiny), V), with V =
+    [[-sn, cs], [cs, sn]]: ``metric._point_metric_parts``' 2D steps, bit for bit."""
+    n = w.shape[0]
+    s = np.empty((n, 2))
+    half = np.empty((n, 2, 2))
+    cellM = np.empty((n, 2, 2))
+    for p in range(n):
+        w0 = w[p, 0]
+        w1 = w[p, 1]
+        if w0 < tiny:
+            w0 = tiny
+        if w1 < tiny:
+            w1 = tiny
+        s0 = np.sqrt(w0)
+        s1 = np.sqrt(w1)
+        s[p, 0] = s0
+        s[p, 1] = s1
+        _compose2_cs(s0, s1, cs[p], sn[p], half, p)
+        _compose2_cs(1.0 / w0, 1.0 / w1, cs[p], sn[p], cellM, p)
+    return s, half, cellM
+
+
+# ------------------------------------------------------------------ smoothing
+@numba.njit(**_JIT)
+def symmetric_csr(E, w, n):  # pragma: no cover - compiled
+    """Canonical CSR of the symmetric matrix with entries w[e] at (a, b) and
+    (b, a) for every edge e = (a, b) of E (m, 2) int64, unique rows sorted
+    lexicographically with a < b: indptr (n + 1,) int64, indices (2 m,)
+    int64, data (2 m,) float64; row i lists its lower neighbours then its
+    upper ones, both ascending (sorted columns, no duplicates: the matrix
+    scipy builds from the COO triplets)."""
+    m = E.shape[0]
+    indptr = np.zeros(n + 1, np.int64)
+    for e in range(m):
+        indptr[E[e, 0] + 1] += 1
+        indptr[E[e, 1] + 1] += 1
+    for i in range(n):
+        indptr[i + 1] += indptr[i]
+    pos = indptr[:-1].copy()
+    indices = np.empty(2 * m, np.int64)
+    data = np.empty(2 * m)
+    for e in range(m):  # (j, i) for a fixed i in increasing j: E is sorted
+        i = E[e, 1]
+        q = pos[i]
+        indices[q] = E[e, 0]
+        data[q] = w[e]
+        pos[i] = q + 1
+    for e in range(m):
+        i = E[e, 0]
+        q = pos[i]
+        indices[q] = E[e, 1]
+        data[q] = w[e]
+        pos[i] = q + 1
+    return indptr, indices, data

@@ -144,6 +144,16 @@ def _cell_size_tensors(mesh) -> np.ndarray:
                             float(len(e) / b.dim), out3[o : o + len(b)])
             o += len(b)
         return out3
+    if d == 2 and all(b.dim == 2 for b in mesh.cells):
+        # planar 2D cells: the same, one compiled pass per block
+        out2 = np.empty((sum(len(b) for b in mesh.cells), 2, 2))
+        o = 0
+        for b in mesh.cells:
+            e = C.EDGES[b.type]
+            K.size_tensors2(pts, np.ascontiguousarray(b.data), np.ascontiguousarray(e, dtype=np.int64),
+                            float(len(e) / b.dim), out2[o : o + len(b)])
+            o += len(b)
+        return out2
     out = []
     for b in mesh.cells:
         if not len(b):
@@ -266,10 +276,12 @@ def _point_metric_parts(mesh, *, correct: bool = True):
         A = _mean_matrix(mesh)
         M, h, U = K.point_eigen3(A.indptr, A.indices, A.data, s, half, bool(correct), np.sqrt(_TINY))
         return M, cellM, h, U
-    w, V = sym_eigh(G)
-    w = np.maximum(w, _TINY)
-    s = np.sqrt(w)  # cell sizes, ascending (eigenvalues of G ascending)
-    half = compose(s, V)  # M_T^-1/2 = G^1/2
+    # sym_eigh's closed form (numpy's trigonometry for the angle), then the
+    # clamped sizes s (ascending), M_T^-1/2 = G^1/2 and M_T in one compiled
+    # pass, without the (n, 2, 2) eigenvector array
+    w, y, x = K.eig2_parts(np.ascontiguousarray(G))
+    th = 0.5 * np.arctan2(y, x)
+    s, half, cellM = K.cell_parts2(w, np.cos(th), np.sin(th), _TINY)
     A = _mean_matrix(mesh)
     Hm = (A @ half.reshape(n, d * d)).reshape(-1, d, d)
     a, U = sym_eigh(Hm)  # ascending sizes of the averaged tensor
@@ -283,7 +295,7 @@ def _point_metric_parts(mesh, *, correct: bool = True):
     if orphan.any():
         U[orphan] = np.eye(d)
     M = compose(h ** -2.0, U)
-    return M, compose(1.0 / w, V), h, U
+    return M, cellM, h, U
 
 
 # ---------------------------------------------------------------- H-shock
@@ -337,21 +349,17 @@ def _hshock_scale(mesh, M: np.ndarray, *, beta: float | None, max_sweeps: int):
         raise ParameterError(f"hshock: beta_shock must be > 1 (or None for off), got {beta}")
     E = T.edges(mesh)
     pts = _coords(mesh)
-    x = pts[E[:, 1]] - pts[E[:, 0]]
-    L = np.sqrt(np.einsum("ei,ei->e", x, x))
-    ok = L > 0
-    if not ok.all():
-        E, x, L = E[ok], x[ok], L[ok]
-    v = x / L[:, None]
-    P, Q = E[:, 0], E[:, 1]
     logb = np.log(beta)
     scale = np.ones(len(M))
-    # v^T M v changes only by the per-point scale: compute once, update by scale
-    # v^T M v from the d(d+1)/2 components, one pass over the edges (numba)
-    qP0, qQ0 = K.edge_quadratic_forms(np.ascontiguousarray(M), np.ascontiguousarray(P, dtype=np.int64),
-                                      np.ascontiguousarray(Q, dtype=np.int64), np.ascontiguousarray(v))
-    P = np.ascontiguousarray(P, dtype=np.int64)
-    Q = np.ascontiguousarray(Q, dtype=np.int64)
+    # lengths and v^T M v (v the unit edge direction) from the d(d+1)/2
+    # components in one pass over the edges (numba); v^T M v changes only by
+    # the per-point scale: computed once, updated by scale
+    L, qP0, qQ0 = K.edge_length_forms(pts, np.ascontiguousarray(M), np.ascontiguousarray(E, dtype=np.int64))
+    ok = L > 0
+    if not ok.all():  # zero-length edges have no direction: left out
+        E, L, qP0, qQ0 = E[ok], L[ok], qP0[ok], qQ0[ok]
+    P = np.ascontiguousarray(E[:, 0], dtype=np.int64)
+    Q = np.ascontiguousarray(E[:, 1], dtype=np.int64)
     thr = logb * (1 + 1e-9)
     # an edge whose end points kept their scale in a sweep keeps its verdict
     # (not shocked: a shocked edge changes its larger end), so after the

@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from . import _akernels as K
 from . import geometry as G
 from . import topology as T
 
@@ -41,7 +42,7 @@ def smooth(mesh, *, free: np.ndarray, passes: int = 1, relax: float = 0.5, metri
         w = 1.0 / np.maximum(metric_edge_length(pts, metric, e), 1e-12)
     else:
         w = np.ones(len(e))
-    W = sp.csr_matrix((np.r_[w, w], (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])), shape=(n, n))
+    W = _weight_matrix(e, w, n)
     wsum = np.asarray(W.sum(axis=1)).ravel()
     moved_any = np.zeros(n, bool)
     pc = T.point_cells(mesh)
@@ -61,13 +62,28 @@ def smooth(mesh, *, free: np.ndarray, passes: int = 1, relax: float = 0.5, metri
     return mesh.replace(points=pts), moved_any
 
 
+def _weight_matrix(e: np.ndarray, w: np.ndarray, n: int) -> sp.csr_matrix:
+    """(n, n) symmetric CSR with w[k] at both (e[k, 0], e[k, 1]) and its
+    transpose: the canonical matrix of the COO triplets, built in one compiled
+    pass from e (E, 2), the unique edges of :func:`metriccoarsen.topology.edges`
+    (rows sorted, e[:, 0] <= e[:, 1]) (its sums, bit for bit). A degenerate
+    edge (a node repeated in a cell) takes the COO build (summed diagonal)."""
+    e = np.ascontiguousarray(e, dtype=np.int64)
+    if len(e) and not (e[:, 0] < e[:, 1]).all():
+        return sp.csr_matrix((np.r_[w, w], (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])), shape=(n, n))
+    indptr, indices, data = K.symmetric_csr(e, np.ascontiguousarray(w, dtype=np.float64), int(n))
+    W = sp.csr_matrix((data, indices, indptr), shape=(n, n))
+    W.has_canonical_format = True
+    return W
+
+
 def _points_of_inverted_cells(mesh, pts, moving, pc, orientation):
     """(N,) bool: moving points that belong to a cell inverted under ``pts``."""
-    cells_touched = np.asarray(pc[np.flatnonzero(moving)].sum(axis=0)).ravel() > 0
     bad = np.zeros(mesh.n_points, bool)
-    off = T.cell_offsets(mesh)
-    for bi, b in enumerate(mesh.cells):
-        sel = cells_touched[off[bi]:off[bi + 1]]
+    for b in mesh.cells:
+        if not len(b):
+            continue
+        sel = moving[b.data].any(axis=1)  # the cells of the moving points
         if not sel.any():
             continue
         conn = b.data[sel]

@@ -265,29 +265,16 @@ def face_index(mesh) -> FaceIndex:
                 o += len(b) * len(F)
             order, inv, starts = K.lex_group(c0, k1, k2, hi)
             first = order[starts[:-1]].astype(np.int64)
-            u = np.empty((len(first), k), np.int64)
-            u[:, 0] = c0[first]
-            kf = k1[first].astype(np.int64)
-            if k == 2:
-                u[:, 1] = kf
-            else:
-                u[:, 1] = kf // hi
-                u[:, 2] = kf % hi
-                if k == 4:
-                    u[:, 3] = k2[first]
+            u = K.face_sorted_rows(first, c0, k1, k2, hi, k)
             # oriented nodes and owner of every first occurrence: row r of a
             # block's range is face (r - o) // n of cell (r - o) % n
             fk = np.empty((len(first), k), np.int64)
             ow = np.empty(len(first), np.int64)
             o = 0
             for b, F, g0 in plan[k]:
-                n = len(b)
-                sel = np.flatnonzero((first >= o) & (first < o + n * len(F)))
-                r = first[sel] - o
-                c = r % n if n else r
-                fk[sel] = b.data[c[:, None], F[r // max(n, 1)]]
-                ow[sel] = g0 + c
-                o += n * len(F)
+                if len(b):
+                    K.face_rows(first, np.ascontiguousarray(b.data), F, o, g0, fk, ow)
+                o += len(b) * len(F)
             faces[k] = fk
             sfaces[k] = u
             count[k] = np.diff(starts)
