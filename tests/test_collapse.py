@@ -13,9 +13,11 @@ from metriccoarsen.mesh import HybridMesh, Zone
 
 @pytest.fixture(autouse=True, params=["numpy", "kernel"])
 def check_path(request, monkeypatch):
-    """Every test twice: the duplicate-cell and face checks of collapse._check
-    through numpy (the reference) and through the compiled passes."""
-    monkeypatch.setattr(CO, "_CHECK_KERNEL_MIN_CELLS", 0 if request.param == "kernel" else 1 << 62)
+    """Every test twice: the duplicate-cell and face checks of collapse._check,
+    the transition tables and the cell geometry through numpy (the reference)
+    and through the compiled passes."""
+    for name in ("_CHECK_KERNEL_MIN_CELLS", "_TABLE_KERNEL_MIN_ROWS", "_GEOM_KERNEL_MIN_CELLS"):
+        monkeypatch.setattr(CO, name, 0 if request.param == "kernel" else 1 << 62)
     return request.param
 
 
@@ -661,7 +663,8 @@ def test_check_kernels_match_numpy(monkeypatch, check_path, case, seed):
         kw["group"] = _random_groups(len(rem), seed)
     out = {}
     for path, thr in (("numpy", 1 << 62), ("kernel", 0)):
-        monkeypatch.setattr(CO, "_CHECK_KERNEL_MIN_CELLS", thr)
+        for name in ("_CHECK_KERNEL_MIN_CELLS", "_TABLE_KERNEL_MIN_ROWS", "_GEOM_KERNEL_MIN_CELLS"):
+            monkeypatch.setattr(CO, name, thr)
         out[path] = collapse(m.replace(), rem, kp, **kw)
     _same_result(out["numpy"], out["kernel"])
     reasons = set(out["kernel"].reason.tolist())

@@ -80,7 +80,10 @@ def test_geometry_kernel_bitwise_equal(cell_type):
              + rng.normal(scale=0.05, size=(n, k, 3)) + rng.normal(size=(n, 1, 3)))
     rand = rng.normal(size=(n, k, 3))
     pts = np.concatenate([valid, rand]).reshape(-1, 3)
+    pts[: 10 * k] = 0.0  # fully degenerate cells (signed zeros)
+    pts[10 * k] = np.nan
     conn = np.arange(len(pts)).reshape(-1, k)
+    conn[20:40, 1] = conn[20:40, 0]  # a repeated node
     faces = () if cell_type == "tetra" else C.FACES[cell_type]
     for orient in (1.0, -1.0):
         inv0, sj0 = CO._inverted_and_sj_3d(pts, cell_type, conn, orient)
@@ -89,9 +92,70 @@ def test_geometry_kernel_bitwise_equal(cell_type):
         assert np.array_equal(sj0.view(np.int64), sj1.view(np.int64))
     # the perturbed reference cells are valid with orientation +1, random cells often not
     inv_pos, _ = inverted_and_sj_3d(pts, conn, C.CORNERS[cell_type], faces, 1.0)
-    assert inv_pos[:n].mean() < 0.05 and inv_pos[n:].mean() > 0.4
+    assert inv_pos[40:n].mean() < 0.05 and inv_pos[n:].mean() > 0.4
     # _inverted_and_sj: above the threshold (kernel) as below it (numpy)
     assert len(conn) >= CO._GEOM_KERNEL_MIN_CELLS > 100
     big = CO._inverted_and_sj(pts, cell_type, conn, 1.0)
     small = CO._inverted_and_sj(pts, cell_type, conn[:100], 1.0)
-    assert np.array_equal(big[0][:100], small[0]) and np.array_equal(big[1][:100], small[1])
+    assert np.array_equal(big[0][:100], small[0])
+    assert np.array_equal(big[1][:100].view(np.int64), small[1].view(np.int64))  # NaN included
+
+
+@pytest.mark.parametrize("cell_type", ["line", "triangle", "quad", "tetra", "pyramid", "wedge", "hexahedron"])
+def test_apply_table_kernel_matches_numpy(monkeypatch, cell_type):
+    """The compiled transition pass gives the numpy lookup's kinds, types and
+    nodes, for merges along edges, across the cell and onto outside points."""
+    from metriccoarsen import cells as C
+    from metriccoarsen.transitions import TYPE_CODE
+
+    rng = np.random.default_rng(7)
+    k = C.NUM_NODES[cell_type]
+    n, W, N = 5000, 8, 8 * 5000
+    conn = np.full((n, W), N, np.int64)
+    conn[:, :k] = rng.permutation(N)[: n * k].reshape(n, k)
+    ctype = np.full(n, TYPE_CODE[cell_type], np.int8)
+    remap = np.arange(N + 1, dtype=np.int64)
+    # merge 0..3 random local node pairs per cell (edges or not), or move onto an outside point
+    for _ in range(3):
+        pick = rng.random(n) < 0.5
+        a, b = rng.integers(0, k, n), rng.integers(0, k, n)
+        rows = np.flatnonzero(pick)
+        remap[conn[rows, a[rows]]] = remap[conn[rows, b[rows]]]
+    rows = rng.permutation(n)[: n - 7]
+    out = {}
+    for path, thr in (("numpy", 1 << 62), ("kernel", 0)):
+        monkeypatch.setattr(CO, "_TABLE_KERNEL_MIN_ROWS", thr)
+        c2, t2 = conn.copy(), ctype.copy()
+        kind = np.full(len(rows), -1, np.int8)
+        CO._apply_table(c2, t2, rows, remap, kind, N)
+        out[path] = (c2, t2, kind)
+    for x, y in zip(out["numpy"], out["kernel"]):
+        assert x.dtype == y.dtype and np.array_equal(x, y)
+    assert len(np.unique(out["kernel"][2])) >= 2
+
+
+@pytest.mark.parametrize("cell_type", ["triangle", "quad"])
+def test_geometry_kernel_2d_bitwise_equal(cell_type):
+    """The compiled planar inverted / scaled-Jacobian kernel gives the numpy
+    path's values bit for bit: valid, random, degenerate (repeated points) and
+    NaN cells, both orientations."""
+    from metriccoarsen import cells as C
+    from metriccoarsen._ckernels import inverted_and_sj_2d
+
+    rng = np.random.default_rng(5)
+    k = C.NUM_NODES[cell_type]
+    n = 6000
+    pts = rng.normal(size=(n * k, 2))
+    pts[: 10 * k] = 0.0  # fully degenerate cells
+    pts[10 * k] = np.nan
+    conn = np.arange(len(pts)).reshape(-1, k)
+    conn[20:40, 1] = conn[20:40, 0]  # a repeated node
+    for orient in (1.0, -1.0):
+        inv0, sj0 = CO._inverted_and_sj_2d(pts, cell_type, conn, orient)
+        inv1, sj1 = inverted_and_sj_2d(pts, conn, C.CORNERS[cell_type], cell_type == "triangle", orient)
+        assert np.array_equal(inv0, inv1)
+        assert np.array_equal(sj0.view(np.int64), sj1.view(np.int64))
+    assert len(conn) >= CO._GEOM_KERNEL_MIN_CELLS
+    big = CO._inverted_and_sj(pts, cell_type, conn, 1.0)  # through the kernel
+    ref = CO._inverted_and_sj_2d(pts, cell_type, conn, 1.0)
+    assert np.array_equal(big[0], ref[0]) and np.array_equal(big[1].view(np.int64), ref[1].view(np.int64))

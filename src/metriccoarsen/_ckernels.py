@@ -215,9 +215,10 @@ def _inv_sj_3d_py(points, conn, corners, faces, fsize, is_tet, orient, inv, sj):
             s = d / (den if den > 1e-300 else 1e-300) if den == den else d / den
             if is_tet:
                 s = s * s2
-            if s < best or s != s:
-                if best == best:
-                    best = s
+            # np.minimum's rule, sequentially: NaN sticks, ties take the later
+            # value (so -0.0 / +0.0 come out as in ndarray.min)
+            if best == best and not (best < s):
+                best = s
         if not is_tet:
             q = conn[i, 0]
             ccx, ccy, ccz = points[q, 0], points[q, 1], points[q, 2]
@@ -748,3 +749,143 @@ def face_check(N, dim, oc, ot, oo, opn, newrow, nc, nt, no, rc, rt, fc, ft, fo, 
                        c64(newrow), c64(nc), c64(nt), c64(no),
                        c64(rc), c64(rt), c64(fc), c64(ft), c64(fo), inP, moved, c64(remap),
                        final, defer, int(r_nm), int(r_bnd))
+
+
+# --------------------------------------------------------------------------- _apply_table, 2D geometry
+
+
+def _apply_table_py(conn, ctype, cells, remap, codes, kind, new_type, order, NN, k, kind_out, loc, pad):  # pragma: no cover - compiled
+    """Transition of the cells ``cells[loc]`` (all of one type with k nodes) in place.
+
+    conn : (n, W) int64, ctype : (n,) int8 (updated); cells : (a,) int64 rows;
+    remap : (N + 1,) int64; codes, kind, new_type, order : the type's
+    ``TransitionTable`` arrays; NN : (n_types,) nodes per type; kind_out :
+    (a,) int8, written at ``loc``; pad : the padding sentinel. The partition
+    of each remapped cell (label = first local node with the same point) is
+    looked up by binary search of its packed code; STANDARD rows get their new
+    type and node order, the rest keep their nodes.
+    """
+    r = np.empty(8, np.int64)
+    nc = len(codes)
+    W = conn.shape[1]
+    for q in range(len(loc)):
+        c = cells[loc[q]]
+        code = np.int64(0)
+        p8 = np.int64(1)
+        for j in range(k):
+            r[j] = remap[conn[c, j]]
+            lab = j
+            for jj in range(j):
+                if r[jj] == r[j]:
+                    lab = jj
+                    break
+            code += lab * p8
+            p8 *= 8
+        lo, hi = 0, nc
+        while lo < hi:  # leftmost position with codes[pos] >= code (np.searchsorted)
+            mid = (lo + hi) >> 1
+            if codes[mid] < code:
+                lo = mid + 1
+            else:
+                hi = mid
+        kd = kind[lo]
+        kind_out[loc[q]] = kd
+        if kd == 0:  # STANDARD
+            t2 = new_type[lo]
+            k2 = NN[t2]
+            for j in range(k2):
+                conn[c, j] = r[order[lo, j]]
+            for j in range(k2, W):
+                conn[c, j] = pad
+            ctype[c] = t2
+
+
+def _inv_sj_2d_py(X, Y, conn, corners, is_tri, orient, inv, sj):  # pragma: no cover - compiled
+    """Inverted flag and scaled Jacobian of planar 2D cells of one type, into
+    ``inv`` (n,) bool and ``sj`` (n,) float64: the floating-point operations of
+    ``collapse._inverted_and_sj_2d`` in the same order (bit for bit the same
+    values, NaN included). X, Y : (N,) float64 coordinates; conn : (n, k)
+    int64; corners : (c, 3) int64 (``cells.CORNERS``)."""
+    s3 = 2.0 / np.sqrt(3.0)
+    for i in range(conn.shape[0]):
+        bad = False
+        best = np.inf
+        for c in range(corners.shape[0]):
+            p0 = conn[i, corners[c, 0]]
+            p1 = conn[i, corners[c, 1]]
+            p2 = conn[i, corners[c, 2]]
+            kx, ky = X[p0], Y[p0]
+            ax, ay = X[p1] - kx, Y[p1] - ky
+            bx, by = X[p2] - kx, Y[p2] - ky
+            d = ax * by - ay * bx
+            if d * orient <= 0:
+                bad = True
+            den = np.sqrt(ax * ax + ay * ay)
+            den = den * np.sqrt(bx * bx + by * by)
+            s = d / (den if den > 1e-300 else 1e-300) if den == den else d / den
+            if is_tri:
+                s = s * s3
+            # np.minimum's rule, sequentially: NaN sticks, ties take the later
+            # value (so -0.0 / +0.0 come out as in ndarray.min)
+            if best == best and not (best < s):
+                best = s
+        inv[i] = bad
+        sj[i] = best
+
+
+_PY["apply_table"] = _apply_table_py
+_PY["inv_sj_2d"] = _inv_sj_2d_py
+
+
+def apply_table(conn, ctype, cells, remap, tab, NN, k, kind_out, loc, pad):
+    """Transition of the cells ``cells[loc]`` of one type through its
+    ``TransitionTable`` ``tab``, in place; see ``_apply_table_py``."""
+    _get("apply_table")(conn, ctype, cells, remap, tab.codes, tab.kind, tab.new_type, tab.order, NN,
+                        int(k), kind_out, np.ascontiguousarray(loc, dtype=np.int64), int(pad))
+
+
+def inverted_and_sj_2d(points, conn, corners, is_tri, orient):
+    """(inverted (n,) bool, scaled Jacobian (n,) float64) of planar 2D cells of
+    one type; see ``_inv_sj_2d_py``."""
+    conn = np.ascontiguousarray(conn, dtype=np.int64)
+    n = len(conn)
+    inv = np.zeros(n, np.bool_)
+    sj = np.empty(n, np.float64)
+    if n:
+        X = np.ascontiguousarray(points[:, 0], dtype=np.float64)
+        Y = np.ascontiguousarray(points[:, 1], dtype=np.float64)
+        _get("inv_sj_2d")(X, Y, conn, np.ascontiguousarray(corners, dtype=np.int64), bool(is_tri),
+                          float(orient), inv, sj)
+    return inv, sj
+
+
+def _region_py(old_conn, N, indptr, indices, cur, removed_ids, n_cells):  # pragma: no cover - compiled
+    """(n_cells,) bool: the cells (of the input point -> cell CSR) around the
+    points of ``old_conn`` (< N) and around the removed points whose current
+    representative is one of them (``collapse._region``)."""
+    mark = np.zeros(N + 1, np.bool_)
+    cm = np.zeros(n_cells, np.bool_)
+    n, W = old_conn.shape
+    for i in range(n):
+        for j in range(W):
+            p = old_conn[i, j]
+            if p < N and not mark[p]:
+                mark[p] = True
+                for q in range(indptr[p], indptr[p + 1]):
+                    cm[indices[q]] = True
+    for r in removed_ids:
+        if mark[cur[r]]:
+            for q in range(indptr[r], indptr[r + 1]):
+                cm[indices[q]] = True
+    return cm
+
+
+_PY["region"] = _region_py
+
+
+def region(old_conn, N, indptr, indices, cur, removed_ids, n_cells):
+    """Sorted cells around the points of old_conn; see ``_region_py``."""
+    c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
+    cm = _get("region")(c64(old_conn).reshape(len(old_conn), -1), int(N), c64(indptr), c64(indices), c64(cur),
+                        c64(removed_ids), int(n_cells))
+    return np.flatnonzero(cm)

@@ -251,8 +251,13 @@ _KERNEL_MIN_ROWS = 1 << 16
 _CHECK_KERNEL_MIN_CELLS = 4096
 
 
-#: from this many cells of one type on, :func:`_inverted_and_sj` of 3D cells
-#: runs the compiled per-cell kernel (bit for bit the same values)
+#: from this many cells of one type on, :func:`_apply_table` runs the
+#: compiled pass ``_ckernels.apply_table`` (the same rows, nodes and kinds)
+_TABLE_KERNEL_MIN_ROWS = 4096
+
+
+#: from this many cells of one type on, :func:`_inverted_and_sj` of 3D and
+#: planar 2D cells runs a compiled per-cell kernel (bit for bit the same values)
 _GEOM_KERNEL_MIN_CELLS = 4096
 
 
@@ -462,9 +467,15 @@ def _apply_table(conn, ctype, rows_idx, remap, kind_out, nk_out):
         t = _TYPES[int(tc)]
         k = C.NUM_NODES[t]
         loc = np.flatnonzero(sub_t == tc)
+        tab = transition_table(t)
+        if len(loc) >= _TABLE_KERNEL_MIN_ROWS and conn.dtype == np.int64 and ctype.dtype == np.int8:
+            # one compiled pass: remap, partition code, binary search, new nodes
+            from ._ckernels import apply_table
+
+            apply_table(conn, ctype, rows_idx, remap, tab, _NN, k, kind_out, loc, nk_out)
+            continue
         ci = rows_idx[loc]
         r = remap[np.take(conn, ci, axis=0)[:, :k]]
-        tab = transition_table(t)
         row = tab.lookup(r)
         kd = tab.kind[row]
         kind_out[loc] = kd
@@ -736,25 +747,32 @@ def collapse(
                 inb = (p < len(bedge)) & (bedge[np.minimum(p, len(bedge) - 1)] == key) if len(bedge) else np.zeros(len(u), bool)
                 bad |= onb & ~(bpt[v] & inb)
             if zone_rule and nz and st.falive.any():
-                # facet edges with their zone: key (edge, zone position)
-                fa = np.flatnonzero(st.falive)
-                fk = []
-                for tc in _codes(st.ftype[fa]):
-                    k = int(_NN[int(tc)])
-                    rows = fa[st.ftype[fa] == tc]
-                    f = st.fconn[rows, :k]
-                    zp = zone_pos(st.fzone[rows])
-                    e = np.stack([f, np.roll(f, -1, axis=1)], axis=2)
-                    lo, hi = e.min(axis=2), e.max(axis=2)
-                    fk.append(((lo * (N + 1) + hi) * nz + zp[:, None]).ravel())
-                fkeys = np.unique(np.concatenate(fk))
                 zp_pos, zw = _expand_rows(Z.indptr.astype(np.int64), u)
                 if len(zp_pos):
+                    # facet edges with their zone: key (edge, zone position),
+                    # only of the alive facets containing a removed point with
+                    # boundary zones (the only ones that can hold its edges)
+                    inU = np.zeros(N + 1, bool)
+                    inU[u[zw]] = True
+                    fa = np.flatnonzero(st.falive)
+                    fa = fa[_any_in(inU, st.fconn[fa])]
+                    fk = [np.zeros(0, np.int64)]
+                    for tc in _codes(st.ftype[fa]):
+                        k = int(_NN[int(tc)])
+                        rows = fa[st.ftype[fa] == tc]
+                        f = st.fconn[rows, :k]
+                        zp = zone_pos(st.fzone[rows])
+                        e = np.stack([f, np.roll(f, -1, axis=1)], axis=2)
+                        lo, hi = e.min(axis=2), e.max(axis=2)
+                        fk.append(((lo * (N + 1) + hi) * nz + zp[:, None]).ravel())
+                    fkeys = np.unique(np.concatenate(fk))
                     zj = Z.indices[zp_pos].astype(np.int64)
                     uu, vv = u[zw], v[zw]
                     key = (np.minimum(uu, vv) * (N + 1) + np.maximum(uu, vv)) * nz + zj
-                    p = np.searchsorted(fkeys, key)
-                    hit = (p < len(fkeys)) & (fkeys[np.minimum(p, len(fkeys) - 1)] == key)
+                    hit = np.zeros(len(key), bool)
+                    if len(fkeys):
+                        p = np.searchsorted(fkeys, key)
+                        hit = (p < len(fkeys)) & (fkeys[np.minimum(p, len(fkeys) - 1)] == key)
                     bad |= np.bincount(zw[~hit], minlength=len(ci)) > 0
             if zone_rule:
                 # cell zones around u must all contain a cell with the edge (u, v)
@@ -960,6 +978,10 @@ def _undo(st, rec, groups, remap):
 def _region(st, old_conn, indptr, indices):
     """Current cells containing a point of the given old cells (sorted global ids)."""
     N = st.N
+    if len(old_conn) >= _CHECK_KERNEL_MIN_CELLS:
+        from ._ckernels import region
+
+        return region(old_conn, N, indptr, indices, st.cur, st.removed_ids, len(st.alive))
     P = _uniq_idx(old_conn.ravel(), N + 1)
     P = P[P < N]
     inP = np.zeros(N + 1, bool)
@@ -1282,6 +1304,10 @@ def _inverted_and_sj(points, cell_type, conn, orient):
             return inverted_and_sj_3d(points, conn, C.CORNERS[cell_type], faces, orient)
         return _inverted_and_sj_3d(points, cell_type, conn, orient)
     if C.CELL_DIM[cell_type] == 2 and points.shape[1] == 2:
+        if len(conn) >= _GEOM_KERNEL_MIN_CELLS:
+            from ._ckernels import inverted_and_sj_2d
+
+            return inverted_and_sj_2d(points, conn, C.CORNERS[cell_type], cell_type == "triangle", orient)
         return _inverted_and_sj_2d(points, cell_type, conn, orient)
     cn = C.CORNERS[cell_type]
     p = points[conn]
