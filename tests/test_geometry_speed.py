@@ -143,11 +143,24 @@ def test_small_blocks_stay_numpy():
     points, conn = random_cells("hexahedron", n=G.KERNEL_MIN_CELLS)
     assert G._kernels(points, "hexahedron", conn) is not None
     assert G._kernels(points[:, :2], "hexahedron", conn) is None  # 3D cells need 3D points
-    # out-of-range indices keep numpy's behaviour (an IndexError), never a compiled out-of-bounds read
-    points, conn = random_cells("tetra", n=G.KERNEL_MIN_CELLS)
-    conn[5, 2] = len(points)
-    with pytest.raises(IndexError):
-        G.signed_measure(points, "tetra", conn)
+    # out-of-range indices: the kernels stop (None) before reading there and
+    # geometry keeps numpy's behaviour: an IndexError, or a negative index
+    # counted from the end
+    for t in TYPES:
+        points, conn = random_cells(t, n=G.KERNEL_MIN_CELLS)
+        bad = conn.copy()
+        bad[-5, 1] = len(points)
+        assert K.signed_measure(points, t, bad) is None and K.corner_dets(points, t, bad) is None
+        assert K.mirrored(points, t, bad, 1.0) is None and K.block_quality(points, t, bad, 1.0, 1.0) is None
+        for f in (G.signed_measure, G.corner_dets, G.mirrored_mask):
+            with pytest.raises(IndexError):
+                f(points, t, bad)
+        with pytest.raises(IndexError):
+            G._block_quality(points, t, bad, 1.0)
+        neg = conn.copy()
+        neg[7, 0] = -3
+        assert same(G.signed_measure(points, t, neg), G._signed_measure_np(points, t, neg))
+        assert G._block_quality(points, t, neg, 1.0) == G._block_quality_np(points, t, neg, 1.0)
 
 
 def _reference_figures(mesh, orientation):

@@ -57,12 +57,18 @@ def tables(cell_type: str):
 
 @_inline
 def _gather(points, conn, i, P):  # pragma: no cover - compiled
-    """P[j] = points[conn[i, j]] for the k nodes of cell i."""
+    """P[j] = points[conn[i, j]] for the k nodes of cell i; False (and nothing
+    read) if a node index is out of [0, N): the caller then stops, and the
+    wrapper returns None so that geometry falls back to numpy's behaviour."""
     g = points.shape[1]
+    N = points.shape[0]
     for j in range(conn.shape[1]):
         q = conn[i, j]
+        if q < 0 or q >= N:
+            return False
         for x in range(g):
             P[j, x] = points[q, x]
+    return True
 
 
 @_inline
@@ -225,7 +231,8 @@ def _quality_loop(points, conn, corners, faces, fsize, edges, orient, scale, inv
     n, k = conn.shape
     P = np.empty((k, points.shape[1]))
     for i in range(n):
-        _gather(points, conn, i, P)
+        if not _gather(points, conn, i, P):
+            return False
         bad = False
         best = np.inf
         for c in range(corners.shape[0]):
@@ -238,6 +245,7 @@ def _quality_loop(points, conn, corners, faces, fsize, edges, orient, scale, inv
         inv[i] = bad
         sj[i] = best * scale
         ar[i] = _aspect(P, edges)
+    return True
 
 
 @_inline
@@ -246,8 +254,10 @@ def _measure_loop(points, conn, faces, fsize, out):  # pragma: no cover - compil
     n, k = conn.shape
     P = np.empty((k, points.shape[1]))
     for i in range(n):
-        _gather(points, conn, i, P)
+        if not _gather(points, conn, i, P):
+            return False
         out[i] = _measure(P, k, faces, fsize)
+    return True
 
 
 # The two heavy kernels branch on the cell type to copies of their loop over
@@ -270,34 +280,34 @@ CTYPE = {"triangle": 0, "quad": 1, "tetra": 2, "pyramid": 3, "wedge": 4, "hexahe
 def _quality_kernel(points, conn, ctype, orient, scale, inv, sj, ar):  # pragma: no cover - compiled
     """_quality_loop over the tables of cell type ``ctype`` (``CTYPE``)."""
     if ctype == 0:
-        _quality_loop(points, conn, _TRI_C, _TRI_F, _TRI_S, _TRI_E, orient, scale, inv, sj, ar)
+        return _quality_loop(points, conn, _TRI_C, _TRI_F, _TRI_S, _TRI_E, orient, scale, inv, sj, ar)
     elif ctype == 1:
-        _quality_loop(points, conn, _QUAD_C, _QUAD_F, _QUAD_S, _QUAD_E, orient, scale, inv, sj, ar)
+        return _quality_loop(points, conn, _QUAD_C, _QUAD_F, _QUAD_S, _QUAD_E, orient, scale, inv, sj, ar)
     elif ctype == 2:
-        _quality_loop(points, conn, _TET_C, _TET_F, _NO_S, _TET_E, orient, scale, inv, sj, ar)
+        return _quality_loop(points, conn, _TET_C, _TET_F, _NO_S, _TET_E, orient, scale, inv, sj, ar)
     elif ctype == 3:
-        _quality_loop(points, conn, _PYR_C, _PYR_F, _PYR_S, _PYR_E, orient, scale, inv, sj, ar)
+        return _quality_loop(points, conn, _PYR_C, _PYR_F, _PYR_S, _PYR_E, orient, scale, inv, sj, ar)
     elif ctype == 4:
-        _quality_loop(points, conn, _WEDGE_C, _WEDGE_F, _WEDGE_S, _WEDGE_E, orient, scale, inv, sj, ar)
+        return _quality_loop(points, conn, _WEDGE_C, _WEDGE_F, _WEDGE_S, _WEDGE_E, orient, scale, inv, sj, ar)
     else:
-        _quality_loop(points, conn, _HEX_C, _HEX_F, _HEX_S, _HEX_E, orient, scale, inv, sj, ar)
+        return _quality_loop(points, conn, _HEX_C, _HEX_F, _HEX_S, _HEX_E, orient, scale, inv, sj, ar)
 
 
 @_kernel
 def _measure_kernel(points, conn, ctype, out):  # pragma: no cover - compiled
     """_measure_loop over the tables of cell type ``ctype`` (``CTYPE``)."""
     if ctype == 0:
-        _measure_loop(points, conn, _TRI_F, _TRI_S, out)
+        return _measure_loop(points, conn, _TRI_F, _TRI_S, out)
     elif ctype == 1:
-        _measure_loop(points, conn, _QUAD_F, _QUAD_S, out)
+        return _measure_loop(points, conn, _QUAD_F, _QUAD_S, out)
     elif ctype == 2:
-        _measure_loop(points, conn, _TET_F, _TET_S, out)
+        return _measure_loop(points, conn, _TET_F, _TET_S, out)
     elif ctype == 3:
-        _measure_loop(points, conn, _PYR_F, _PYR_S, out)
+        return _measure_loop(points, conn, _PYR_F, _PYR_S, out)
     elif ctype == 4:
-        _measure_loop(points, conn, _WEDGE_F, _WEDGE_S, out)
+        return _measure_loop(points, conn, _WEDGE_F, _WEDGE_S, out)
     else:
-        _measure_loop(points, conn, _HEX_F, _HEX_S, out)
+        return _measure_loop(points, conn, _HEX_F, _HEX_S, out)
 
 
 @_kernel
@@ -306,12 +316,14 @@ def _corner_dets_kernel(points, conn, corners, out):  # pragma: no cover - compi
     n, k = conn.shape
     P = np.empty((k, points.shape[1]))
     for i in range(n):
-        _gather(points, conn, i, P)
+        if not _gather(points, conn, i, P):
+            return False
         for c in range(corners.shape[0]):
             if corners.shape[1] == 3:
                 out[i, c] = _det2(P, corners[c, 0], corners[c, 1], corners[c, 2])
             else:
                 out[i, c] = _det3(P, corners[c, 0], corners[c, 1], corners[c, 2], corners[c, 3])
+    return True
 
 
 @_kernel
@@ -320,7 +332,8 @@ def _mirrored_kernel(points, conn, corners, orient, out):  # pragma: no cover - 
     n, k = conn.shape
     P = np.empty((k, points.shape[1]))
     for i in range(n):
-        _gather(points, conn, i, P)
+        if not _gather(points, conn, i, P):
+            return False
         allneg = True
         for c in range(corners.shape[0]):
             if corners.shape[1] == 3:
@@ -331,10 +344,11 @@ def _mirrored_kernel(points, conn, corners, orient, out):  # pragma: no cover - 
                 allneg = False
                 break
         out[i] = allneg
-
+    return True
 
 
 # ---------------------------------------------------------------- wrappers
+# Each returns None when a node index is out of range (nothing is read there).
 
 
 def _args(points, conn):
@@ -347,8 +361,8 @@ def block_quality(points, cell_type, conn, orient, scale):
     points, conn = _args(points, conn)
     n = len(conn)
     inv, sj, ar = np.empty(n, np.bool_), np.empty(n), np.empty(n)
-    if n:
-        _quality_kernel(points, conn, CTYPE[cell_type], float(orient), float(scale), inv, sj, ar)
+    if n and not _quality_kernel(points, conn, CTYPE[cell_type], float(orient), float(scale), inv, sj, ar):
+        return None
     return inv, sj, ar
 
 
@@ -356,8 +370,8 @@ def signed_measure(points, cell_type, conn):
     """(n,) float64 signed area (points (N, 2), 2D cells) or volume (3D cells)."""
     points, conn = _args(points, conn)
     out = np.empty(len(conn))
-    if len(conn):
-        _measure_kernel(points, conn, CTYPE[cell_type], out)
+    if len(conn) and not _measure_kernel(points, conn, CTYPE[cell_type], out):
+        return None
     return out
 
 
@@ -366,8 +380,8 @@ def corner_dets(points, cell_type, conn):
     points, conn = _args(points, conn)
     corners = tables(cell_type)[0]
     out = np.empty((len(conn), len(corners)))
-    if len(conn):
-        _corner_dets_kernel(points, conn, corners, out)
+    if len(conn) and not _corner_dets_kernel(points, conn, corners, out):
+        return None
     return out
 
 
@@ -376,6 +390,6 @@ def mirrored(points, cell_type, conn, orient):
     points, conn = _args(points, conn)
     corners = tables(cell_type)[0]
     out = np.empty(len(conn), np.bool_)
-    if len(conn):
-        _mirrored_kernel(points, conn, corners, float(orient), out)
+    if len(conn) and not _mirrored_kernel(points, conn, corners, float(orient), out):
+        return None
     return out

@@ -26,19 +26,26 @@ KERNEL_MIN_CELLS = 4096
 def _kernels(points: np.ndarray, cell_type: str, conn: np.ndarray):
     """The :mod:`._gkernels` module if this block takes the compiled path, else None:
     a large float64 block of planar 2D cells (points (N, 2)) or 3D cells
-    (points (N, 3)) with in-range node indices (anything else keeps numpy's
-    behaviour, errors included)."""
+    (points (N, 3)). The kernels check the node indices as they go and return
+    None on one out of range, and the caller then takes the numpy path, so
+    anything unusual keeps numpy's behaviour, errors included."""
     if len(conn) < KERNEL_MIN_CELLS or points.ndim != 2 or points.dtype != np.float64:
         return None
     if conn.ndim != 2 or conn.dtype.kind not in "iu" or conn.shape[1] != C.NUM_NODES[cell_type]:
         return None
     if points.shape[1] != (2 if C.CELL_DIM[cell_type] == 2 else 3) or C.CELL_DIM[cell_type] not in (2, 3):
         return None
-    if conn.min() < 0 or conn.max() >= len(points):
-        return None
     from . import _gkernels
 
     return _gkernels
+
+
+def _compiled(name: str, points, cell_type, conn, *args):
+    """The result of ``_gkernels.<name>(points, cell_type, conn, *args)``, or
+    None where the numpy formulation must answer (small or unusual block, or
+    a node index out of range)."""
+    K = _kernels(points, cell_type, conn)
+    return None if K is None else getattr(K, name)(points, cell_type, conn, *args)
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -67,10 +74,8 @@ def corner_dets(points: np.ndarray, cell_type: str, conn: np.ndarray) -> np.ndar
     positive for a valid cell. 2D cells in 2D give the z cross product; 2D cells
     in 3D give the dot of the corner normal with the cell's mean normal (>= 0).
     """
-    K = _kernels(points, cell_type, conn)
-    if K is not None:
-        return K.corner_dets(points, cell_type, conn)
-    return _corner_dets_np(points, cell_type, conn)
+    r = _compiled("corner_dets", points, cell_type, conn)
+    return r if r is not None else _corner_dets_np(points, cell_type, conn)
 
 
 def _corner_dets_np(points, cell_type, conn):
@@ -97,10 +102,8 @@ def signed_measure(points: np.ndarray, cell_type: str, conn: np.ndarray) -> np.n
     outward faces, each face split into triangles around its centroid (exact for
     planar faces, consistent for warped ones). Surfaces: unsigned area.
     """
-    K = _kernels(points, cell_type, conn)
-    if K is not None:
-        return K.signed_measure(points, cell_type, conn)
-    return _signed_measure_np(points, cell_type, conn)
+    r = _compiled("signed_measure", points, cell_type, conn)
+    return r if r is not None else _signed_measure_np(points, cell_type, conn)
 
 
 def _signed_measure_np(points, cell_type, conn):
@@ -269,9 +272,9 @@ MIRROR = {
 def mirrored_mask(points, cell_type, conn, orientation: float = 1.0) -> np.ndarray:
     """(n,) bool: cells whose corner Jacobians are *all* negative (times
     ``orientation``): mirror images of valid cells, not folded ones."""
-    K = _kernels(points, cell_type, conn)
-    if K is not None:
-        return K.mirrored(points, cell_type, conn, orientation)
+    r = _compiled("mirrored", points, cell_type, conn, orientation)
+    if r is not None:
+        return r
     return ((corner_dets(points, cell_type, conn) * orientation) < 0).all(axis=1)
 
 
@@ -314,10 +317,10 @@ def _block_quality(points, cell_type, conn, orientation, chunk=131072):
     reduced over the same chunks as there (so NaN, which a chunk's min / max
     propagates and the running Python min / max then skips, acts alike).
     """
-    K = _kernels(points, cell_type, conn)
-    if K is None:
+    r = _compiled("block_quality", points, cell_type, conn, orientation, _quality_scale(cell_type))
+    if r is None:
         return _block_quality_np(points, cell_type, conn, orientation, chunk)
-    inv, sj, ar = K.block_quality(points, cell_type, conn, orientation, _quality_scale(cell_type))
+    inv, sj, ar = r
     msj, mar = np.inf, 0.0
     for s in range(0, len(conn), chunk):
         msj = min(msj, float(sj[s:s + chunk].min()))
