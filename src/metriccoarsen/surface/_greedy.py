@@ -501,7 +501,7 @@ def _edge_cost(a, b, P, QM, cls, fnb, qscale, sw, X):
 
 # --------------------------------------------------------------------------- queue
 # Bucket priority queue: costs are binned by log2 with RES bins per octave
-# (bin width 2^(1/16) - 1 = 4.4 %); each bin is a stack of blocks of BLOCK
+# (RES = 2: bin width 2^(1/2) - 1 = 41 %); each bin is a stack of blocks of BLOCK
 # entries (key = a << 32 | b with a < b, version stamp ver[a] << 32 | ver[b] at
 # push time), so pushes and pops walk memory sequentially. Within a bin the
 # order is the reverse push order, deterministic. A removed point's version is
@@ -517,8 +517,17 @@ def _edge_cost(a, b, P, QM, cls, fnb, qscale, sw, X):
 # incref/decref of each (measured with perf: 30 % of the sweep before).
 # Queue scalars in the state array: st[0] entries, st[8] lowest possibly
 # non-empty bin, st[9] head of the list of free blocks, st[11] free blocks.
+# Why wide bins: the sweep is bound by cache misses on the records of the
+# points it visits (perf: the hot loads are refs, T, P, QM and ver). Within a
+# bin the newest entries come first, and they are the edges just pushed around
+# the last collapse, or the initial fill in Z-order: the wider the bin, the more
+# the sweep stays where its data is in cache. Measured at 500k -> 50k faces on
+# one thread (CPU time, same run as fast-simplification): 16 bins per octave
+# 2.9-3.1x fast-simplification, 4 bins 2.6-2.7x, 2 bins 2.1x, 1 bin 1.9-2.0x;
+# Hausdorff max 1.08e-4, 1.02e-4, 1.04e-4, 1.18e-4 of the diagonal; 1 bin per
+# octave doubled bunny's max at 50 % (1.4e-3 against 4.3e-4), 2 bins did not.
 
-RES = 16
+RES = 2
 LOG2_CMIN = -60.0
 NBINS = 1 + 120 * RES
 NGROUPS = (NBINS + 63) // 64  # gocc[g]: non-empty bins among 64 g .. 64 g + 63
