@@ -15,7 +15,7 @@ _compiled = {}
 
 #: small helpers of the kernels, compiled with inline="always" on first use
 #: (replaced in the module namespace, where the kernels look them up)
-_INLINE = ("_sort_small", "_find_or_add", "_grow", "_apply_reason")
+_INLINE = ("_sort_small", "_find_or_add", "_find", "_grow", "_apply_reason")
 
 
 def _get(name):
@@ -318,6 +318,21 @@ def _find_or_add(key, w, head, nxt, rows, nid):  # pragma: no cover - compiled, 
     return nid
 
 
+def _find(key, w, head, nxt, rows):  # pragma: no cover - compiled, inlined
+    """Id of the row key[:w], -1 when absent."""
+    i = head[key[0]]
+    while i >= 0:
+        same = True
+        for j in range(1, w):
+            if rows[i, j] != key[j]:
+                same = False
+                break
+        if same:
+            return i
+        i = nxt[i]
+    return -1
+
+
 def _grow(rows, nxt, nid, need):  # pragma: no cover - compiled, inlined
     """rows / nxt with room for ``need`` more rows after the first nid (doubled)."""
     if nid + need <= len(nxt):
@@ -455,7 +470,7 @@ def _face_check_py(N, dim, FT, FS, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, 
     """
     W4 = 4
     head = np.full(N + 1, -1, np.int64)
-    cap = max(2 * (len(oc) + len(rc)) + len(fc), 16)
+    cap = max(2 * len(oc) + len(fc), 16)
     rows = np.empty((cap, W4), np.int32)
     nxt = np.empty(cap, np.int64)
     nid = 0
@@ -540,35 +555,7 @@ def _face_check_py(N, dim, FT, FS, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, 
                     en += 1
                 done[j] = True
     mo = e
-    # rest and new faces, facets
-    mr = 0
-    for i in range(len(rc)):
-        mr += NF[rt[i]]
-    r_id = np.empty(mr, np.int64)
-    e = 0
-    for i in range(len(rc)):
-        if nid + 12 > len(nxt):
-            rows, nxt = _grow(rows, nxt, nid, 12)
-        t = rt[i]
-        for f in range(NF[t]):
-            m = FS[t, f]
-            ok = True
-            for j in range(W4):
-                if j < m:
-                    key[j] = rc[i, FT[t, f, j]]
-                    if not inP[key[j]]:
-                        ok = False
-                        break
-                else:
-                    key[j] = N
-            if not ok:
-                continue
-            _sort_small(key, m)
-            r_id[e] = _find_or_add(key, W4, head, nxt, rows, nid)
-            if r_id[e] == nid:
-                nid += 1
-            e += 1
-    mr = e
+    # new faces, facets
     e = en
     for i in range(len(nc)):
         if done[i]:
@@ -621,6 +608,33 @@ def _face_check_py(N, dim, FT, FS, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, 
         f_own[e] = fo[i]
         e += 1
     mf = e
+    # rest faces: looked up only (a face of them alone is in no list)
+    mr = 0
+    for i in range(len(rc)):
+        mr += NF[rt[i]]
+    r_id = np.empty(mr, np.int64)
+    e = 0
+    for i in range(len(rc)):
+        t = rt[i]
+        for f in range(NF[t]):
+            m = FS[t, f]
+            ok = True
+            for j in range(W4):
+                if j < m:
+                    key[j] = rc[i, FT[t, f, j]]
+                    if not inP[key[j]]:
+                        ok = False
+                        break
+                else:
+                    key[j] = N
+            if not ok:
+                continue
+            _sort_small(key, m)
+            x = _find(key, W4, head, nxt, rows)
+            if x >= 0:
+                r_id[e] = x
+                e += 1
+    mr = e
     # counts, boundary images, owners
     cnt_old = np.zeros(nid, np.int32)
     cnt_new = np.zeros(nid, np.int32)
@@ -889,3 +903,55 @@ def region(old_conn, N, indptr, indices, cur, removed_ids, n_cells):
     cm = _get("region")(c64(old_conn).reshape(len(old_conn), -1), int(N), c64(indptr), c64(indices), c64(cur),
                         c64(removed_ids), int(n_cells))
     return np.flatnonzero(cm)
+
+
+def _star_pairs_py(indptr, indices, alive, conn, ctype, adj, u, v):  # pragma: no cover - compiled
+    """(candidate, star cell) pairs of one collapse round and their edge flags.
+
+    indptr, indices : the input point -> cell CSR; alive : (n_cells,) bool;
+    conn : (n_cells, W) int64; ctype : (n_cells,) int8; adj : (n_types, 8, 8)
+    bool local edges; u, v : (q,) int64 removed / kept point of each
+    candidate. Returns (pc, which, edge): the alive cells around each u in CSR
+    order, the candidate of each, and whether (u, v) is an edge of the cell
+    (first local position of u and of v, as ``argmax`` of the comparisons).
+    """
+    q = len(u)
+    tot = 0
+    for i in range(q):
+        for p in range(indptr[u[i]], indptr[u[i] + 1]):
+            if alive[indices[p]]:
+                tot += 1
+    pc = np.empty(tot, np.int64)
+    which = np.empty(tot, np.int64)
+    edge = np.zeros(tot, np.bool_)
+    W = conn.shape[1]
+    e = 0
+    for i in range(q):
+        a, b = u[i], v[i]
+        for p in range(indptr[a], indptr[a + 1]):
+            c = indices[p]
+            if not alive[c]:
+                continue
+            pc[e] = c
+            which[e] = i
+            pu = -1
+            pv = -1
+            for j in range(W):
+                x = conn[c, j]
+                if x == a and pu < 0:
+                    pu = j
+                if x == b and pv < 0:
+                    pv = j
+            if pv >= 0:
+                edge[e] = adj[ctype[c], pu if pu >= 0 else 0, pv]
+            e += 1
+    return pc, which, edge
+
+
+_PY["star_pairs"] = _star_pairs_py
+
+
+def star_pairs(indptr, indices, alive, conn, ctype, adj, u, v):
+    """(pc, which, edge) of one collapse round; see ``_star_pairs_py``."""
+    c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
+    return _get("star_pairs")(c64(indptr), c64(indices), alive, conn, ctype, adj, c64(u), c64(v))

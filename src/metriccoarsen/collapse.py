@@ -725,15 +725,7 @@ def collapse(
         if len(ci) == 0:
             break
         u, v = remove[ci], keep[ci]
-        pos, which = _expand_rows(indptr, u)
-        pc = indices[pos]
-        okc = st.alive[pc]
-        pc, which = pc[okc], which[okc]
-        cc = np.take(st.conn, pc, axis=0)
-        pu = (cc == u[which, None]).argmax(axis=1)
-        hasv = cc == v[which, None]
-        pv = hasv.argmax(axis=1)
-        edge = hasv.any(axis=1) & _ADJ[st.ctype[pc], pu, pv]
+        pc, which, edge = _star_pairs(indptr, indices, st, u, v)
         has_edge = np.bincount(which[edge], minlength=len(ci)) > 0
         fail = np.zeros(m, bool)
         fail[ci[~has_edge]] = True
@@ -872,6 +864,27 @@ def collapse(
         facet_parent=fpar,
         rounds=rounds,
     )
+
+
+def _star_pairs(indptr, indices, st, u, v):
+    """(candidate, star cell) pairs of a round: (pc, which, edge), the alive
+    cells around each removed point u (CSR order), the candidate of each and
+    whether (u, v) is an edge of the cell. From ``_CHECK_KERNEL_MIN_CELLS``
+    candidates on, one compiled pass (``_ckernels.star_pairs``)."""
+    if len(u) >= _CHECK_KERNEL_MIN_CELLS:
+        from ._ckernels import star_pairs
+
+        return star_pairs(indptr, indices, st.alive, st.conn, st.ctype, _ADJ, u, v)
+    pos, which = _expand_rows(indptr, u)
+    pc = indices[pos]
+    okc = st.alive[pc]
+    pc, which = pc[okc], which[okc]
+    cc = np.take(st.conn, pc, axis=0)
+    pu = (cc == u[which, None]).argmax(axis=1)
+    hasv = cc == v[which, None]
+    pv = hasv.argmax(axis=1)
+    edge = hasv.any(axis=1) & _ADJ[st.ctype[pc], pu, pv]
+    return pc, which, edge
 
 
 def _boundary_faces(mesh, st, dim):
@@ -1028,8 +1041,10 @@ def _check(st, mesh, points, rec, sub, remap, indptr, indices, dim, surface, ori
     N = st.N
     nG = len(sub)
     a = sub[rec["Aown"]]
-    Acells, Aown = rec["Acells"][a], rec["Aown"][a]
-    old_conn, old_type, kind = rec["old_conn"][a], rec["old_type"][a], rec["kind"][a]
+    # (the whole record, the first check of a round: no copies)
+    pick = (lambda x: x) if a.all() else (lambda x: x[a])  # noqa: E731
+    Acells, Aown = pick(rec["Acells"]), pick(rec["Aown"])
+    old_conn, old_type, kind = pick(rec["old_conn"]), pick(rec["old_type"]), pick(rec["kind"])
     van = kind == VANISH
     f = sub[rec["fown"]] if len(rec["fa"]) else np.zeros(0, bool)
     fa, fkind, fown = rec["fa"][f], rec["fkind"][f], rec["fown"][f]
@@ -1090,7 +1105,7 @@ def _check(st, mesh, points, rec, sub, remap, indptr, indices, dim, surface, ori
     # affect an open group are unchanged, the rest is never built.
     open_ = final[Aown] < 0
     inP = np.zeros(N + 1, bool)
-    inP[old_conn[open_].ravel()] = True
+    inP[(old_conn if open_.all() else old_conn[open_]).ravel()] = True
     if len(fa):
         inP[st.fconn[fa[final[fown] < 0]].ravel()] = True
     inP[N] = True  # the padding sentinel
