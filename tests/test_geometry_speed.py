@@ -119,6 +119,10 @@ def test_block_quality_per_cell(cell_type, make):
         inv, sj2, ar2 = K.block_quality(points, cell_type, conn, o, G._quality_scale(cell_type))
         assert same(inv, bad) and same(sj2, sj) and same(ar2, ar)
         assert G._block_quality(points, cell_type, conn, o) == G._block_quality_np(points, cell_type, conn, o)
+        # the fused pass: the same quality and the signed measures
+        inv, sj2, ar2, vol = K.block_quality(points, cell_type, conn, o, G._quality_scale(cell_type), True)
+        assert same(inv, bad) and same(sj2, sj) and same(ar2, ar)
+        assert same(vol, G._signed_measure_np(points, cell_type, conn))
 
 
 @pytest.mark.parametrize("cell_type", TYPES)
@@ -172,6 +176,32 @@ def _reference_figures(mesh, orientation):
     mar = max([0.0] + [v[2] for v in q.values()])
     tot = float(sum(abs(G._signed_measure_np(mesh.points, b.type, b.data)).sum() for b in mesh.cells if len(b)))
     return {"inverted_cells": inv, "min_scaled_jacobian": msj, "max_aspect_ratio": mar}, tot
+
+
+def _reference_sums(mesh):
+    return tuple((float(v.sum()), float(abs(v).sum()))
+                 for v in (G._signed_measure_np(mesh.points, b.type, b.data) for b in mesh.cells if len(b)))
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_quality_pass_keeps_measures(dim):
+    """quality_summary of a mesh whose measures are unknown computes them in
+    its compiled pass; total_measure and mesh_orientation then reuse them."""
+    from metriccoarsen.hierarchy import total_measure
+
+    mesh = structured_hybrid(30000, dim=dim)
+    assert G._cached_sums(mesh) is None
+    q = G.quality_summary(mesh, orientation=1.0)
+    ref = _reference_sums(mesh)
+    assert G._cached_sums(mesh) == ref
+    assert q == _reference_figures(mesh, 1.0)[0]
+    assert total_measure(mesh) == float(sum(a for _, a in ref))
+    assert G.mesh_orientation(mesh) == 1.0
+    # a small mesh stays in numpy and caches nothing in the quality pass
+    small = structured_hybrid(2000, dim=dim)
+    G.quality_summary(small, orientation=1.0)
+    assert G._cached_sums(small) is None
+    assert G.block_measure_sums(small) == _reference_sums(small)
 
 
 @pytest.mark.parametrize("dim", [2, 3])

@@ -223,11 +223,14 @@ def _measure(P, k, faces, fsize):  # pragma: no cover - compiled
 
 
 @_inline
-def _quality_loop(points, conn, corners, faces, fsize, edges, orient, scale, inv, sj, ar):  # pragma: no cover
+def _quality_loop(points, conn, corners, faces, fsize, mfsize, edges, orient, scale,
+                  inv, sj, ar, vol):  # pragma: no cover - compiled
     """Per cell of a planar 2D (points (N, 2)) or 3D block: inv (n,) bool a
     non-positive oriented corner determinant or (3D, not tetra: fsize non-empty)
     sub-tet; sj (n,) minimum scaled corner Jacobian times ``scale``; ar (n,)
-    aspect ratio. As geometry._cells_quality_np."""
+    aspect ratio (as geometry._cells_quality_np); and, if ``vol`` has n
+    entries (else 0), the signed measure over the faces ``mfsize`` (as
+    _measure_loop), from the same gathered nodes."""
     n, k = conn.shape
     P = np.empty((k, points.shape[1]))
     for i in range(n):
@@ -245,6 +248,8 @@ def _quality_loop(points, conn, corners, faces, fsize, edges, orient, scale, inv
         inv[i] = bad
         sj[i] = best * scale
         ar[i] = _aspect(P, edges)
+        if vol.shape[0] > 0:
+            vol[i] = _measure(P, k, faces, mfsize)
     return True
 
 
@@ -277,20 +282,22 @@ CTYPE = {"triangle": 0, "quad": 1, "tetra": 2, "pyramid": 3, "wedge": 4, "hexahe
 
 
 @_kernel
-def _quality_kernel(points, conn, ctype, orient, scale, inv, sj, ar):  # pragma: no cover - compiled
+def _quality_kernel(points, conn, ctype, orient, scale, inv, sj, ar, vol):  # pragma: no cover - compiled
     """_quality_loop over the tables of cell type ``ctype`` (``CTYPE``)."""
     if ctype == 0:
-        return _quality_loop(points, conn, _TRI_C, _TRI_F, _TRI_S, _TRI_E, orient, scale, inv, sj, ar)
+        return _quality_loop(points, conn, _TRI_C, _TRI_F, _TRI_S, _TRI_S, _TRI_E, orient, scale, inv, sj, ar, vol)
     elif ctype == 1:
-        return _quality_loop(points, conn, _QUAD_C, _QUAD_F, _QUAD_S, _QUAD_E, orient, scale, inv, sj, ar)
+        return _quality_loop(points, conn, _QUAD_C, _QUAD_F, _QUAD_S, _QUAD_S, _QUAD_E, orient, scale,
+                             inv, sj, ar, vol)
     elif ctype == 2:
-        return _quality_loop(points, conn, _TET_C, _TET_F, _NO_S, _TET_E, orient, scale, inv, sj, ar)
+        return _quality_loop(points, conn, _TET_C, _TET_F, _NO_S, _TET_S, _TET_E, orient, scale, inv, sj, ar, vol)
     elif ctype == 3:
-        return _quality_loop(points, conn, _PYR_C, _PYR_F, _PYR_S, _PYR_E, orient, scale, inv, sj, ar)
+        return _quality_loop(points, conn, _PYR_C, _PYR_F, _PYR_S, _PYR_S, _PYR_E, orient, scale, inv, sj, ar, vol)
     elif ctype == 4:
-        return _quality_loop(points, conn, _WEDGE_C, _WEDGE_F, _WEDGE_S, _WEDGE_E, orient, scale, inv, sj, ar)
+        return _quality_loop(points, conn, _WEDGE_C, _WEDGE_F, _WEDGE_S, _WEDGE_S, _WEDGE_E, orient, scale,
+                             inv, sj, ar, vol)
     else:
-        return _quality_loop(points, conn, _HEX_C, _HEX_F, _HEX_S, _HEX_E, orient, scale, inv, sj, ar)
+        return _quality_loop(points, conn, _HEX_C, _HEX_F, _HEX_S, _HEX_S, _HEX_E, orient, scale, inv, sj, ar, vol)
 
 
 @_kernel
@@ -355,15 +362,17 @@ def _args(points, conn):
     return np.ascontiguousarray(points, dtype=np.float64), np.ascontiguousarray(conn, dtype=np.int64)
 
 
-def block_quality(points, cell_type, conn, orient, scale):
-    """(inv (n,) bool, sj (n,) float64, ar (n,) float64) per cell; see ``_quality_kernel``.
-    points : (N, 2) for 2D cells, (N, 3) for 3D cells; conn : (n, k) int."""
+def block_quality(points, cell_type, conn, orient, scale, measure=False):
+    """(inv (n,) bool, sj (n,) float64, ar (n,) float64) per cell, and with
+    ``measure`` also the (n,) signed measures (as :func:`signed_measure`) from
+    the same pass; see ``_quality_loop``. points : (N, 2) for 2D cells, (N, 3)
+    for 3D cells; conn : (n, k) int."""
     points, conn = _args(points, conn)
     n = len(conn)
-    inv, sj, ar = np.empty(n, np.bool_), np.empty(n), np.empty(n)
-    if n and not _quality_kernel(points, conn, CTYPE[cell_type], float(orient), float(scale), inv, sj, ar):
+    inv, sj, ar, vol = np.empty(n, np.bool_), np.empty(n), np.empty(n), np.empty(n if measure else 0)
+    if n and not _quality_kernel(points, conn, CTYPE[cell_type], float(orient), float(scale), inv, sj, ar, vol):
         return None
-    return inv, sj, ar
+    return (inv, sj, ar, vol) if measure else (inv, sj, ar)
 
 
 def signed_measure(points, cell_type, conn):

@@ -200,26 +200,36 @@ def min_angle_deg(points: np.ndarray, cell_type: str, conn: np.ndarray) -> np.nd
 _MEASURE_SUMS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 
+def _cached_sums(mesh):
+    try:
+        return _MEASURE_SUMS.get(mesh)
+    except TypeError:  # not weak-referenceable: no cache
+        return None
+
+
+def _store_sums(mesh, sums: tuple) -> tuple:
+    try:
+        _MEASURE_SUMS[mesh] = sums
+    except TypeError:
+        pass
+    return sums
+
+
+def _sums_of(v: np.ndarray) -> tuple:
+    """(signed sum, absolute sum) of a block's (n,) signed measures."""
+    return float(v.sum()), float(abs(v).sum())
+
+
 def block_measure_sums(mesh) -> tuple:
     """((signed sum, absolute sum) of :func:`signed_measure`, as Python floats)
     per non-empty cell block of ``mesh``, computed once per mesh object
-    (``mesh_orientation`` and ``hierarchy.total_measure`` of the same mesh
-    share them)."""
-    try:
-        return _MEASURE_SUMS[mesh]
-    except (KeyError, TypeError):
-        pass
-    out = []
-    for b in mesh.cells:
-        if len(b):
-            v = signed_measure(mesh.points, b.type, b.data)
-            out.append((float(v.sum()), float(abs(v).sum())))
-    out = tuple(out)
-    try:
-        _MEASURE_SUMS[mesh] = out
-    except TypeError:  # not weak-referenceable: no cache
-        pass
-    return out
+    (``mesh_orientation``, ``quality_summary``'s compiled pass and
+    ``hierarchy.total_measure`` of the same mesh share them)."""
+    sums = _cached_sums(mesh)
+    if sums is None:
+        sums = _store_sums(mesh, tuple(_sums_of(signed_measure(mesh.points, b.type, b.data))
+                                       for b in mesh.cells if len(b)))
+    return sums
 
 
 def mesh_orientation(mesh) -> float:
@@ -242,19 +252,32 @@ def inverted_mask(points: np.ndarray, cell_type: str, conn: np.ndarray, orientat
 
 def quality_summary(mesh, orientation: float | None = None) -> dict:
     """``inverted_cells``, ``min_scaled_jacobian``, ``max_aspect_ratio`` of a mesh
-    (2D: inverted relative to ``orientation``, default the mesh's own)."""
+    (2D: inverted relative to ``orientation``, default the mesh's own).
+
+    When every block takes the compiled path and the mesh's measures are not
+    known yet, the same pass also yields them (kept for
+    :func:`block_measure_sums`: ``info`` of a level and its lost volume share
+    one pass over the cells).
+    """
     if orientation is None:
         orientation = mesh_orientation(mesh)
-    inv = 0
-    msj = np.inf
-    mar = 0.0
-    for b in mesh.cells:
-        if not len(b):
-            continue
-        i, sj, ar = _block_quality(mesh.points, b.type, b.data, orientation if mesh.gdim == 2 else 1.0)
+    o = orientation if mesh.gdim == 2 else 1.0
+    blocks = [b for b in mesh.cells if len(b)]
+    fused = _cached_sums(mesh) is None and all(_kernels(mesh.points, b.type, b.data) is not None for b in blocks)
+    inv, msj, mar, sums = 0, np.inf, 0.0, []
+    for b in blocks:
+        r = _compiled("block_quality", mesh.points, b.type, b.data, o, _quality_scale(b.type), True) if fused else None
+        if r is None:
+            fused = False
+            i, sj, ar = _block_quality(mesh.points, b.type, b.data, o)
+        else:
+            i, sj, ar = _reduce_quality(*r[:3])
+            sums.append(_sums_of(r[3]))
         inv += i
         msj = min(msj, sj)
         mar = max(mar, ar)
+    if fused:
+        _store_sums(mesh, tuple(sums))
     return {"inverted_cells": inv, "min_scaled_jacobian": msj, "max_aspect_ratio": mar}
 
 
@@ -320,9 +343,15 @@ def _block_quality(points, cell_type, conn, orientation, chunk=131072):
     r = _compiled("block_quality", points, cell_type, conn, orientation, _quality_scale(cell_type))
     if r is None:
         return _block_quality_np(points, cell_type, conn, orientation, chunk)
-    inv, sj, ar = r
+    return _reduce_quality(*r, chunk=chunk)
+
+
+def _reduce_quality(inv, sj, ar, chunk=131072):
+    """(count, min, max) of per-cell (inverted, scaled Jacobian, aspect ratio),
+    chunk by chunk as :func:`_block_quality_np` (a chunk's NaN min / max is
+    skipped by the running Python min / max)."""
     msj, mar = np.inf, 0.0
-    for s in range(0, len(conn), chunk):
+    for s in range(0, len(sj), chunk):
         msj = min(msj, float(sj[s:s + chunk].min()))
         mar = max(mar, float(ar[s:s + chunk].max()))
     return int(inv.sum()), msj, mar
