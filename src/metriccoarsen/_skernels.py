@@ -86,14 +86,16 @@ def _union(parent, u, v):  # pragma: no cover - compiled
 
 
 @numba.njit(**_JIT)
-def end_components(nE, Q, qe, elig):  # pragma: no cover - compiled
+def end_components(nE, Q, qe, elig, proto):  # pragma: no cover - compiled
     """(2 nE,) int64 component label of every edge-end node, the ends linked
     across the quad faces.
 
     Q (F, 4) int64 quad faces ``f0 f1 f2 f3`` (cyclic), qe (F, 4) int64 the
     edge ids of f0-f1, f1-f2, f2-f3, f3-f0 (faces with a -1 are skipped);
     elig (nE,) bool, or (0,) for all edges: a pair of opposite edges links
-    only when both are eligible. Across a face, ``f0 ~ f3`` and ``f1 ~ f2``
+    only when both are eligible. proto (0,) int32 or int64: the integer type
+    of the work arrays and of the labels (int32 halves the memory traffic of
+    the random accesses; needs 2 nE < 2**31). Across a face, ``f0 ~ f3`` and ``f1 ~ f2``
     (pair f0-f1 / f2-f3) and ``f1 ~ f0``, ``f2 ~ f3`` (pair f1-f2 / f3-f0).
 
     Labels are numbered in the order of every component's smallest node, as
@@ -101,7 +103,9 @@ def end_components(nE, Q, qe, elig):  # pragma: no cover - compiled
     """
     nn = 2 * nE
     use = elig.shape[0] == nE
-    parent = np.arange(nn)
+    parent = np.empty(nn, proto.dtype)
+    for v in range(nn):
+        parent[v] = v
     for f in range(Q.shape[0]):
         e01 = qe[f, 0]
         e12 = qe[f, 1]
@@ -123,8 +127,8 @@ def end_components(nE, Q, qe, elig):  # pragma: no cover - compiled
             sb = 1 if f0 > f3 else 0  # end bit of f0 (f1's partner) in e30
             _union(parent, 2 * e12 + sa, 2 * e30 + sb)
             _union(parent, 2 * e12 + 1 - sa, 2 * e30 + 1 - sb)
-    lab = np.empty(nn, np.int64)
-    rl = np.full(nn, -1, np.int64)  # label of each root
+    lab = np.empty(nn, proto.dtype)
+    rl = np.full(nn, -1, proto.dtype)  # label of each root
     k = 0
     for v in range(nn):
         r = _find(parent, v)
@@ -201,26 +205,24 @@ def rank_ends(lab, pe):  # pragma: no cover - compiled
     """
     m = pe.shape[0]
     K = lab.shape[0]
-    partner = np.full(K, -1, np.int64)
-    lo = np.empty(m, np.int64)
+    partner = np.full(K, -1, lab.dtype)
     unique_partner = True
     for i in range(m):
-        c0 = lab[2 * pe[i]]
-        c1 = lab[2 * pe[i] + 1]
-        if c1 < c0:
-            c0, c1 = c1, c0
-        lo[i] = c0
-        if partner[c0] < 0:
-            partner[c0] = c1
-        elif partner[c0] != c1:
+        x = lab[2 * pe[i]]
+        y = lab[2 * pe[i] + 1]
+        if y < x:
+            x, y = y, x
+        if partner[x] < 0:
+            partner[x] = y
+        elif partner[x] != y:
             unique_partner = False
     if not unique_partner:
-        c0 = np.empty(m, np.int64)
-        c1 = np.empty(m, np.int64)
+        l0 = np.empty(m, np.int64)
+        l1 = np.empty(m, np.int64)
         for i in range(m):
-            c0[i] = lab[2 * pe[i]]
-            c1[i] = lab[2 * pe[i] + 1]
-        return rank_pairs(c0, c1, K)
+            l0[i] = lab[2 * pe[i]]
+            l1[i] = lab[2 * pe[i] + 1]
+        return rank_pairs(l0, l1, K)
     rank = partner  # reused: rank of every smaller label in use
     k = 0
     for c in range(K):
@@ -229,7 +231,7 @@ def rank_ends(lab, pe):  # pragma: no cover - compiled
             k += 1
     ids = np.empty(m, np.int64)
     for i in range(m):
-        ids[i] = rank[lo[i]]
+        ids[i] = rank[min(lab[2 * pe[i]], lab[2 * pe[i] + 1])]
     return ids, k
 
 
@@ -249,54 +251,60 @@ def piece_sides(piece, pe, lab, E, P, n):  # pragma: no cover - compiled
     is the A (B) point of another edge of the same piece.
     """
     m = piece.shape[0]
+    # first entry and entry count of every piece
     first = np.full(P, -1, np.int64)
+    start = np.zeros(P + 1, np.int64)
     for i in range(m):
-        if first[piece[i]] < 0:
-            first[piece[i]] = i
+        p = piece[i]
+        if first[p] < 0:
+            first[p] = i
+        start[p + 1] += 1
+    for p in range(P):
+        start[p + 1] += start[p]
+    # sides of every entry, also written grouped by piece (counting sort) so
+    # that the per-piece passes below read sequentially
     a_pt = np.empty(m, np.int64)
     b_pt = np.empty(m, np.int64)
     bad = np.zeros(P, np.bool_)
+    sa = np.empty(m, np.int64)
+    sb = np.empty(m, np.int64)
+    si = np.empty(m, np.int64)
+    pos = start[:-1].copy()
     for i in range(m):
         p = piece[i]
         e = pe[i]
         ref = lab[2 * pe[first[p]]]
         s = 0 if lab[2 * e] == ref else 1
-        a_pt[i] = E[e, s]
-        b_pt[i] = E[e, 1 - s]
+        x = E[e, s]
+        y = E[e, 1 - s]
+        a_pt[i] = x
+        b_pt[i] = y
         if lab[2 * e] == lab[2 * e + 1]:
             bad[p] = True
-    # entries grouped by piece (counting sort), then per piece: point counts
-    start = np.zeros(P + 1, np.int64)
-    for i in range(m):
-        start[piece[i] + 1] += 1
-    for p in range(P):
-        start[p + 1] += start[p]
-    order = np.empty(m, np.int64)
-    pos = start[:-1].copy()
-    for i in range(m):
-        order[pos[piece[i]]] = i
-        pos[piece[i]] += 1
+        q = pos[p]
+        sa[q] = x
+        sb[q] = y
+        si[q] = i
+        pos[p] = q + 1
+    # per piece: how often each point is an A / a B point
     cA = np.zeros(n, np.int32)
     cB = np.zeros(n, np.int32)
     multiA = np.zeros(m, np.bool_)
     multiB = np.zeros(m, np.bool_)
     for p in range(P):
         for t in range(start[p], start[p + 1]):
-            i = order[t]
-            cA[a_pt[i]] += 1
-            cB[b_pt[i]] += 1
+            cA[sa[t]] += 1
+            cB[sb[t]] += 1
         for t in range(start[p], start[p + 1]):
-            i = order[t]
-            if cA[a_pt[i]] > 1:
-                multiA[i] = True
-            if cB[b_pt[i]] > 1:
-                multiB[i] = True
-            if cB[a_pt[i]] > 0:
+            if cA[sa[t]] > 1:
+                multiA[si[t]] = True
+            if cB[sb[t]] > 1:
+                multiB[si[t]] = True
+            if cB[sa[t]] > 0:
                 bad[p] = True
         for t in range(start[p], start[p + 1]):
-            i = order[t]
-            cA[a_pt[i]] = 0
-            cB[b_pt[i]] = 0
+            cA[sa[t]] = 0
+            cB[sb[t]] = 0
     return a_pt, b_pt, bad, multiA, multiB
 
 
@@ -473,9 +481,13 @@ def piece_graph(pl, a_pt, b_pt, n_el, n):  # pragma: no cover - compiled
     by ti (the upper triangle of ``S S^T``, S the (n_el, n) piece-point
     incidence), and (T,) bool flags: ``uA`` (``uB``) some A-side (B-side)
     point of ti is a point of tj; ``vA``, ``vB`` the same for tj towards ti.
+
+    Gustavson's row-by-row product: the (piece, side bits) of every point
+    (merged per point), the points of every piece, then per piece u the
+    pieces v > u met at its points, marked in a dense (n_el,) array.
     """
     m = pl.shape[0]
-    # (point, piece, side) records, grouped by point (counting sort)
+    # 1. (piece, side bits) records grouped by point (counting sort), merged per point
     start = np.zeros(n + 1, np.int64)
     for i in range(m):
         start[a_pt[i] + 1] += 1
@@ -486,16 +498,15 @@ def piece_graph(pl, a_pt, b_pt, n_el, n):  # pragma: no cover - compiled
     rs = np.empty(2 * m, np.int8)  # 1: side A, 2: side B
     pos = start[:-1].copy()
     for i in range(m):
-        rp[pos[a_pt[i]]] = pl[i]
-        rs[pos[a_pt[i]]] = 1
-        pos[a_pt[i]] += 1
-        rp[pos[b_pt[i]]] = pl[i]
-        rs[pos[b_pt[i]]] = 2
-        pos[b_pt[i]] += 1
-    # per point: the distinct pieces with their side bits (merged in place),
-    # then every pair of them, counted per smaller piece
-    nd = np.zeros(n, np.int64)
-    cnt = np.zeros(n_el + 1, np.int64)
+        q = pos[a_pt[i]]
+        rp[q] = pl[i]
+        rs[q] = 1
+        pos[a_pt[i]] = q + 1
+        q = pos[b_pt[i]]
+        rp[q] = pl[i]
+        rs[q] = 2
+        pos[b_pt[i]] = q + 1
+    nd = np.zeros(n, np.int64)  # distinct pieces of every point, in rp[start[x]:start[x] + nd[x]]
     for x in range(n):
         s0 = start[x]
         k = 0
@@ -512,43 +523,61 @@ def piece_graph(pl, a_pt, b_pt, n_el, n):  # pragma: no cover - compiled
                 rs[s0 + k] = rs[q]
                 k += 1
         nd[x] = k
-        for u in range(s0, s0 + k):
-            for v in range(s0, s0 + k):
-                if rp[u] < rp[v]:
-                    cnt[rp[u] + 1] += 1
-    for r in range(n_el):
-        cnt[r + 1] += cnt[r]
-    tot = cnt[n_el]
-    qv = np.empty(tot, np.int64)
-    qf = np.empty(tot, np.int8)  # bits 1, 2: sides of u touching v; 4, 8: of v touching u
-    qpos = cnt[:-1].copy()
+    # 2. the points of every piece, with the piece's side bits there (CSR by piece)
+    pstart = np.zeros(n_el + 1, np.int64)
     for x in range(n):
-        s0 = start[x]
-        for u in range(s0, s0 + nd[x]):
-            for v in range(s0, s0 + nd[x]):
-                if rp[u] < rp[v]:
-                    r = rp[u]
-                    qv[qpos[r]] = rp[v]
-                    qf[qpos[r]] = rs[u] | (rs[v] << 2)
-                    qpos[r] += 1
-    # distinct pairs per row (flags OR-ed)
-    slot = np.full(n_el, -1, np.int64)
-    ti = np.empty(tot, np.int64)
-    tj = np.empty(tot, np.int64)
-    tf = np.zeros(tot, np.int8)
+        for q in range(start[x], start[x] + nd[x]):
+            pstart[rp[q] + 1] += 1
+    for u in range(n_el):
+        pstart[u + 1] += pstart[u]
+    ppt = np.empty(pstart[n_el], np.int64)
+    pps = np.empty(pstart[n_el], np.int8)
+    ppos = pstart[:-1].copy()
+    for x in range(n):
+        for q in range(start[x], start[x] + nd[x]):
+            u = rp[q]
+            ppt[ppos[u]] = x
+            pps[ppos[u]] = rs[q]
+            ppos[u] += 1
+    # 3. per piece u: the pieces v > u at its points, their flags OR-ed
+    mark = np.full(n_el, -1, np.int64)
+    fl = np.zeros(n_el, np.int8)  # bits 1, 2: sides of u touching v; 4, 8: sides of v touching u
+    buf = np.empty(n_el, np.int64)
+    cap = max(16, 4 * n_el)
+    ti = np.empty(cap, np.int64)
+    tj = np.empty(cap, np.int64)
+    tf = np.empty(cap, np.int8)
     T = 0
-    for r in range(n_el):
-        t0 = T
-        for q in range(cnt[r], cnt[r + 1]):
-            v = qv[q]
-            if slot[v] < t0:
-                slot[v] = T
-                ti[T] = r
-                tj[T] = v
-                tf[T] = qf[q]
-                T += 1
-            else:
-                tf[slot[v]] |= qf[q]
+    for u in range(n_el):
+        nb = 0
+        for q in range(pstart[u], pstart[u + 1]):
+            x = ppt[q]
+            su = pps[q]
+            for r in range(start[x], start[x] + nd[x]):
+                v = rp[r]
+                if v <= u:
+                    continue
+                if mark[v] != u:
+                    mark[v] = u
+                    fl[v] = 0
+                    buf[nb] = v
+                    nb += 1
+                fl[v] |= su | (rs[r] << 2)
+        if T + nb > cap:
+            cap = max(2 * cap, T + nb)
+            ti2 = np.empty(cap, np.int64)
+            tj2 = np.empty(cap, np.int64)
+            tf2 = np.empty(cap, np.int8)
+            ti2[:T] = ti[:T]
+            tj2[:T] = tj[:T]
+            tf2[:T] = tf[:T]
+            ti, tj, tf = ti2, tj2, tf2
+        for k in range(nb):
+            v = buf[k]
+            ti[T] = u
+            tj[T] = v
+            tf[T] = fl[v]
+            T += 1
     uA = np.empty(T, np.bool_)
     uB = np.empty(T, np.bool_)
     vA = np.empty(T, np.bool_)

@@ -183,7 +183,7 @@ def _quad_edges(mesh):
 
 
 def _end_components(nE: int, Q: np.ndarray, qe: np.ndarray, eligible: np.ndarray | None = None) -> np.ndarray:
-    """(2 nE,) int64 component label of every edge-end node ``2 e + s``, the
+    """(2 nE,) int32 (int64 past 2**31 ends) component label of every edge-end node ``2 e + s``, the
     ends linked across the quad faces ``Q`` (F, 4) with edge ids ``qe`` (F, 4)
     (across ``f0 f1 f2 f3`` holding the opposite edges ``f0-f1`` and
     ``f2-f3``: ``f0 ~ f3``, ``f1 ~ f2``; likewise for ``f1-f2`` / ``f3-f0``).
@@ -191,7 +191,8 @@ def _end_components(nE: int, Q: np.ndarray, qe: np.ndarray, eligible: np.ndarray
     eligible. Labels follow the order of each component's smallest node (as
     scipy's ``connected_components``)."""
     el = np.zeros(0, bool) if eligible is None else np.ascontiguousarray(eligible, dtype=bool)
-    return K.end_components(int(nE), Q, qe, el)
+    proto = np.zeros(0, np.int32 if 2 * nE < 2**31 - 1 else np.int64)
+    return K.end_components(int(nE), Q, qe, el, proto)
 
 
 def _classes_from_ends(lab: np.ndarray):
