@@ -35,6 +35,31 @@ from . import cells as C
 from .errors import InvalidMeshError
 
 
+def _repeated_node_rows(data: np.ndarray):
+    """Mask (m,) of the rows of ``data`` (m, k) with a repeated node, or None when
+    there is none: every pair of columns compared (k <= 8, so at most 28 (m,)
+    comparisons, several times faster than sorting the rows)."""
+    k = data.shape[1]
+    cols = [data[:, i] for i in range(k)]
+    rep = None
+    for i in range(k):
+        for j in range(i + 1, k):
+            e = cols[i] == cols[j]
+            rep = e if rep is None else (rep | e)
+    return rep if rep is not None and rep.any() else None
+
+
+def _distinct_ids(a: np.ndarray) -> np.ndarray:
+    """Sorted distinct values of an int array of zone ids (bincount when the ids
+    are small non-negative integers, as they are: no sort of the whole array)."""
+    if len(a) == 0:
+        return a[:0]
+    lo, hi = int(a.min()), int(a.max())
+    if lo >= 0 and hi < 1 << 20:
+        return np.flatnonzero(np.bincount(a, minlength=hi + 1))
+    return np.unique(a)
+
+
 def _frozen(a: np.ndarray) -> np.ndarray:
     # copy writeable input so neither the caller nor we can change the other's array
     a = np.ascontiguousarray(a)
@@ -166,9 +191,8 @@ class HybridMesh:
                     raise InvalidMeshError(
                         f"{b.type} {kind} {row} has node index out of range [0, {n}): {b.data[row].tolist()}"
                     )
-                s = np.sort(b.data, axis=1)
-                rep = (s[:, 1:] == s[:, :-1]).any(axis=1)
-                if rep.any():
+                rep = _repeated_node_rows(b.data)
+                if rep is not None:
                     row = int(np.flatnonzero(rep)[0])
                     raise InvalidMeshError(
                         f"{b.type} {kind} {row} has a repeated node: {b.data[row].tolist()} ({int(rep.sum())} such)"
@@ -205,7 +229,7 @@ class HybridMesh:
         known_f = {z.id for z in zones if z.kind == "boundary"}
         for arrs, known, what in ((cz, known_c, "cell"), (fz, known_f, "boundary")):
             for a in arrs:
-                u = np.unique(a)
+                u = _distinct_ids(np.asarray(a))
                 missing = set(u.tolist()) - known
                 if missing:
                     raise InvalidMeshError(f"{what} zone ids {sorted(missing)} have no {what} zone")
