@@ -383,7 +383,8 @@ def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges
             if not (near & free).any():
                 break
             P = _smooth(P, T, Q4, free & near)
-    if o.angle_floor_deg > 0 and len(T) > 1:
+    if o.angle_floor_deg > 0 and len(T) > 1 and bool(
+            (_sin_min_angle(P[T[:, 0]], P[T[:, 1]], P[T[:, 2]])[0] < np.sin(np.radians(o.angle_floor_deg))).any()):
         # faces still below the floor (both ends of their short edge locked, e.g.
         # a lone crease edge of a scan): the diagonal of such a face and its
         # neighbour is swapped when that raises the pair's smallest angle, the two
