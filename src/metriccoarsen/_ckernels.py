@@ -468,7 +468,7 @@ def _face_check_py(N, dim, FT, FS, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, 
     remapped old ones in the same order) has the images of its old faces as
     its new faces: they are taken from the old faces, not looked up again.
     """
-    W4 = 4
+    W4 = 2 if dim == 2 else 4  # face rows: edges in 2D, up to quads in 3D
     head = np.full(N + 1, -1, np.int64)
     cap = max(2 * len(oc) + len(fc), 16)
     rows = np.empty((cap, W4), np.int32)
