@@ -531,11 +531,15 @@ def test_topology_kernels_match_reference(name):
         assert pk == len(u)
     np.testing.assert_array_equal(SH.edge_classes(mesh), ref_classes_from_ends(
         ref_end_components(len(E), *ref_side_links(E, n, Q, qe=qe)[:2]))[0])
-    has_q, k, cross = SH._quad_edges(mesh)
+    # the one-pass quad topology (cached) against the separate formulations
+    Q2, qe2, lab2 = SH._quad_topology(mesh)
+    np.testing.assert_array_equal(Q2, Q)
+    np.testing.assert_array_equal(qe2, qe)
+    np.testing.assert_array_equal(lab2, ref_end_components(len(E), *ref_side_links(E, n, Q, qe=qe)[:2]))
+    has_q, cross = SH._quad_edges(mesh)
     ref_has = np.zeros(len(E), bool)
     ref_has[qe[qe >= 0]] = True
     np.testing.assert_array_equal(has_q, ref_has)
-    assert k == len(np.unique(SH.edge_classes(mesh)[ref_has]))
     np.testing.assert_array_equal(cross, ref_side_links(E, n, Q, qe=qe)[2])
 
 

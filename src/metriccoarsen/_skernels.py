@@ -85,9 +85,45 @@ def _union(parent, u, v):  # pragma: no cover - compiled
         parent[ru] = rv
 
 
+@numba.njit(inline="always")
+def _link_face(parent, Q, f, e01, e12, e23, e30, elig, use):  # pragma: no cover - compiled
+    """Union the end nodes across quad face f (see end_components)."""
+    f0 = Q[f, 0]
+    f1 = Q[f, 1]
+    f2 = Q[f, 2]
+    f3 = Q[f, 3]
+    if not use or (elig[e01] and elig[e23]):
+        sa = 1 if f0 > f1 else 0  # end bit of f0 in e01
+        sb = 1 if f3 > f2 else 0  # end bit of f3 (f0's partner) in e23
+        _union(parent, 2 * e01 + sa, 2 * e23 + sb)
+        _union(parent, 2 * e01 + 1 - sa, 2 * e23 + 1 - sb)
+    if not use or (elig[e12] and elig[e30]):
+        sa = 1 if f1 > f2 else 0  # end bit of f1 in e12
+        sb = 1 if f0 > f3 else 0  # end bit of f0 (f1's partner) in e30
+        _union(parent, 2 * e12 + sa, 2 * e30 + sb)
+        _union(parent, 2 * e12 + 1 - sa, 2 * e30 + 1 - sb)
+
+
+@numba.njit(**_JIT)
+def _label(parent):  # pragma: no cover - compiled
+    """Component labels of a union-find forest, numbered in the order of every
+    component's smallest node (as scipy's connected_components)."""
+    nn = parent.shape[0]
+    lab = np.empty(nn, parent.dtype)
+    rl = np.full(nn, -1, parent.dtype)  # label of each root
+    k = 0
+    for v in range(nn):
+        r = _find(parent, v)
+        if rl[r] < 0:
+            rl[r] = k
+            k += 1
+        lab[v] = rl[r]
+    return lab
+
+
 @numba.njit(**_JIT)
 def end_components(nE, Q, qe, elig, proto):  # pragma: no cover - compiled
-    """(2 nE,) int64 component label of every edge-end node, the ends linked
+    """(2 nE,) component label of every edge-end node, the ends linked
     across the quad faces.
 
     Q (F, 4) int64 quad faces ``f0 f1 f2 f3`` (cyclic), qe (F, 4) int64 the
@@ -95,8 +131,9 @@ def end_components(nE, Q, qe, elig, proto):  # pragma: no cover - compiled
     elig (nE,) bool, or (0,) for all edges: a pair of opposite edges links
     only when both are eligible. proto (0,) int32 or int64: the integer type
     of the work arrays and of the labels (int32 halves the memory traffic of
-    the random accesses; needs 2 nE < 2**31). Across a face, ``f0 ~ f3`` and ``f1 ~ f2``
-    (pair f0-f1 / f2-f3) and ``f1 ~ f0``, ``f2 ~ f3`` (pair f1-f2 / f3-f0).
+    the random accesses; needs 2 nE < 2**31). Across a face, ``f0 ~ f3`` and
+    ``f1 ~ f2`` (pair f0-f1 / f2-f3) and ``f1 ~ f0``, ``f2 ~ f3`` (pair
+    f1-f2 / f3-f0).
 
     Labels are numbered in the order of every component's smallest node, as
     ``scipy.sparse.csgraph.connected_components`` numbers them.
@@ -113,30 +150,45 @@ def end_components(nE, Q, qe, elig, proto):  # pragma: no cover - compiled
         e30 = qe[f, 3]
         if e01 < 0 or e12 < 0 or e23 < 0 or e30 < 0:
             continue
-        f0 = Q[f, 0]
-        f1 = Q[f, 1]
-        f2 = Q[f, 2]
-        f3 = Q[f, 3]
-        if not use or (elig[e01] and elig[e23]):
-            sa = 1 if f0 > f1 else 0  # end bit of f0 in e01
-            sb = 1 if f3 > f2 else 0  # end bit of f3 (f0's partner) in e23
-            _union(parent, 2 * e01 + sa, 2 * e23 + sb)
-            _union(parent, 2 * e01 + 1 - sa, 2 * e23 + 1 - sb)
-        if not use or (elig[e12] and elig[e30]):
-            sa = 1 if f1 > f2 else 0  # end bit of f1 in e12
-            sb = 1 if f0 > f3 else 0  # end bit of f0 (f1's partner) in e30
-            _union(parent, 2 * e12 + sa, 2 * e30 + sb)
-            _union(parent, 2 * e12 + 1 - sa, 2 * e30 + 1 - sb)
-    lab = np.empty(nn, proto.dtype)
-    rl = np.full(nn, -1, proto.dtype)  # label of each root
-    k = 0
+        _link_face(parent, Q, f, e01, e12, e23, e30, elig, use)
+    return _label(parent)
+
+
+@numba.njit(**_JIT)
+def quad_topology(ptr, E1, Q, nE, proto):  # pragma: no cover - compiled
+    """Edge ids, end components and facts of the quad faces in one pass.
+
+    ptr, E1: the edge table (lookup_edges), Q (F, 4) int64 quad faces, nE
+    edges, proto as in end_components. Returns qe (F, 4) int64 (the
+    cyclic_edge_ids of Q), lab (2 nE,) (end_components over all faces),
+    has_q (nE,) bool (edge of a quad face) and cross (F', 2) int64 (the
+    edges f0-f1, f1-f2 of the faces whose four sides exist, in face order).
+    """
+    F = Q.shape[0]
+    nn = 2 * nE
+    parent = np.empty(nn, proto.dtype)
     for v in range(nn):
-        r = _find(parent, v)
-        if rl[r] < 0:
-            rl[r] = k
-            k += 1
-        lab[v] = rl[r]
-    return lab
+        parent[v] = v
+    qe = np.empty((F, 4), np.int64)
+    has_q = np.zeros(nE, np.bool_)
+    cross = np.empty((F, 2), np.int64)
+    nf = 0
+    el = np.zeros(0, np.bool_)
+    for f in range(F):
+        full = True
+        for j in range(4):
+            e = _lookup1(ptr, E1, Q[f, j], Q[f, (j + 1) % 4])
+            qe[f, j] = e
+            if e >= 0:
+                has_q[e] = True
+            else:
+                full = False
+        if full:
+            cross[nf, 0] = qe[f, 0]
+            cross[nf, 1] = qe[f, 1]
+            nf += 1
+            _link_face(parent, Q, f, qe[f, 0], qe[f, 1], qe[f, 2], qe[f, 3], el, False)
+    return qe, _label(parent), has_q, cross[:nf].copy()
 
 
 @numba.njit(**_JIT)
@@ -375,46 +427,6 @@ def side_rules(piece, pe, a_pt, b_pt, multiA, multiB, active, P, n,
 
 
 # ------------------------------------------------------------------ quad faces and crossings
-@numba.njit(**_JIT)
-def quad_edge_facts(qe, cls, ncls):  # pragma: no cover - compiled
-    """Facts of the quad faces' edges.
-
-    qe (F, 4) int64 edge ids of the faces' sides (-1: none), cls (E,) int64
-    class ids in [0, ncls). Returns has_q (E,) bool (edge of a quad face),
-    the number of classes holding such an edge, and cross (F', 2) int64 the
-    edge ids ``qe[f, 0], qe[f, 1]`` of the faces f whose four sides exist (in
-    face order).
-    """
-    F = qe.shape[0]
-    nE = cls.shape[0]
-    has_q = np.zeros(nE, np.bool_)
-    nfull = 0
-    for f in range(F):
-        full = True
-        for j in range(4):
-            e = qe[f, j]
-            if e >= 0:
-                has_q[e] = True
-            else:
-                full = False
-        if full:
-            nfull += 1
-    seen = np.zeros(ncls, np.bool_)
-    k = 0
-    for e in range(nE):
-        if has_q[e] and not seen[cls[e]]:
-            seen[cls[e]] = True
-            k += 1
-    cross = np.empty((nfull, 2), np.int64)
-    t = 0
-    for f in range(F):
-        if qe[f, 0] >= 0 and qe[f, 1] >= 0 and qe[f, 2] >= 0 and qe[f, 3] >= 0:
-            cross[t, 0] = qe[f, 0]
-            cross[t, 1] = qe[f, 1]
-            t += 1
-    return has_q, k, cross
-
-
 @numba.njit(**_JIT)
 def crossing_flags(cross, pe_loc, n_el, ti, tj):  # pragma: no cover - compiled
     """(T,) bool: the touching pairs (ti[k], tj[k]) (ti < tj, local piece ids

@@ -157,28 +157,30 @@ def _face_edge_ids(mesh, Q: np.ndarray) -> np.ndarray:
 def _quad_topology(mesh):
     """Cached (Q (F, 4) quad faces, (F, 4) their edge ids, (2E,) end components
     over all quad faces)."""
-    key = "sheets.quad_topology"
-    if key not in mesh.cache:
-        Q = np.ascontiguousarray(_quad_faces(mesh), dtype=np.int64)
-        qe = _face_edge_ids(mesh, Q)
-        mesh.cache[key] = (Q, qe, _end_components(len(T.edges(mesh)), Q, qe))
-    return mesh.cache[key]
+    return _quad_all(mesh)[:3]
 
 
 def _quad_edges(mesh):
     """Cached facts of the quad faces' edges: ((E,) bool edges of a quad face,
-    number of classes holding one, (F', 2) int64 edge ids ``f0-f1``, ``f1-f2``
-    of the faces whose four edges exist: the first edges of a face's two
-    opposite-edge pairs, where a sheet through one pair crosses a sheet
-    through the other)."""
-    key = "sheets.quad_edges"
+    (F', 2) int64 edge ids ``f0-f1``, ``f1-f2`` of the faces whose four edges
+    exist: the first edges of a face's two opposite-edge pairs, where a sheet
+    through one pair crosses a sheet through the other)."""
+    return _quad_all(mesh)[3:]
+
+
+def _quad_all(mesh):
+    """Cached (Q, qe, lab, has_q, cross) of :func:`_quad_topology` and
+    :func:`_quad_edges`, from one compiled pass over the quad faces."""
+    key = "sheets.quad_topology"
     if key not in mesh.cache:
-        _, qe, _ = _quad_topology(mesh)
-        cls = edge_classes(mesh)
-        has_q, k, cross = K.quad_edge_facts(qe, cls, int(cls.max()) + 1 if len(cls) else 0)
-        has_q.flags.writeable = False
-        cross.flags.writeable = False
-        mesh.cache[key] = (has_q, int(k), cross)
+        Q = np.ascontiguousarray(_quad_faces(mesh), dtype=np.int64)
+        nE = len(T.edges(mesh))
+        ptr, hi = _edge_table(mesh)
+        proto = np.zeros(0, np.int32 if 2 * nE < 2**31 - 1 else np.int64)
+        qe, lab, has_q, cross = K.quad_topology(ptr, hi, Q, nE, proto)
+        for a in (qe, lab, has_q, cross):
+            a.flags.writeable = False
+        mesh.cache[key] = (Q, qe, lab, has_q, cross)
     return mesh.cache[key]
 
 
@@ -538,6 +540,25 @@ def _first_per_group(g: np.ndarray, *keys) -> np.ndarray:
     return order[first]
 
 
+def _split_classes(mesh, has_q, elig, pe, piece, P):
+    """(classes with a quad face, classes that lost edges to ``~elig`` or fell
+    into several pieces) for the pieces ``piece`` (m,) of the eligible edges
+    ``pe`` (m,) (a piece lies in one class)."""
+    cls = edge_classes(mesh)
+    _, _, lab_all = _quad_topology(mesh)
+    n_classes = int(K.rank_ends(lab_all, np.flatnonzero(has_q))[1])
+    cls_e = cls[pe]
+    ncls = int(cls.max()) + 1
+    cls_of_piece = np.zeros(P, np.int64)
+    cls_of_piece[piece] = cls_e
+    pieces_per_class = np.bincount(cls_of_piece, minlength=ncls)
+    lost = np.zeros(ncls, bool)
+    lost[cls[has_q & ~elig]] = True
+    has_el = np.zeros(ncls, bool)
+    has_el[cls_e] = True
+    return n_classes, int(((pieces_per_class > 1) | (lost & has_el)).sum())
+
+
 def plan_sheets(mesh, *, active=None, max_fraction: float = 0.5, metric=None, seed: int = 0,
                 protect=None, max_length: float | None = None, feature_angle: float = 45.0,
                 turning_angle: float = 30.0, edge_mask=None) -> SheetPlan:
@@ -569,10 +590,9 @@ def plan_sheets(mesh, *, active=None, max_fraction: float = 0.5, metric=None, se
     E = T.edges(mesh)
     nE = len(E)
     ei = T.edge_index(mesh)
-    cls = edge_classes(mesh)
-    # classes that have a quad face: their edges' ends are linked
+    # edges of a quad face; their ends are linked across the faces
     Qall, qe_all, lab_all = _quad_topology(mesh)
-    has_q, n_classes, cross = _quad_edges(mesh)
+    has_q, cross = _quad_edges(mesh)
     # 1. structured edges: in no tetrahedron, pyramid or triangle, in a quad face
     elig = has_q.copy()
     if edge_mask is not None:
@@ -590,25 +610,17 @@ def plan_sheets(mesh, *, active=None, max_fraction: float = 0.5, metric=None, se
             ape_c.append(np.repeat(b.data[sl][:, 4], 4))
     ape_e = np.concatenate(ape_e) if ape_e else np.zeros(0, np.int64)
     ape_c = np.concatenate(ape_c) if ape_c else np.zeros(0, np.int64)
-    if (elig == has_q).all():
-        lab = lab_all  # nothing dropped: the pieces are the classes
-    else:
-        lab = _end_components(nE, Qall, qe_all, elig)
+    whole = bool((elig == has_q).all())
+    lab = lab_all if whole else _end_components(nE, Qall, qe_all, elig)
     # pieces of the eligible edges, numbered 0..P-1 by their (sorted) pair of end components
     pe = np.flatnonzero(elig)  # edge of each eligible entry
     piece, P = K.rank_ends(lab, pe)
     P = int(P)
-    # split classes: a class losing edges, or holding several pieces (a piece lies in one class)
-    cls_e = cls[pe]
-    ncls = int(cls.max()) + 1
-    cls_of_piece = np.zeros(P, np.int64)
-    cls_of_piece[piece] = cls_e
-    pieces_per_class = np.bincount(cls_of_piece, minlength=ncls)
-    lost = np.zeros(ncls, bool)
-    lost[cls[has_q & ~elig]] = True
-    has_el = np.zeros(ncls, bool)
-    has_el[cls_e] = True
-    n_split = int(((pieces_per_class > 1) | (lost & has_el)).sum())
+    if whole:
+        # nothing dropped: the pieces are the classes of the quad faces' edges
+        n_classes, n_split = P, 0
+    else:
+        n_classes, n_split = _split_classes(mesh, has_q, elig, pe, piece, P)
     empty = SheetPlan(Candidates.empty(), np.zeros(0, np.int64), n_classes, P, n_split, 0, 0, 0, 0, 0, 0, 0)
     if P == 0:
         return empty
