@@ -11,7 +11,7 @@ meshes), one line per call (points, candidates, groups, rounds,
 accepted, seconds; stage order as in hierarchy.coarsen_level) and the collapse
 share of the level:
 
-    python benchmarks/bench_collapse.py --level --sizes 250000,1000000 --dims 2,3
+    python benchmarks/bench_collapse.py --level --sizes 250000,1000000 --dims 2,3 [--warm 20000]
 
 With --record DIR (and --level): every collapse() call of the level is also
 pickled to DIR (its input mesh with its caches, its arguments and its result);
@@ -61,14 +61,18 @@ def candidates(m: HybridMesh, frac: float, seed: int = 0):
     return u, v, rng.random(len(u))
 
 
-def level(sizes, dims, record=None):
+def level(sizes, dims, record=None, warm=0):
     """Time the collapse() calls of one coarsening level per (dim, size);
-    with ``record`` (a directory) pickle every call and its result there."""
+    with ``record`` (a directory) pickle every call and its result there;
+    ``warm`` > 0: first one untimed level on a mesh of that many cells per
+    dimension (numba kernels loaded, transition tables built)."""
     import metriccoarsen as mc
     from metriccoarsen import collapse as CM
     from metriccoarsen.default_mesh import structured_hybrid
 
     orig = CM.collapse
+    for dim in dims if warm else ():
+        mc.coarsen(structured_hybrid(warm, dim=dim), levels=1)
     for dim in dims:
         for n in sizes:
             mesh = structured_hybrid(n, dim=dim)
@@ -180,11 +184,12 @@ def main(argv=None):
     ap.add_argument("--record", default=None, help="with --level: pickle every call to this directory")
     ap.add_argument("--replay", default=None, help="run and compare the calls recorded in this directory")
     ap.add_argument("--repeat", type=int, default=1, help="with --replay: best of this many runs per call")
+    ap.add_argument("--warm", type=int, default=0, help="with --level: an untimed level on this many cells first")
     a = ap.parse_args(argv)
     if a.replay:
         return replay(a.replay, a.repeat)
     if a.level:
-        return level([int(x) for x in a.sizes.split(",")], [int(x) for x in a.dims.split(",")], a.record)
+        return level([int(x) for x in a.sizes.split(",")], [int(x) for x in a.dims.split(",")], a.record, a.warm)
     t0 = time.perf_counter()
     m = build(a.n)
     u, v, pri = candidates(m, a.frac)

@@ -685,7 +685,10 @@ def collapse(
         d = kr[srt][1:] == kr[srt][:-1]
         dup[srt[1:][d]] = True
         dup[srt[:-1][d]] = True
-    dup |= np.isin(kr, kk)
+    if m:  # np.isin(kr, kk) by one sort and a binary search
+        skk = np.sort(kk)
+        p_ = np.minimum(np.searchsorted(skk, kr), m - 1)
+        dup |= skk[p_] == kr
     reject(dup, Reason.BAD_GROUP)
 
     bfaces = _boundary_faces(mesh, st, dim)
