@@ -62,8 +62,11 @@ Policy (:func:`plan_sheets`):
    direction; :func:`collapse_sheets` runs a few passes to coarsen all
    directions (about 8x fewer hexahedra in a block, 4x fewer quads).
 
-Everything is array operations over edges, faces and cells; the only loops are
-over cell types, zones and Luby rounds.
+Everything is array operations over edges, faces and cells, or one of the
+compiled linear passes of :mod:`metriccoarsen._skernels` (edge lookups, the
+end components by union-find, piece numbering, sides, removal rules, the
+piece graph); the only Python loops are over cell types, zones and Luby
+rounds.
 """
 
 from __future__ import annotations
