@@ -369,7 +369,8 @@ def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges
     P, Q, lock = P[alive], QM[alive, :10], lock[alive]
     n = len(P)
     fk = np.unique(pack(fedges[:, 0], fedges[:, 1], n)) if len(fedges) else np.zeros(0, np.int64)
-    if o.smooth_iter > 0 and len(T):
+    sfl = np.sin(np.radians(max(o.angle_floor_deg, 1.0)))
+    if o.smooth_iter > 0 and len(T) and bool((_sin_min_angle(P[T[:, 0]], P[T[:, 1]], P[T[:, 2]])[0] < sfl).any()):
         ea, eb, keys, cnt, fe = edge_table(T, n)
         feat = in_sorted(keys, fk) | (cnt == 1)
         fval = np.bincount(ea[feat], minlength=n) + np.bincount(eb[feat], minlength=n)
@@ -379,7 +380,7 @@ def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges
             # only around faces below the angle floor: elsewhere QEM placement is better
             sm, _, _, _ = _sin_min_angle(P[T[:, 0]], P[T[:, 1]], P[T[:, 2]])
             near = np.zeros(n, bool)
-            near[T[sm < np.sin(np.radians(max(o.angle_floor_deg, 1.0)))].ravel()] = True
+            near[T[sm < sfl].ravel()] = True
             if not (near & free).any():
                 break
             P = _smooth(P, T, Q4, free & near)
