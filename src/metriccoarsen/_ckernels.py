@@ -469,10 +469,10 @@ def _face_check_py(N, dim, FT, FS, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, 
     its new faces: they are taken from the old faces, not looked up again.
     """
     W4 = 2 if dim == 2 else 4  # face rows: edges in 2D, up to quads in 3D
-    head = np.full(N + 1, -1, np.int64)
+    head = np.full(N + 1, -1, np.int32)
     cap = max(2 * len(oc) + len(fc), 16)
     rows = np.empty((cap, W4), np.int32)
-    nxt = np.empty(cap, np.int64)
+    nxt = np.empty(cap, np.int32)
     nid = 0
     key = np.empty(W4, np.int64)
     img = np.empty(W4, np.int64)
@@ -480,14 +480,14 @@ def _face_check_py(N, dim, FT, FS, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, 
     mo = 0
     for i in range(len(oc)):
         mo += NF[ot[i]]
-    o_id = np.empty(mo, np.int64)
-    o_img = np.empty(mo, np.int64)
-    o_own = np.empty(mo, np.int64)
+    o_id = np.empty(mo, np.int32)
+    o_img = np.empty(mo, np.int32)
+    o_own = np.empty(mo, np.int32)
     mn = 0
     for i in range(len(nc)):
         mn += NF[nt[i]]
-    n_id = np.empty(mn, np.int64)
-    n_own = np.empty(mn, np.int64)
+    n_id = np.empty(mn, np.int32)
+    n_own = np.empty(mn, np.int32)
     done = np.zeros(len(nc), np.bool_)  # new cells whose faces are the old ones' images
     en = 0
     e = 0
@@ -583,8 +583,8 @@ def _face_check_py(N, dim, FT, FS, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, 
             n_own[e] = no[i]
             e += 1
     mn = e
-    f_id = np.empty(len(fc), np.int64)
-    f_own = np.empty(len(fc), np.int64)
+    f_id = np.empty(len(fc), np.int32)
+    f_own = np.empty(len(fc), np.int32)
     e = 0
     for i in range(len(fc)):
         if nid + 12 > len(nxt):
@@ -612,7 +612,7 @@ def _face_check_py(N, dim, FT, FS, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, 
     mr = 0
     for i in range(len(rc)):
         mr += NF[rt[i]]
-    r_id = np.empty(mr, np.int64)
+    r_id = np.empty(mr, np.int32)
     e = 0
     for i in range(len(rc)):
         t = rt[i]
@@ -639,8 +639,8 @@ def _face_check_py(N, dim, FT, FS, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, 
     cnt_old = np.zeros(nid, np.int32)
     cnt_new = np.zeros(nid, np.int32)
     inB = np.zeros(nid, np.bool_)
-    gmin = np.full(nid, np.iinfo(np.int64).max, np.int64)
-    gmax = np.full(nid, -1, np.int64)
+    gmin = np.full(nid, np.iinfo(np.int32).max, np.int32)
+    gmax = np.full(nid, -1, np.int32)
     flag = np.zeros(nid, np.uint8)
     for e in range(mo):
         cnt_old[o_id[e]] += 1
@@ -649,6 +649,9 @@ def _face_check_py(N, dim, FT, FS, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, 
         cnt_new[r_id[e]] += 1
     for e in range(mn):
         cnt_new[n_id[e]] += 1
+    # bad rows are few: listed once when first flagged (badl[:nb])
+    badl = np.empty(nid, np.int32)
+    nb = 0
     for e in range(mo):
         k = o_id[e]
         g = o_own[e]
@@ -662,13 +665,10 @@ def _face_check_py(N, dim, FT, FS, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, 
                 gmin[b] = min(gmin[b], g)
                 gmax[b] = max(gmax[b], g)
             if cnt_new[b] != 1:
+                if flag[b] == 0:
+                    badl[nb] = b
+                    nb += 1
                 flag[b] |= 2
-    for e in range(mn):
-        k = n_id[e]
-        g = n_own[e]
-        if g >= 0:
-            gmin[k] = min(gmin[k], g)
-            gmax[k] = max(gmax[k], g)
     for e in range(mf):
         k = f_id[e]
         g = f_own[e]
@@ -676,28 +676,43 @@ def _face_check_py(N, dim, FT, FS, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, 
             gmin[k] = min(gmin[k], g)
             gmax[k] = max(gmax[k], g)
         if cnt_new[k] != 1:
+            if flag[k] == 0:
+                badl[nb] = k
+                nb += 1
             flag[k] |= 2
     for e in range(mn):
         k = n_id[e]
-        if cnt_new[k] > 2:
-            flag[k] |= 1
-        elif cnt_new[k] == 1 and not inB[k]:
-            flag[k] |= 2
+        g = n_own[e]
+        if g >= 0:
+            gmin[k] = min(gmin[k], g)
+            gmax[k] = max(gmax[k], g)
+        if cnt_new[k] > 2 or (cnt_new[k] == 1 and not inB[k]):
+            if flag[k] == 0:
+                badl[nb] = k
+                nb += 1
+            flag[k] |= 1 if cnt_new[k] > 2 else 2
     # reasons, per face size from the largest: non-manifold, then boundary
-    size = np.empty(nid, np.int8)
-    for k in range(nid):
-        s = 0
+    size = np.empty(nb, np.int8)
+    for q in range(nb):
+        k = badl[q]
+        c = 0
         for j in range(W4):
             if rows[k, j] != N:
-                s += 1
-        size[k] = s
+                c += 1
+        size[q] = c
     for s in range(W4, 0, -1):
-        for k in range(nid):
-            if size[k] == s and flag[k] & 1:
-                _apply_reason(k, r_nm, gmin, gmax, flag, final)
-        for k in range(nid):
-            if size[k] == s and flag[k] & 2:
-                _apply_reason(k, r_bnd, gmin, gmax, flag, final)
+        for q in range(nb):
+            if size[q] == s and flag[badl[q]] & 1:
+                _apply_reason(badl[q], r_nm, gmin, gmax, flag, final)
+        for q in range(nb):
+            if size[q] == s and flag[badl[q]] & 2:
+                _apply_reason(badl[q], r_bnd, gmin, gmax, flag, final)
+    anyd = False
+    for q in range(nb):
+        if flag[badl[q]] & 4:
+            anyd = True
+    if not anyd:
+        return
     # deferrals: every owner of an entry of a row owned by several groups
     for e in range(mo):
         g = o_own[e]
