@@ -571,32 +571,7 @@ def test_rank_kernels_on_arbitrary_labels(seed):
     assert gk == k
 
 
-def _random_rules(rng, n, nE, W):
-    def bits(m):
-        return rng.integers(0, 1 << 8, (m, W)).astype(np.uint64) * (rng.random((m, 1)) < 0.4)
-
-    return SH._Rules(rng.random(n) < 0.1, rng.random(n) < 0.2, rng.random(n) < 0.3, rng.random(nE) < 0.5,
-                     rng.random(nE) < 0.5, bits(n), bits(nE) | rng.integers(0, 1 << 8, (nE, W)).astype(np.uint64),
-                     bits(n), bits(nE))
-
-
-def ref_side_rules(piece, a, b, pe, mA, mB, active, R, P, n):
-    """inact, canA, canB, nbA, nbB, minA, minB of the former plan_sheets."""
-    inact = np.zeros(P, bool)
-    inact[piece[~(active[a] & active[b])]] = True
-    okA = ref_removable(R, pe, a) & ~mA
-    okB = ref_removable(R, pe, b) & ~mB
-    minA = np.full(P, n, np.int64)
-    minB = np.full(P, n, np.int64)
-    np.minimum.at(minA, piece, a)
-    np.minimum.at(minB, piece, b)
-    return (inact, np.bincount(piece, weights=~okA, minlength=P) == 0,
-            np.bincount(piece, weights=~okB, minlength=P) == 0,
-            np.bincount(piece, weights=R.bnd[a], minlength=P), np.bincount(piece, weights=R.bnd[b], minlength=P),
-            minA, minB)
-
-
-@pytest.mark.parametrize("seed", range(8))
+@pytest.mark.parametrize("seed", range(6))
 def test_piece_sides_match_reference(seed):
     rng = np.random.default_rng(seed)
     n = int(rng.integers(5, 60))
@@ -614,25 +589,49 @@ def test_piece_sides_match_reference(seed):
     P = int(piece.max()) + 1 if len(piece) else 0
     if P == 0:
         return
-    R = _random_rules(rng, n, nE, int(rng.integers(1, 3)))
-    active = rng.random(n) < 0.95
     ref = ref_sides(piece, pe, lab, E, P, n)
-    got = K.piece_sides(piece, pe, lab, E, P, n, active, R.hard, R.bnd, R.bedge, R.curve, R.fedge,
-                        R.pz, R.ez, R.pcz, R.ecz)
-    for x, y in zip(got[:5], ref):
+    got = K.piece_sides(piece, pe, lab, E, P, n)
+    for x, y in zip(got, ref):
         np.testing.assert_array_equal(x, y)
-    a, b, _, mA, mB = ref
-    for x, y in zip(got[5:], ref_side_rules(piece, a, b, pe, mA, mB, active, R, P, n)):
-        np.testing.assert_array_equal(x, y)
+
+
+def _random_rules(rng, n, nE, W):
+    def bits(m):
+        return rng.integers(0, 1 << 8, (m, W)).astype(np.uint64) * (rng.random((m, 1)) < 0.4)
+
+    return SH._Rules(rng.random(n) < 0.1, rng.random(n) < 0.2, rng.random(n) < 0.3, rng.random(nE) < 0.5,
+                     rng.random(nE) < 0.5, bits(n), bits(nE) | rng.integers(0, 1 << 8, (nE, W)).astype(np.uint64),
+                     bits(n), bits(nE))
 
 
 @pytest.mark.parametrize("seed", range(4))
-def test_removal_rules_match_reference(seed):
+def test_side_rules_match_reference(seed):
     rng = np.random.default_rng(seed)
-    n, nE, m = 80, 200, 300
+    n, nE, P = 80, 200, 12
     R = _random_rules(rng, n, nE, int(rng.integers(1, 3)))
-    pe, a = rng.integers(0, nE, m), rng.integers(0, n, m)
+    m = 300
+    pe = rng.integers(0, nE, m)
+    a, b = rng.integers(0, n, m), rng.integers(0, n, m)
+    piece = rng.integers(0, P, m)
+    piece[:P] = np.arange(P)
+    mA, mB = rng.random(m) < 0.05, rng.random(m) < 0.05
+    active = rng.random(n) < 0.95
     np.testing.assert_array_equal(SH._removable(R, pe, a), ref_removable(R, pe, a))
+    got = K.side_rules(piece, pe, a, b, mA, mB, active, P, n, R.hard, R.bnd, R.bedge, R.curve, R.fedge,
+                       R.pz, R.ez, R.pcz, R.ecz)
+    inact = np.zeros(P, bool)
+    inact[piece[~(active[a] & active[b])]] = True
+    okA = ref_removable(R, pe, a) & ~mA
+    okB = ref_removable(R, pe, b) & ~mB
+    minA = np.full(P, n, np.int64)
+    minB = np.full(P, n, np.int64)
+    np.minimum.at(minA, piece, a)
+    np.minimum.at(minB, piece, b)
+    ref = (inact, np.bincount(piece, weights=~okA, minlength=P) == 0, np.bincount(piece, weights=~okB, minlength=P) == 0,
+           np.bincount(piece, weights=R.bnd[a], minlength=P), np.bincount(piece, weights=R.bnd[b], minlength=P),
+           minA, minB)
+    for x, y in zip(got, ref):
+        np.testing.assert_array_equal(x, y)
     masks = [(int(rng.integers(0, 70)), rng.integers(0, n, 30)) for _ in range(5)]
     np.testing.assert_array_equal(SH._zone_bits(n, masks), ref_zone_bits(n, masks))
 

@@ -288,6 +288,78 @@ def rank_ends(lab, pe):  # pragma: no cover - compiled
 
 
 # ------------------------------------------------------------------ sides of the pieces
+@numba.njit(**_JIT)
+def piece_sides(piece, pe, lab, E, P, n):  # pragma: no cover - compiled
+    """Sides of the pieces and the (piece, point) keys met twice.
+
+    piece (m,) int64 in [0, P) the piece of every eligible edge, pe (m,) int64
+    its edge id, lab (2 nE,) int64 end components, E (nE, 2) int64 edges, n
+    the number of points. Side A of a piece is the end component of end 0 of
+    its first edge (in entry order).
+
+    Returns a_pt, b_pt (m,) int64 the A-side / B-side point of every entry;
+    bad (P,) bool pieces with a Moebius edge (both ends in one component) or
+    a point on both sides; multiA, multiB (m,) bool entries whose A (B) point
+    is the A (B) point of another edge of the same piece.
+    """
+    m = piece.shape[0]
+    # first entry and entry count of every piece
+    first = np.full(P, -1, np.int64)
+    start = np.zeros(P + 1, np.int64)
+    for i in range(m):
+        p = piece[i]
+        if first[p] < 0:
+            first[p] = i
+        start[p + 1] += 1
+    for p in range(P):
+        start[p + 1] += start[p]
+    # sides of every entry, also written grouped by piece (counting sort) so
+    # that the per-piece passes below read sequentially
+    a_pt = np.empty(m, np.int64)
+    b_pt = np.empty(m, np.int64)
+    bad = np.zeros(P, np.bool_)
+    sa = np.empty(m, np.int64)
+    sb = np.empty(m, np.int64)
+    si = np.empty(m, np.int64)
+    pos = start[:-1].copy()
+    for i in range(m):
+        p = piece[i]
+        e = pe[i]
+        ref = lab[2 * pe[first[p]]]
+        s = 0 if lab[2 * e] == ref else 1
+        x = E[e, s]
+        y = E[e, 1 - s]
+        a_pt[i] = x
+        b_pt[i] = y
+        if lab[2 * e] == lab[2 * e + 1]:
+            bad[p] = True
+        q = pos[p]
+        sa[q] = x
+        sb[q] = y
+        si[q] = i
+        pos[p] = q + 1
+    # per piece: how often each point is an A / a B point
+    cA = np.zeros(n, np.int32)
+    cB = np.zeros(n, np.int32)
+    multiA = np.zeros(m, np.bool_)
+    multiB = np.zeros(m, np.bool_)
+    for p in range(P):
+        for t in range(start[p], start[p + 1]):
+            cA[sa[t]] += 1
+            cB[sb[t]] += 1
+        for t in range(start[p], start[p + 1]):
+            if cA[sa[t]] > 1:
+                multiA[si[t]] = True
+            if cB[sb[t]] > 1:
+                multiB[si[t]] = True
+            if cB[sa[t]] > 0:
+                bad[p] = True
+        for t in range(start[p], start[p + 1]):
+            cA[sa[t]] = 0
+            cB[sb[t]] = 0
+    return a_pt, b_pt, bad, multiA, multiB
+
+
 @numba.njit(inline="always")
 def _removable1(hard, bnd, bedge, curve, fedge, pz, ez, pcz, ecz, e, p):  # pragma: no cover - compiled
     """Point p may be merged along edge e into its other end (the rules of
@@ -316,73 +388,15 @@ def removable(hard, bnd, bedge, curve, fedge, pz, ez, pcz, ecz, e, p):  # pragma
 
 
 @numba.njit(**_JIT)
-def piece_sides(piece, pe, lab, E, P, n, active,
-                hard, bnd, bedge, curve, fedge, pz, ez, pcz, ecz):  # pragma: no cover - compiled
-    """Sides of the pieces, the (piece, point) keys met twice and the removal
-    rules of each side.
+def side_rules(piece, pe, a_pt, b_pt, multiA, multiB, active, P, n,
+               hard, bnd, bedge, curve, fedge, pz, ez, pcz, ecz):  # pragma: no cover - compiled
+    """Per piece facts of its two sides.
 
-    piece (m,) int64 in [0, P) the piece of every eligible edge, pe (m,) int64
-    its edge id, lab (2 nE,) end components, E (nE, 2) int64 edges, n the
-    number of points, active (n,) bool; the rules (sheets._Rules, ``hard``
-    with ``protect``) as in :func:`removable`. Side A of a piece is the end
-    component of end 0 of its first edge (in entry order).
-
-    Returns
-    -------
-    a_pt, b_pt : (m,) int64 the A-side / B-side point of every entry.
-    bad : (P,) bool pieces with a Moebius edge (both ends in one component)
-        or a point on both sides.
-    multiA, multiB : (m,) bool entries whose A (B) point is the A (B) point
-        of another edge of the same piece.
-    inact : (P,) bool an entry with an inactive end.
-    canA, canB : (P,) bool every A (B) point removable along its edge and
-        not in multiA (multiB).
-    nbA, nbB : (P,) float64 boundary points per side.
-    minA, minB : (P,) int64 smallest point id per side.
+    Returns inact (P,) bool (an entry with an inactive end), canA, canB (P,)
+    bool (every A / B point removable along its edge and used by one edge of
+    the side), nbA, nbB (P,) float64 boundary points per side, minA, minB
+    (P,) int64 smallest point id per side (n when empty).
     """
-    m = piece.shape[0]
-    # first entry and entry count of every piece
-    first = np.full(P, -1, np.int64)
-    start = np.zeros(P + 1, np.int64)
-    for i in range(m):
-        p = piece[i]
-        if first[p] < 0:
-            first[p] = i
-        start[p + 1] += 1
-    for p in range(P):
-        start[p + 1] += start[p]
-    # sides of every entry, also written grouped by piece (counting sort) so
-    # that the per-piece passes below read sequentially
-    a_pt = np.empty(m, np.int64)
-    b_pt = np.empty(m, np.int64)
-    bad = np.zeros(P, np.bool_)
-    sa = np.empty(m, np.int64)
-    sb = np.empty(m, np.int64)
-    se = np.empty(m, np.int64)
-    si = np.empty(m, np.int64)
-    pos = start[:-1].copy()
-    for i in range(m):
-        p = piece[i]
-        e = pe[i]
-        ref = lab[2 * pe[first[p]]]
-        s = 0 if lab[2 * e] == ref else 1
-        x = E[e, s]
-        y = E[e, 1 - s]
-        a_pt[i] = x
-        b_pt[i] = y
-        if lab[2 * e] == lab[2 * e + 1]:
-            bad[p] = True
-        q = pos[p]
-        sa[q] = x
-        sb[q] = y
-        se[q] = e
-        si[q] = i
-        pos[p] = q + 1
-    # per piece: how often each point is an A / a B point, then the rules
-    cA = np.zeros(n, np.int32)
-    cB = np.zeros(n, np.int32)
-    multiA = np.zeros(m, np.bool_)
-    multiB = np.zeros(m, np.bool_)
     inact = np.zeros(P, np.bool_)
     canA = np.ones(P, np.bool_)
     canB = np.ones(P, np.bool_)
@@ -390,38 +404,26 @@ def piece_sides(piece, pe, lab, E, P, n, active,
     nbB = np.zeros(P, np.float64)
     minA = np.full(P, n, np.int64)
     minB = np.full(P, n, np.int64)
-    for p in range(P):
-        for t in range(start[p], start[p + 1]):
-            cA[sa[t]] += 1
-            cB[sb[t]] += 1
-        for t in range(start[p], start[p + 1]):
-            x = sa[t]
-            y = sb[t]
-            e = se[t]
-            mA = cA[x] > 1
-            mB = cB[y] > 1
-            multiA[si[t]] = mA
-            multiB[si[t]] = mB
-            if cB[x] > 0:
-                bad[p] = True
-            if not (active[x] and active[y]):
-                inact[p] = True
-            if mA or not _removable1(hard, bnd, bedge, curve, fedge, pz, ez, pcz, ecz, e, x):
-                canA[p] = False
-            if mB or not _removable1(hard, bnd, bedge, curve, fedge, pz, ez, pcz, ecz, e, y):
-                canB[p] = False
-            if bnd[x]:
-                nbA[p] += 1.0
-            if bnd[y]:
-                nbB[p] += 1.0
-            if x < minA[p]:
-                minA[p] = x
-            if y < minB[p]:
-                minB[p] = y
-        for t in range(start[p], start[p + 1]):
-            cA[sa[t]] = 0
-            cB[sb[t]] = 0
-    return a_pt, b_pt, bad, multiA, multiB, inact, canA, canB, nbA, nbB, minA, minB
+    for i in range(piece.shape[0]):
+        p = piece[i]
+        e = pe[i]
+        x = a_pt[i]
+        y = b_pt[i]
+        if not (active[x] and active[y]):
+            inact[p] = True
+        if multiA[i] or not _removable1(hard, bnd, bedge, curve, fedge, pz, ez, pcz, ecz, e, x):
+            canA[p] = False
+        if multiB[i] or not _removable1(hard, bnd, bedge, curve, fedge, pz, ez, pcz, ecz, e, y):
+            canB[p] = False
+        if bnd[x]:
+            nbA[p] += 1.0
+        if bnd[y]:
+            nbB[p] += 1.0
+        if x < minA[p]:
+            minA[p] = x
+        if y < minB[p]:
+            minB[p] = y
+    return inact, canA, canB, nbA, nbB, minA, minB
 
 
 # ------------------------------------------------------------------ quad faces and crossings

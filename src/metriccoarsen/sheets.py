@@ -628,13 +628,15 @@ def plan_sheets(mesh, *, active=None, max_fraction: float = 0.5, metric=None, se
     if P == 0:
         return empty
     # 2. sides: A = the end component of end 0 of the piece's first edge; bad:
-    # Moebius pieces and points on both sides; a side using a point in two of
-    # its edges cannot be removed; inactive pieces; the removal rules of each side
-    R = _rules(mesh, protect=protect, feature_angle=feature_angle, turning_angle=turning_angle)
-    a_pt, b_pt, bad, _, _, inact, canA, canB, nbA, nbB, minA, minB = K.piece_sides(
-        piece, pe, lab, E, P, n, np.ascontiguousarray(active),
-        R.hard, R.bnd, R.bedge, R.curve, R.fedge, R.pz, R.ez, R.pcz, R.ecz)
+    # Moebius pieces and points on both sides; multiA/B: a point used by two
+    # edges of one side (that side cannot be removed)
+    a_pt, b_pt, bad, multiA, multiB = K.piece_sides(piece, pe, lab, E, P, n)
     n_moebius = int(bad.sum())
+    # inactive pieces and the removal rules of each side
+    R = _rules(mesh, protect=protect, feature_angle=feature_angle, turning_angle=turning_angle)
+    inact, canA, canB, nbA, nbB, minA, minB = K.side_rules(
+        piece, pe, a_pt, b_pt, multiA, multiB, np.ascontiguousarray(active), P, n,
+        R.hard, R.bnd, R.bedge, R.curve, R.fedge, R.pz, R.ez, R.pcz, R.ecz)
     inact &= ~bad
     no_side = ~(canA | canB) & ~bad & ~inact
     ok = ~bad & ~inact & (canA | canB)
