@@ -495,8 +495,9 @@ def piece_graph(pl, a_pt, b_pt, n_el, n):  # pragma: no cover - compiled
     point of ti is a point of tj; ``vA``, ``vB`` the same for tj towards ti.
 
     Gustavson's row-by-row product: the (piece, side bits) of every point
-    (merged per point), the points of every piece, then per piece u the
-    pieces v > u met at its points, marked in a dense (n_el,) array.
+    (merged per point), the points of every piece (its entries' ends), then
+    per piece u the pieces v > u met at its points, marked in a dense
+    (n_el,) array.
     """
     m = pl.shape[0]
     # 1. (piece, side bits) records grouped by point (counting sort), merged per point
@@ -535,22 +536,23 @@ def piece_graph(pl, a_pt, b_pt, n_el, n):  # pragma: no cover - compiled
                 rs[s0 + k] = rs[q]
                 k += 1
         nd[x] = k
-    # 2. the points of every piece, with the piece's side bits there (CSR by piece)
+    # 2. the points of every piece with its side there: the entries' two ends,
+    # grouped by piece (a point met twice only repeats OR-ed flags below)
     pstart = np.zeros(n_el + 1, np.int64)
-    for x in range(n):
-        for q in range(start[x], start[x] + nd[x]):
-            pstart[rp[q] + 1] += 1
+    for i in range(m):
+        pstart[pl[i] + 1] += 2
     for u in range(n_el):
         pstart[u + 1] += pstart[u]
-    ppt = np.empty(pstart[n_el], np.int64)
-    pps = np.empty(pstart[n_el], np.int8)
+    ppt = np.empty(2 * m, np.int64)
+    pps = np.empty(2 * m, np.int8)
     ppos = pstart[:-1].copy()
-    for x in range(n):
-        for q in range(start[x], start[x] + nd[x]):
-            u = rp[q]
-            ppt[ppos[u]] = x
-            pps[ppos[u]] = rs[q]
-            ppos[u] += 1
+    for i in range(m):
+        q = ppos[pl[i]]
+        ppt[q] = a_pt[i]
+        pps[q] = 1
+        ppt[q + 1] = b_pt[i]
+        pps[q + 1] = 2
+        ppos[pl[i]] = q + 2
     # 3. per piece u: the pieces v > u at its points, their flags OR-ed
     mark = np.full(n_el, -1, np.int64)
     fl = np.zeros(n_el, np.int8)  # bits 1, 2: sides of u touching v; 4, 8: sides of v touching u
