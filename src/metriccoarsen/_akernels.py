@@ -1263,3 +1263,234 @@ def symmetric_csr(E, w, n):  # pragma: no cover - compiled
         data[q] = w[e]
         pos[i] = q + 1
     return indptr, indices, data
+
+
+# ------------------------------------------------------------------ edge / face tables
+@numba.njit(cache=True, nogil=True, inline="always")
+def _sort_small(t, k):  # pragma: no cover - compiled
+    """Insertion sort of t[:k] in place (k <= 4 node ids)."""
+    for s in range(1, k):
+        x = t[s]
+        u = s - 1
+        while u >= 0 and t[u] > x:
+            t[u + 1] = t[u]
+            u -= 1
+        t[u + 1] = x
+
+
+@numba.njit(**_JIT)
+def edge_table(datas, Es, offs, hi, rows, ends):  # pragma: no cover - compiled
+    """Unique edges of cell blocks and the edge id of every cell edge.
+
+    datas : tuple of (n_b, nv_b) int64 cell nodes (node ids in [0, hi));
+    Es : tuple of (ne_b, 2) int64 local edges of each block; offs : (nb,)
+    int64 first row of each block, row ``offs[b] + c * ne_b + e`` = edge e
+    of cell c of block b (the cell-major rows of :func:`edge_keys`); rows,
+    ends : (m,) int32/int64 scratch.
+
+    Returns
+    -------
+    uniq : (E, 2) int64 sorted unique (min, max) node pairs, lexicographic.
+    inv : (m,) int64 rank in ``uniq`` of every row.
+
+    The rows are bucketed by their smaller node (counting sort); in each
+    bucket the distinct larger nodes are found with a stamp array (no sort of
+    the rows), sorted (a few per bucket), and numbered: the same table as
+    grouping the sorted rows lexicographically.
+    """
+    nb = len(datas)
+    m = rows.shape[0]
+    cnt = np.zeros(hi + 1, np.int64)
+    for bi in range(nb):
+        data = datas[bi]
+        E = Es[bi]
+        for c in range(data.shape[0]):
+            for e in range(E.shape[0]):
+                p = data[c, E[e, 0]]
+                q = data[c, E[e, 1]]
+                cnt[min(p, q) + 1] += 1
+    big = 0
+    for v in range(hi):
+        big = max(big, cnt[v + 1])
+        cnt[v + 1] += cnt[v]
+    pos = cnt[:-1].copy()
+    for bi in range(nb):
+        data = datas[bi]
+        E = Es[bi]
+        ne = E.shape[0]
+        o = offs[bi]
+        for c in range(data.shape[0]):
+            for e in range(ne):
+                p = data[c, E[e, 0]]
+                q = data[c, E[e, 1]]
+                if p > q:
+                    p, q = q, p
+                t = pos[p]
+                rows[t] = o + c * ne + e
+                ends[t] = q
+                pos[p] = t + 1
+    mark = np.full(hi, -1, np.int64)
+    slot = np.empty(hi, np.int64)
+    vals = np.empty(max(big, 1), np.int64)
+    inv = np.empty(m, np.int64)
+    uq = np.empty((m, 2), np.int64)
+    g = 0
+    for v in range(hi):
+        lo = cnt[v]
+        up = cnt[v + 1]
+        if lo == up:
+            continue
+        nd = 0
+        for t in range(lo, up):
+            b = ends[t]
+            if mark[b] != v:
+                mark[b] = v
+                vals[nd] = b
+                nd += 1
+        if nd <= 16:
+            _sort_small(vals, nd)
+        else:
+            vals[:nd] = np.sort(vals[:nd])
+        for s in range(nd):
+            slot[vals[s]] = g + s
+            uq[g + s, 0] = v
+            uq[g + s, 1] = vals[s]
+        for t in range(lo, up):
+            inv[rows[t]] = slot[ends[t]]
+        g += nd
+    return uq[:g].copy(), inv
+
+
+@numba.njit(**_JIT)
+def face_table(datas, Fs, offs, gid0s, hi, buf):  # pragma: no cover - compiled
+    """Unique faces of one size k of cell blocks, with counts, first rows'
+    oriented nodes and owners.
+
+    datas : tuple of (n_b, nv_b) int64 cell nodes; Fs : tuple of (nf_b, k)
+    int64 local faces of size k (k = 2, 3 or 4, the same in every block);
+    offs : (nb,) int64 first row of each block, row ``offs[b] + f * n_b + c``
+    = face f of cell c of block b (face-major, the order of
+    :func:`face_key_cols`); gid0s : (nb,) int64 global index of each block's
+    first cell; buf : (m, 4) int32/int64 scratch (m rows).
+
+    Returns
+    -------
+    sfaces : (F, k) int64 sorted node lists, lexicographic (the groups).
+    faces : (F, k) int64 the nodes of each group's first row (lowest row).
+    owner : (F,) int64 global cell of that row.
+    count : (F,) int64 rows per group.
+
+    The rows are bucketed by their smallest node (counting sort; a row's
+    record ``(s1, s2, s3, row)`` of its other sorted nodes, 0 past k, in
+    one line of ``buf``), each bucket (a few faces) sorted by insertion on
+    (s1, s2, s3) and grouped; the first row of a group is its lowest row
+    index: the same table as the stable lexicographic grouping of the
+    sorted rows.
+    """
+    nb = len(datas)
+    k = Fs[0].shape[1]
+    t = np.zeros(4, np.int64)
+    cnt = np.zeros(hi + 1, np.int64)
+    for bi in range(nb):
+        data = datas[bi]
+        F = Fs[bi]
+        for c in range(data.shape[0]):
+            for f in range(F.shape[0]):
+                a = data[c, F[f, 0]]
+                for j in range(1, k):
+                    a = min(a, data[c, F[f, j]])
+                cnt[a + 1] += 1
+    big = 0
+    for v in range(hi):
+        big = max(big, cnt[v + 1])
+        cnt[v + 1] += cnt[v]
+    pos = cnt[:-1].copy()
+    for bi in range(nb):
+        data = datas[bi]
+        F = Fs[bi]
+        n = data.shape[0]
+        o = offs[bi]
+        for c in range(n):
+            for f in range(F.shape[0]):
+                for j in range(k):
+                    t[j] = data[c, F[f, j]]
+                _sort_small(t, k)
+                q = pos[t[0]]
+                buf[q, 0] = t[1]
+                buf[q, 1] = t[2]
+                buf[q, 2] = t[3]
+                buf[q, 3] = o + f * n + c
+                pos[t[0]] = q + 1
+    # sort every bucket on (s1, s2, s3) and count the groups
+    ng = 0
+    for v in range(hi):
+        lo = cnt[v]
+        up = cnt[v + 1]
+        nbk = up - lo
+        if nbk == 0:
+            continue
+        if 1 < nbk <= 32:
+            for q in range(lo + 1, up):
+                x1 = buf[q, 0]
+                x2 = buf[q, 1]
+                x3 = buf[q, 2]
+                xr = buf[q, 3]
+                u = q - 1
+                while u >= lo and (buf[u, 0] > x1 or (buf[u, 0] == x1 and (
+                        buf[u, 1] > x2 or (buf[u, 1] == x2 and buf[u, 2] > x3)))):
+                    buf[u + 1, 0] = buf[u, 0]
+                    buf[u + 1, 1] = buf[u, 1]
+                    buf[u + 1, 2] = buf[u, 2]
+                    buf[u + 1, 3] = buf[u, 3]
+                    u -= 1
+                buf[u + 1, 0] = x1
+                buf[u + 1, 1] = x2
+                buf[u + 1, 2] = x3
+                buf[u + 1, 3] = xr
+        elif nbk > 32:
+            # least significant key first, stable: lexicographic
+            p = np.argsort(buf[lo:up, 2], kind="mergesort")
+            p = p[np.argsort(buf[lo:up, 1][p], kind="mergesort")]
+            p = p[np.argsort(buf[lo:up, 0][p], kind="mergesort")]
+            tmp = buf[lo:up].copy()
+            for q in range(nbk):
+                for j in range(4):
+                    buf[lo + q, j] = tmp[p[q], j]
+        ng += 1
+        for q in range(lo + 1, up):
+            if buf[q, 0] != buf[q - 1, 0] or buf[q, 1] != buf[q - 1, 1] or buf[q, 2] != buf[q - 1, 2]:
+                ng += 1
+    sf = np.empty((ng, k), np.int64)
+    fo = np.empty((ng, k), np.int64)
+    ow = np.empty(ng, np.int64)
+    ct = np.empty(ng, np.int64)
+    g = -1
+    for v in range(hi):
+        lo = cnt[v]
+        up = cnt[v + 1]
+        for q in range(lo, up):
+            if q == lo or buf[q, 0] != buf[q - 1, 0] or buf[q, 1] != buf[q - 1, 1] or buf[q, 2] != buf[q - 1, 2]:
+                g += 1
+                sf[g, 0] = v
+                for j in range(1, k):
+                    sf[g, j] = buf[q, j - 1]
+                ct[g] = 0
+                ow[g] = buf[q, 3]  # lowest row of the group, below
+            ct[g] += 1
+            if buf[q, 3] < ow[g]:
+                ow[g] = buf[q, 3]
+    # oriented nodes and owner of every group's first row
+    for g in range(ng):
+        r = ow[g]
+        bi = nb - 1
+        while offs[bi] > r:
+            bi -= 1
+        data = datas[bi]
+        F = Fs[bi]
+        n = data.shape[0]
+        f = (r - offs[bi]) // n
+        c = (r - offs[bi]) - f * n
+        for j in range(k):
+            fo[g, j] = data[c, F[f, j]]
+        ow[g] = gid0s[bi] + c
+    return sf, fo, ow, ct

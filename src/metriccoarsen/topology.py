@@ -100,29 +100,36 @@ class EdgeIndex:
     cell_edges: tuple
 
 
+def _blocks_tuple(mesh, local):
+    """The non-empty cell blocks as the compiled tables take them:
+    (datas, locals, blocks) with datas a tuple of (n_b, nv_b) int64
+    C-contiguous node arrays, locals a tuple of ``local(b)`` as (l_b, k)
+    int64 arrays, blocks the list of (block index, block)."""
+    sel = [(bi, b) for bi, b in enumerate(mesh.cells) if len(b) and len(local(b))]
+    datas = tuple(np.ascontiguousarray(b.data, dtype=np.int64) for _, b in sel)
+    locs = tuple(np.ascontiguousarray(local(b), dtype=np.int64) for _, b in sel)
+    return datas, locs, sel
+
+
 def edge_index(mesh) -> EdgeIndex:
     """Unique edges of the volume cells (cached)."""
 
     def build():
-        # the sorted node pairs of every cell edge written as two key columns
-        # (int32 when they fit), grouped by the counting sort of _group_rows
-        # (the same unique rows, order and inverse as unique_rows)
-        hi = int(mesh.n_points)
+        # one compiled pass: the cell edges bucketed by their smaller node,
+        # the distinct larger nodes of each bucket found by a stamp array and
+        # numbered (the sorted unique rows and the inverse of unique_rows on
+        # the sorted node pairs, see _edge_index_keys)
+        hi = max(int(mesh.n_points), 1)
         sizes = [(len(b), len(C.EDGES[b.type])) for b in mesh.cells]
         m = int(sum(n * ne for n, ne in sizes))
-        it = np.int32 if max(m, hi) < 2**31 - 1 else np.int64
-        c0 = np.empty(m, it)
-        k1 = np.empty(m, it)
-        o = 0
-        for b, (n, ne) in zip(mesh.cells, sizes):
-            K.edge_keys(np.ascontiguousarray(b.data), np.ascontiguousarray(C.EDGES[b.type], dtype=np.int64),
-                        c0, k1, o)
-            o += n * ne
-        order, inv, starts = K.lex_group(c0, k1, np.zeros(0, it), max(hi, 1))
-        first = order[starts[:-1]]
-        uniq = np.empty((len(first), 2), np.int64)
-        uniq[:, 0] = c0[first]
-        uniq[:, 1] = k1[first]
+        datas, locs, sel = _blocks_tuple(mesh, lambda b: C.EDGES[b.type])
+        if not datas:
+            uniq, inv = np.zeros((0, 2), np.int64), np.zeros(0, np.int64)
+        else:
+            ro = np.concatenate([[0], np.cumsum([n * ne for n, ne in sizes])]).astype(np.int64)
+            offs = np.array([ro[bi] for bi, _ in sel], np.int64)
+            it = np.int32 if max(m, hi) < 2**31 - 1 else np.int64
+            uniq, inv = K.edge_table(datas, locs, offs, hi, np.empty(m, it), np.empty(m, it))
         ce, o = [], 0
         for n, ne in sizes:
             ce.append(inv[o : o + n * ne].reshape(n, ne))
@@ -130,6 +137,32 @@ def edge_index(mesh) -> EdgeIndex:
         return EdgeIndex(uniq, tuple(ce))
 
     return _cached(mesh, "edge_index", build)
+
+
+def _edge_index_keys(mesh) -> EdgeIndex:
+    """The reference build of :func:`edge_index` (not cached): key columns
+    grouped by the counting sort :func:`metriccoarsen._akernels.lex_group`."""
+    hi = int(mesh.n_points)
+    sizes = [(len(b), len(C.EDGES[b.type])) for b in mesh.cells]
+    m = int(sum(n * ne for n, ne in sizes))
+    it = np.int32 if max(m, hi) < 2**31 - 1 else np.int64
+    c0 = np.empty(m, it)
+    k1 = np.empty(m, it)
+    o = 0
+    for b, (n, ne) in zip(mesh.cells, sizes):
+        K.edge_keys(np.ascontiguousarray(b.data), np.ascontiguousarray(C.EDGES[b.type], dtype=np.int64),
+                    c0, k1, o)
+        o += n * ne
+    order, inv, starts = K.lex_group(c0, k1, np.zeros(0, it), max(hi, 1))
+    first = order[starts[:-1]]
+    uniq = np.empty((len(first), 2), np.int64)
+    uniq[:, 0] = c0[first]
+    uniq[:, 1] = k1[first]
+    ce, o = [], 0
+    for n, ne in sizes:
+        ce.append(inv[o : o + n * ne].reshape(n, ne))
+        o += n * ne
+    return EdgeIndex(uniq, tuple(ce))
 
 
 def edges(mesh) -> np.ndarray:
@@ -231,57 +264,88 @@ def _face_index_from_edges(mesh) -> FaceIndex:
     return FaceIndex({2: faces}, {2: ei.edges.copy()}, {2: cnt}, {2: owner})
 
 
+def _face_plan(mesh):
+    """dict face-size k -> list of (block index, block, (nf, k) int64 local
+    faces of size k), sizes in order of first appearance."""
+    plan: dict[int, list] = {}
+    for bi, b in enumerate(mesh.cells):
+        by_k: dict[int, list] = {}
+        for f in C.FACES[b.type]:
+            by_k.setdefault(len(f), []).append(list(f))
+        for k, fl in by_k.items():
+            plan.setdefault(k, []).append((bi, b, np.array(fl, dtype=np.int64)))
+    return plan
+
+
 def face_index(mesh) -> FaceIndex:
     """Unique faces of the volume cells with their cell counts (cached)."""
 
     def build():
         if _edge_faces(mesh):
             return _face_index_from_edges(mesh)
-        # one compiled pass per block and face size writes the sorted rows'
-        # grouping keys (the rows in the order of concatenating
-        # ``b.data[:, f]`` block by block, face by face); the stable counting
-        # sort of _group_rows groups them: the same unique rows, first
-        # occurrences and counts as _group_rows on the sorted rows. The
-        # oriented rows and owners are read back for the first occurrences only
+        # one compiled pass per face size (K.face_table): the rows (block by
+        # block, face by face, then cells) bucketed by their smallest node,
+        # each bucket sorted on the other sorted nodes and grouped, the
+        # oriented nodes and owner read for every group's lowest row: the
+        # same unique rows, first occurrences and counts as _group_rows on the
+        # sorted rows (see _face_index_keys)
         hi = max(int(mesh.n_points), 1)
         off = cell_offsets(mesh)
-        plan: dict[int, list] = {}
-        for bi, b in enumerate(mesh.cells):
-            by_k: dict[int, list] = {}
-            for f in C.FACES[b.type]:
-                by_k.setdefault(len(f), []).append(list(f))
-            for k, fl in by_k.items():
-                plan.setdefault(k, []).append((b, np.array(fl, dtype=np.int64), int(off[bi])))
         faces, sfaces, count, owner = {}, {}, {}, {}
-        for k in plan:  # sizes in order of first appearance, as before
-            m = int(sum(len(b) * len(F) for b, F, _ in plan[k]))
+        for k, items in _face_plan(mesh).items():
+            m = int(sum(len(b) * len(F) for _, b, F in items))
+            ro = np.concatenate([[0], np.cumsum([len(b) * len(F) for _, b, F in items])]).astype(np.int64)
+            keep = [i for i, (_, b, _) in enumerate(items) if len(b)]
             it = np.int32 if max(m, hi) < 2**31 - 1 else np.int64
-            c0 = np.empty(m, it)
-            k1 = np.empty(m, it if k == 2 else np.int64)
-            k2 = np.empty(m if k == 4 else 0, it)
-            o = 0
-            for b, F, g0 in plan[k]:
-                K.face_key_cols(np.ascontiguousarray(b.data), F, o, hi, c0, k1, k2)
-                o += len(b) * len(F)
-            order, inv, starts = K.lex_group(c0, k1, k2, hi)
-            first = order[starts[:-1]].astype(np.int64)
-            u = K.face_sorted_rows(first, c0, k1, k2, hi, k)
-            # oriented nodes and owner of every first occurrence: row r of a
-            # block's range is face (r - o) // n of cell (r - o) % n
-            fk = np.empty((len(first), k), np.int64)
-            ow = np.empty(len(first), np.int64)
-            o = 0
-            for b, F, g0 in plan[k]:
-                if len(b):
-                    K.face_rows(first, np.ascontiguousarray(b.data), F, o, g0, fk, ow)
-                o += len(b) * len(F)
-            faces[k] = fk
-            sfaces[k] = u
-            count[k] = np.diff(starts)
-            owner[k] = ow
+            if not keep:
+                z = np.zeros((0, k), np.int64)
+                faces[k], sfaces[k], count[k], owner[k] = z, z.copy(), np.zeros(0, np.int64), np.zeros(0, np.int64)
+                continue
+            datas = tuple(np.ascontiguousarray(items[i][1].data, dtype=np.int64) for i in keep)
+            Fs = tuple(items[i][2] for i in keep)
+            offs = ro[keep]
+            gid0 = np.array([off[items[i][0]] for i in keep], np.int64)
+            sf, fo, ow, ct = K.face_table(datas, Fs, offs, gid0, hi, np.empty((m, 4), it))
+            faces[k], sfaces[k], count[k], owner[k] = fo, sf, ct, ow
         return FaceIndex(faces, sfaces, count, owner)
 
     return _cached(mesh, "face_index", build)
+
+
+def _face_index_keys(mesh) -> FaceIndex:
+    """The reference build of :func:`face_index` for volume cells (not
+    cached): key columns per block and face size
+    (:func:`metriccoarsen._akernels.face_key_cols`) grouped by the stable
+    counting sort :func:`metriccoarsen._akernels.lex_group`."""
+    hi = max(int(mesh.n_points), 1)
+    off = cell_offsets(mesh)
+    plan = {k: [(b, F, int(off[bi])) for bi, b, F in items] for k, items in _face_plan(mesh).items()}
+    faces, sfaces, count, owner = {}, {}, {}, {}
+    for k in plan:
+        m = int(sum(len(b) * len(F) for b, F, _ in plan[k]))
+        it = np.int32 if max(m, hi) < 2**31 - 1 else np.int64
+        c0 = np.empty(m, it)
+        k1 = np.empty(m, it if k == 2 else np.int64)
+        k2 = np.empty(m if k == 4 else 0, it)
+        o = 0
+        for b, F, g0 in plan[k]:
+            K.face_key_cols(np.ascontiguousarray(b.data), F, o, hi, c0, k1, k2)
+            o += len(b) * len(F)
+        order, inv, starts = K.lex_group(c0, k1, k2, hi)
+        first = order[starts[:-1]].astype(np.int64)
+        u = K.face_sorted_rows(first, c0, k1, k2, hi, k)
+        fk = np.empty((len(first), k), np.int64)
+        ow = np.empty(len(first), np.int64)
+        o = 0
+        for b, F, g0 in plan[k]:
+            if len(b):
+                K.face_rows(first, np.ascontiguousarray(b.data), F, o, g0, fk, ow)
+            o += len(b) * len(F)
+        faces[k] = fk
+        sfaces[k] = u
+        count[k] = np.diff(starts)
+        owner[k] = ow
+    return FaceIndex(faces, sfaces, count, owner)
 
 
 def boundary_faces(mesh) -> dict:
