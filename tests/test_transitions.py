@@ -233,3 +233,103 @@ def test_hexahedron_single_edges_all_illegal_and_pairs():
 def test_type_codes_match_cells():
     for t, c in TYPE_CODE.items():
         assert C.TYPE_ORDER[c] == t
+
+
+# --------------------------------------------------------------------------- disk cache, fast matching
+import metriccoarsen.transitions as TR  # noqa: E402
+
+
+def _same_table(a, b):
+    for k in TR._ARRAYS:
+        x, y = getattr(a, k), getattr(b, k)
+        assert x.dtype == y.dtype and np.array_equal(x, y), k
+        assert not y.flags.writeable
+    assert a.notes == b.notes and a.cell_type == b.cell_type
+
+
+def _classify_reference(cell_type, labels):
+    """classify() with the former whole-list comparison of every permutation."""
+    kd, t, o, note = TR.classify(cell_type, labels)
+    # only the search over standard types (rules 3 and 4) changed: the other
+    # outcomes are taken as they are
+    if not (note.startswith("becomes") or note.startswith("non-standard")):
+        return kd, t, o, note
+    dim = C.CELL_DIM[cell_type]
+    blocks = sorted(set(labels))
+    m = len(blocks)
+    coll = [s for s in (TR._collapse_face(f, labels) for f in TR._faces(cell_type)) if len(s) >= dim]
+    target = sorted(TR._canon_cycle(s) for s in coll)
+    sizes = sorted(len(s) for s in coll)
+    for t2 in C.TYPE_ORDER:
+        if C.CELL_DIM[t2] != dim or C.NUM_NODES[t2] != m or t2 == "line":
+            continue
+        tf, tsizes = TR._standard_face_sets(t2)
+        if tsizes != sizes:
+            continue
+        for perm in itertools.permutations(blocks):
+            if sorted(TR._canon_cycle([perm[n] for n in f]) for f in tf) == target:
+                return STANDARD, t2, tuple(perm), f"becomes {t2}"
+    return ILLEGAL, None, (), f"non-standard {m}-node cell ({len(coll)} faces of sizes {sizes})"
+
+
+@pytest.mark.parametrize("t", TYPES)
+def test_classify_matches_whole_list_reference(t):
+    tab = TR.build_table(t)
+    for r, p in enumerate(tab.partitions):
+        lab = tuple(int(x) for x in p)
+        assert TR.classify(t, lab) == _classify_reference(t, lab)
+
+
+@pytest.fixture
+def cache_dir(tmp_path, monkeypatch):
+    monkeypatch.setattr(TR, "_CACHE_DIR", str(tmp_path))
+    TR.transition_table.cache_clear()
+    yield tmp_path
+    TR.transition_table.cache_clear()
+
+
+@pytest.mark.parametrize("t", ["quad", "hexahedron"])
+def test_disk_cache_written_then_read(cache_dir, monkeypatch, t):
+    ref = TR.build_table(t)
+    tab = transition_table(t)  # built and stored
+    _same_table(ref, tab)
+    files = list(cache_dir.glob(f"transitions.{t}.*.npz"))
+    assert len(files) == 1 and TR._source_key() in files[0].name
+    TR.transition_table.cache_clear()
+
+    def no_build(_):
+        raise AssertionError("the table should come from the disk cache")
+
+    monkeypatch.setattr(TR, "build_table", no_build)
+    _same_table(ref, transition_table(t))
+
+
+def test_disk_cache_other_sources_rebuilt(cache_dir, monkeypatch):
+    transition_table("wedge")
+    TR.transition_table.cache_clear()
+    monkeypatch.setattr(TR, "_source_key", lambda: "0123456789abcdef")  # an edited source
+    built = []
+    orig = TR.build_table
+    monkeypatch.setattr(TR, "build_table", lambda t: built.append(t) or orig(t))
+    _same_table(orig("wedge"), transition_table("wedge"))
+    assert built == ["wedge"]
+    assert len(list(cache_dir.glob("transitions.wedge.*.npz"))) == 2
+
+
+def test_disk_cache_broken_or_unwritable(cache_dir, monkeypatch):
+    ref = TR.build_table("pyramid")
+    path = TR._cache_path("pyramid")
+    with open(path, "wb") as fh:
+        fh.write(b"not a zip file")
+    _same_table(ref, transition_table("pyramid"))  # rebuilt (and rewritten)
+    TR.transition_table.cache_clear()
+    _same_table(ref, TR._load_cached("pyramid"))
+    # a cache directory that cannot be created: built, nothing stored, no error
+    blocker = cache_dir / "file"
+    blocker.write_text("x")
+    monkeypatch.setattr(TR, "_CACHE_DIR", str(blocker / "sub"))
+    TR.transition_table.cache_clear()
+    _same_table(ref, transition_table("pyramid"))
+    monkeypatch.setattr(TR, "_CACHE_DIR", None)
+    TR.transition_table.cache_clear()
+    _same_table(ref, transition_table("pyramid"))

@@ -19,8 +19,10 @@ two nodes of a cell move onto a common point outside it. ``edge_mask`` (bit
 every row for documentation; for edge-connected partitions it determines the
 partition.
 
-Derivation (once, at build time, plain Python over at most Bell(8) = 4140
-partitions): apply the partition to every outward face of the cell, drop
+Derivation (plain Python over at most Bell(8) = 4140 partitions, about
+0.15 s for the hexahedron; the tables are cached per process and on disk next
+to numba's cache, keyed by a hash of this module's and cells.py's sources, so
+a process's first call reads a file): apply the partition to every outward face of the cell, drop
 consecutive repeated nodes; faces with fewer than ``dim`` distinct nodes are
 gone. Then
 
@@ -89,6 +91,8 @@ vanishes, a quad with one merged edge becomes a triangle.
 from __future__ import annotations
 
 import functools
+import hashlib
+import os
 from dataclasses import dataclass
 from itertools import permutations
 
@@ -131,14 +135,18 @@ def _set_partitions(k: int):
     return out
 
 
+@functools.lru_cache(maxsize=None)
 def _faces(cell_type: str):
+    """Outward faces of a type as a tuple of local-node tuples (none for ``line``; cached)."""
     if cell_type == "line":
-        return []
-    return [tuple(f) for f in C.FACES[cell_type]]
+        return ()
+    return tuple(tuple(int(x) for x in f) for f in C.FACES[cell_type])
 
 
+@functools.lru_cache(maxsize=None)
 def _edges(cell_type: str):
-    return [tuple(int(x) for x in e) for e in C.EDGES[cell_type]]
+    """Local edges of a type as a tuple of (a, b) int pairs (cached: read once per partition)."""
+    return tuple(tuple(int(x) for x in e) for e in C.EDGES[cell_type])
 
 
 def _canon_cycle(seq):
@@ -218,15 +226,22 @@ def classify(cell_type: str, labels) -> tuple[int, str | None, tuple[int, ...], 
         return VANISH, None, (), "flat on one collapsed face"
     target = sorted(_canon_cycle(s) for s in coll)
     sizes = sorted(len(s) for s in coll)
+    # The faces of a standard type are distinct, and so are their images
+    # under a bijection: a target with a repeated cycle matches nothing, and
+    # otherwise the images equal the target (as sorted lists) exactly when
+    # every image is in it (same count). So each permutation stops at its
+    # first face outside the target; the permutations are tried in the same
+    # order, and the first match is the same as with whole sorted lists.
+    tset = set(target)
+    distinct = len(tset) == len(target)
     for t in C.TYPE_ORDER:
         if C.CELL_DIM[t] != dim or C.NUM_NODES[t] != m or t == "line":
             continue
         tf, tsizes = _standard_face_sets(t)
-        if tsizes != sizes:
+        if tsizes != sizes or not distinct:
             continue
         for perm in permutations(blocks):
-            cand = sorted(_canon_cycle([perm[n] for n in f]) for f in tf)
-            if cand == target:
+            if all(_canon_cycle([perm[n] for n in f]) in tset for f in tf):
                 return STANDARD, t, tuple(perm), f"becomes {t}"
     return ILLEGAL, None, (), f"non-standard {m}-node cell ({len(coll)} faces of sizes {sizes})"
 
@@ -285,9 +300,81 @@ def edge_mask_of(cell_type: str, labels) -> int:
     return m
 
 
+#: the table arrays of a TransitionTable, as stored in the disk cache
+_ARRAYS = ("partitions", "codes", "kind", "new_type", "order", "edge_mask")
+
+#: directory of the disk cache of the tables (next to numba's cache of the
+#: package's kernels); None: no disk cache
+_CACHE_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "__pycache__")
+
+
 @functools.lru_cache(maxsize=None)
-def transition_table(cell_type: str) -> TransitionTable:
-    """The (cached) transition table of a cell type (volume or facet type)."""
+def _source_key() -> str:
+    """Hash of the sources the tables derive from (this module and cells.py):
+    a cached table of other sources is never read."""
+    h = hashlib.sha256()
+    for mod in (__file__, C.__file__):
+        with open(mod, "rb") as fh:
+            h.update(fh.read())
+    h.update(np.__version__.split(".")[0].encode())
+    return h.hexdigest()[:16]
+
+
+def _cache_path(cell_type: str) -> str | None:
+    if _CACHE_DIR is None:
+        return None
+    try:
+        key = _source_key()
+    except OSError:
+        return None
+    return os.path.join(_CACHE_DIR, f"transitions.{cell_type}.{key}.npz")
+
+
+def _load_cached(cell_type: str):
+    """The table from the disk cache, or None (absent, unreadable or malformed)."""
+    path = _cache_path(cell_type)
+    if path is None or not os.path.exists(path):
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrs = {k: np.array(z[k]) for k in _ARRAYS}
+            notes = tuple(str(x) for x in z["notes"])
+    except Exception:  # noqa: BLE001 - a broken cache file is rebuilt
+        return None
+    P = len(arrs["codes"])
+    if any(len(a) != P for a in arrs.values()) or len(notes) != P:
+        return None
+    return _table(cell_type, arrs, notes)
+
+
+def _store_cached(tab: "TransitionTable") -> None:
+    """Write a table to the disk cache (atomically; silently skipped when the
+    directory is not writable)."""
+    path = _cache_path(tab.cell_type)
+    if path is None:
+        return
+    tmp = f"{path}.{os.getpid()}.tmp"
+    try:
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        with open(tmp, "wb") as fh:
+            np.savez(fh, notes=np.array(tab.notes, dtype=str), **{k: getattr(tab, k) for k in _ARRAYS})
+        os.replace(tmp, path)
+    except OSError:
+        try:
+            os.remove(tmp)
+        except OSError:
+            pass
+
+
+def _table(cell_type: str, arrs: dict, notes: tuple) -> "TransitionTable":
+    for a in arrs.values():
+        a.flags.writeable = False
+    return TransitionTable(cell_type=cell_type, notes=tuple(notes), **arrs)
+
+
+def build_table(cell_type: str) -> "TransitionTable":
+    """Classify every partition of a type's nodes (``classify``; no cache).
+    At most Bell(8) = 4140 partitions (hexahedron, about 0.15 s)."""
     C.check_type(cell_type)
     k = C.NUM_NODES[cell_type]
     parts = _set_partitions(k)
@@ -315,9 +402,23 @@ def transition_table(cell_type: str) -> TransitionTable:
         order=order,
         edge_mask=emask,
     )
-    for a in arrs.values():
-        a.flags.writeable = False
-    return TransitionTable(cell_type=cell_type, notes=tuple(notes), **arrs)
+    return _table(cell_type, arrs, tuple(notes))
+
+
+@functools.lru_cache(maxsize=None)
+def transition_table(cell_type: str) -> TransitionTable:
+    """The (cached) transition table of a cell type (volume or facet type).
+
+    Cached per process and on disk (``_CACHE_DIR``, one .npz per type named
+    by a hash of this module's and cells.py's sources, so an edit of either
+    rebuilds it): the first call of a process reads the file (about 1 ms)
+    instead of classifying the partitions (``build_table``)."""
+    C.check_type(cell_type)
+    tab = _load_cached(cell_type)
+    if tab is None:
+        tab = build_table(cell_type)
+        _store_cached(tab)
+    return tab
 
 
 def labels_from_edges(cell_type: str, edge_ids) -> tuple[int, ...]:
