@@ -4,12 +4,19 @@
   :func:`metriccoarsen.topology.face_index`: one compiled bucket pass each)
   equal the key-column builds grouped by the counting sort ``lex_group``
   (``_edge_index_keys``, ``_face_index_keys``);
+* the sheet sweeps' edge masks (``_akernels.thin_edge_mask``,
+  ``_akernels.aligned_edge_mask``: vectors and lengths only where an edge can
+  pass) equal the numpy forms over all edges (``hierarchy._thin_edge_mask_numpy``,
+  ``hierarchy._aligned_edge_mask_numpy``);
 """
 
 import numpy as np
 import pytest
 
+from metriccoarsen import _akernels as K
+from metriccoarsen import hierarchy as H
 from metriccoarsen import topology as T
+from metriccoarsen.analysis import analyse
 from metriccoarsen.default_mesh import naca0012_3d, structured_hybrid
 from metriccoarsen.mesh import CellBlock, HybridMesh
 
@@ -80,3 +87,40 @@ def test_tables_empty_and_single_blocks():
                          CellBlock("tetra", np.array([[0, 1, 2, 11]], np.int64))])
     _same_edges(m)
     _same_faces(m)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_sweep_masks_match_numpy(dim):
+    m0 = structured_hybrid(3000, dim=dim)
+    a = analyse(m0)
+    rng = np.random.default_rng(dim)
+    hdir = np.ascontiguousarray(a.directions[:, :, 0])
+    Mc = np.ascontiguousarray(a.coarse_metric)
+    for trial in range(3):
+        # a sub-mesh's worth of points: the current points through pp
+        pp = np.sort(rng.choice(m0.n_points, m0.n_points - 7 * trial, replace=False)).astype(np.int64)
+        pts = m0.points[pp]
+        from metriccoarsen.mesh import HybridMesh as HM
+        cur = HM(pts, [CellBlock(b.type, np.searchsorted(pp, b.data[np.isin(b.data, pp).all(axis=1)]))
+                       for b in m0.cells])
+        e = T.edges(cur)
+        done0 = rng.random(m0.n_points) < 0.4
+        if trial == 2:
+            done0[:] = True
+        # random directions too: |cos| across the whole range of the bounds
+        hd0 = hdir if trial == 0 else rng.standard_normal(hdir.shape)
+        hd0 = np.ascontiguousarray(hd0 / np.linalg.norm(hd0, axis=1, keepdims=True))
+        got = K.thin_edge_mask(e, cur.points, pp, hd0, done0, 0.7)
+        assert np.array_equal(got, H._thin_edge_mask_numpy(cur, e, hd0[pp], done0[pp]))
+        an = (rng.random(cur.n_points) < 0.7) | (trial == 2)
+        got = K.aligned_edge_mask(e, cur.points, pp, hd0, an, Mc, H.SHEET_MAX_LENGTH, 0.8)
+        ref = H._aligned_edge_mask_numpy(cur, e, hd0[pp], an, Mc[pp])
+        assert np.array_equal(got, ref)
+        # the edge vectors themselves as direction: every edge is aligned
+        v = (cur.points[e[:, 1]] - cur.points[e[:, 0]])[:, : hd0.shape[1]]
+        hd1 = hd0.copy()
+        hd1[pp[e[:, 0]]] = v / np.linalg.norm(v, axis=1, keepdims=True)
+        got = K.aligned_edge_mask(e, cur.points, pp, hd1, an, Mc * 40.0, H.SHEET_MAX_LENGTH, 0.8)
+        assert np.array_equal(got, H._aligned_edge_mask_numpy(cur, e, hd1[pp], an, (Mc * 40.0)[pp]))
+        assert np.array_equal(K.thin_edge_mask(e, cur.points, pp, hd1, done0, 0.7),
+                              H._thin_edge_mask_numpy(cur, e, hd1[pp], done0[pp]))

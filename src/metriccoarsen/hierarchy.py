@@ -28,6 +28,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from . import _akernels as K
 from . import geometry as G
 from . import topology as T
 from .errors import ParameterError
@@ -327,16 +328,14 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
     # other sheet of an isotropic hex block, keeping cell types. Edges of the
     # done layers along their thin direction are left out, so a boundary layer
     # is not semi-coarsened twice in one level. One direction family per pass.
+    hdir0c = np.ascontiguousarray(hdir0, dtype=np.float64)  # (N0, d)
+    done0c = np.ascontiguousarray(todo_layer > 0)  # (N0,) points of the done layers
     for sweep in range(2 * mesh.dim):
         e = T.edges(cur)
-        hd = cur_arr(hdir0)
-        dn = cur_arr(todo_layer) > 0
-        d = hd.shape[1]
-        v = (cur.points[e[:, 1]] - cur.points[e[:, 0]])[:, :d]
-        v /= np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-300)
-        mask = np.ones(len(e), bool)
-        for j in (0, 1):
-            mask &= ~(dn[e[:, j]] & (np.abs((v * hd[e[:, j]]).sum(1)) >= 0.7))
+        # edges along the thin direction of a done end are left out; the
+        # unit edge vectors only for the edges with a done end (compiled,
+        # the numpy form in _thin_edge_mask_numpy)
+        mask = K.thin_edge_mask(e, cur.points, pp, hdir0c, done0c, 0.7)
         c = SH.sheet_candidates(cur, active=None, metric=cur_arr(a.coarse_metric), max_length=SHEET_MAX_LENGTH,
                                 seed=opts.seed + sweep, protect=SH.sheet_protect(cur), edge_mask=mask)
         c = _drop_lone_hex_edges(cur, c)
@@ -350,19 +349,17 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
     # wall), the piece along the thin direction goes on its own; the cells on
     # its rim become pyramids / tetrahedra through the transition table
     if not opts.isotropic:
+        cmetric0 = np.ascontiguousarray(a.coarse_metric, dtype=np.float64)
         for sweep in range(2):
             e = T.edges(cur)
             an = cur_arr(aniso) & (cur_arr(todo_layer) <= 0)
             if not an.any():
                 break
-            hd = cur_arr(hdir0)
-            d = hd.shape[1]
-            v = (cur.points[e[:, 1]] - cur.points[e[:, 0]])[:, :d]
-            v /= np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-300)
-            L = S.metric_edge_length(cur.points, cur_arr(a.coarse_metric), e)
-            mask = L < SHEET_MAX_LENGTH
-            for j in (0, 1):
-                mask &= an[e[:, j]] & (np.abs((v * hd[e[:, j]]).sum(1)) >= 0.8)
+            # short edges between free anisotropic points along both ends'
+            # thin direction; lengths and vectors only for the edges between
+            # two such points (compiled, the numpy form in
+            # _aligned_edge_mask_numpy)
+            mask = K.aligned_edge_mask(e, cur.points, pp, hdir0c, an, cmetric0, SHEET_MAX_LENGTH, 0.8)
             if not mask.any():
                 break
             c = SH.sheet_candidates(cur, active=None, metric=cur_arr(a.coarse_metric), seed=opts.seed + 11 + sweep,
@@ -446,6 +443,34 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
                             coarse_analysis=coarse_classes))
     rep["stages"] = stage_counts
     return cur, f2c, pp, rep, ac
+
+
+def _thin_edge_mask_numpy(cur, e, hd, dn):
+    """Reference form of :func:`metriccoarsen._akernels.thin_edge_mask`: e
+    (E, 2) edges of ``cur``, hd (N, d) thin directions and dn (N,) bool done
+    points of the current points -> (E,) bool."""
+    d = hd.shape[1]
+    v = (cur.points[e[:, 1]] - cur.points[e[:, 0]])[:, :d]
+    v /= np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-300)
+    mask = np.ones(len(e), bool)
+    for j in (0, 1):
+        mask &= ~(dn[e[:, j]] & (np.abs((v * hd[e[:, j]]).sum(1)) >= 0.7))
+    return mask
+
+
+def _aligned_edge_mask_numpy(cur, e, hd, an, Mc):
+    """Reference form of :func:`metriccoarsen._akernels.aligned_edge_mask`:
+    hd (N, d), an (N,) bool, Mc (N, d, d) of the current points -> (E,) bool."""
+    from . import selection as S
+
+    d = hd.shape[1]
+    v = (cur.points[e[:, 1]] - cur.points[e[:, 0]])[:, :d]
+    v /= np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-300)
+    L = S.metric_edge_length(cur.points, Mc, e)
+    mask = L < SHEET_MAX_LENGTH
+    for j in (0, 1):
+        mask &= an[e[:, j]] & (np.abs((v * hd[e[:, j]]).sum(1)) >= 0.8)
+    return mask
 
 
 def _drop_lone_hex_edges(mesh, c):
