@@ -8,6 +8,9 @@
   ``_akernels.aligned_edge_mask``: vectors and lengths only where an edge can
   pass) equal the numpy forms over all edges (``hierarchy._thin_edge_mask_numpy``,
   ``hierarchy._aligned_edge_mask_numpy``);
+* the chord pairs (``_akernels.chord_pairs``) equal the numpy filter of the
+  directed edges (``selection._chord_pairs_numpy``), and ``add_rows_at``
+  (the lost-measure sums) equals ``np.add.at``.
 """
 
 import numpy as np
@@ -124,3 +127,28 @@ def test_sweep_masks_match_numpy(dim):
         assert np.array_equal(got, H._aligned_edge_mask_numpy(cur, e, hd1[pp], an, (Mc * 40.0)[pp]))
         assert np.array_equal(K.thin_edge_mask(e, cur.points, pp, hd1, done0, 0.7),
                               H._thin_edge_mask_numpy(cur, e, hd1[pp], done0[pp]))
+
+
+def test_chord_pairs_match_numpy():
+    from metriccoarsen import selection as S
+
+    m = structured_hybrid(3000, dim=2)
+    e = T.edges(m)
+    rng = np.random.default_rng(5)
+    for layer in (rng.integers(-1, 7, m.n_points), np.asarray(analyse(m).layer)):
+        layer = np.ascontiguousarray(layer, dtype=np.int64)
+        a, b = K.chord_pairs(e, layer)
+        ra, rb = S._chord_pairs_numpy(e, layer)
+        assert len(ra) > 0
+        assert np.array_equal(a, ra) and np.array_equal(b, rb)
+
+
+def test_add_rows_at_matches_numpy():
+    rng = np.random.default_rng(6)
+    acc = rng.standard_normal((50, 3))
+    idx = rng.integers(0, 50, 1000).astype(np.int64)
+    vals = rng.standard_normal((1000, 3)) * 10.0 ** rng.integers(-8, 8, (1000, 1))
+    ref = acc.copy()
+    np.add.at(ref, idx, vals)
+    K.add_rows_at(acc, idx, vals)
+    assert np.array_equal(acc, ref)

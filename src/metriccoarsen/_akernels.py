@@ -1594,3 +1594,42 @@ def aligned_edge_mask(E, pts, pp, hdir, an, M, max_length, thr):  # pragma: no c
                 qb += x[i] * M[pb, i, j] * x[j]
         out[e] = 0.5 * (np.sqrt(qa) + np.sqrt(qb)) < max_length
     return out
+
+
+# ------------------------------------------------------------------ chords, lost measure
+@numba.njit(**_JIT)
+def chord_pairs(E, layer):  # pragma: no cover - compiled
+    """Directed edges from a point of an even layer to a neighbour of the
+    layer below: E (m, 2) int64, layer (N,) int64 ->
+    a, b (p,) int64, the pairs (E[:, 0] -> E[:, 1]) then (E[:, 1] -> E[:, 0])
+    with ``layer[a] > 0``, ``layer[a]`` even and ``layer[b] == layer[a] - 1``
+    (the order of ``np.r_[E[:, 0], E[:, 1]][ok]``)."""
+    m = E.shape[0]
+    cnt = 0
+    for s in range(2):
+        for e in range(m):
+            la = layer[E[e, s]]
+            if la > 0 and la % 2 == 0 and layer[E[e, 1 - s]] == la - 1:
+                cnt += 1
+    a = np.empty(cnt, np.int64)
+    b = np.empty(cnt, np.int64)
+    q = 0
+    for s in range(2):
+        for e in range(m):
+            la = layer[E[e, s]]
+            if la > 0 and la % 2 == 0 and layer[E[e, 1 - s]] == la - 1:
+                a[q] = E[e, s]
+                b[q] = E[e, 1 - s]
+                q += 1
+    return a, b
+
+
+@numba.njit(**_JIT)
+def add_rows_at(acc, idx, vals):  # pragma: no cover - compiled
+    """``np.add.at(acc, idx, vals)`` for acc (N, c) float64, idx (m,) int64,
+    vals (m, c) float64: the rows added in index order (the same sums)."""
+    c = acc.shape[1]
+    for i in range(idx.shape[0]):
+        p = idx[i]
+        for j in range(c):
+            acc[p, j] += vals[i, j]

@@ -630,11 +630,14 @@ def boundary_point_lost_measure(mesh, mask) -> np.ndarray:
         c = p.mean(axis=1, keepdims=True)
         an = 0.5 * np.cross(p - c, np.roll(p, -1, axis=1) - c).sum(axis=1)  # area-weighted normal
         k = f.shape[1]
+        ps = p.sum(axis=1)
         for j in range(k):
-            np.add.at(acc, f[:, j], an)
-            others = (p.sum(axis=1) - p[:, j]) / (k - 1)
-            np.add.at(ring, f[:, j], others)
-            np.add.at(cnt, f[:, j], 1)
+            # np.add.at's sums, compiled (rows added in face order)
+            fj = np.ascontiguousarray(f[:, j], dtype=np.int64)
+            K.add_rows_at(acc, fj, np.ascontiguousarray(an))
+            others = (ps - p[:, j]) / (k - 1)
+            K.add_rows_at(ring, fj, others)
+            cnt += np.bincount(fj, minlength=n)
     ok = mask & (cnt > 0)
     c = ring[ok] / cnt[ok, None]
     out[ok] = np.abs(((mesh.points[ok] - c) * acc[ok]).sum(1)) / 3.0

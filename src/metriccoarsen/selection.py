@@ -253,13 +253,9 @@ def chord_candidates(mesh, layer: np.ndarray, h_dir: np.ndarray, *, aligned: flo
     across the wake, and merging those rings would coarsen along the wake
     instead of across it. One group per connected piece of each even layer."""
     e = T.edges(mesh)
-    la, lb = layer[e[:, 0]], layer[e[:, 1]]
-    a = np.r_[e[:, 0], e[:, 1]]
-    b = np.r_[e[:, 1], e[:, 0]]
-    l_a = np.r_[la, lb]
-    l_b = np.r_[lb, la]
-    ok = (l_a > 0) & (l_a % 2 == 0) & (l_b == l_a - 1)
-    a, b = a[ok], b[ok]
+    # directed edges (a -> b) from an even layer to the layer below, forward
+    # pairs then backward ones (compiled; the numpy form in _chord_pairs_numpy)
+    a, b = K.chord_pairs(np.ascontiguousarray(e, dtype=np.int64), np.ascontiguousarray(layer, dtype=np.int64))
     if len(a) == 0:
         return Candidates.empty()
     d = h_dir.shape[1]
@@ -287,6 +283,17 @@ def chord_candidates(mesh, layer: np.ndarray, h_dir: np.ndarray, *, aligned: flo
     grp = chord_groups(mesh, rem, layer)
     pr = 2.0 + 1.0 / (1.0 + layer[rem].astype(np.float64))  # inner layers first
     return Candidates(rem.astype(np.int64), tgt.astype(np.int64), grp.astype(np.int64), pr, np.zeros(len(rem), np.int8))
+
+
+def _chord_pairs_numpy(e: np.ndarray, layer: np.ndarray):
+    """Reference form of :func:`metriccoarsen._akernels.chord_pairs`."""
+    la, lb = layer[e[:, 0]], layer[e[:, 1]]
+    a = np.r_[e[:, 0], e[:, 1]]
+    b = np.r_[e[:, 1], e[:, 0]]
+    l_a = np.r_[la, lb]
+    l_b = np.r_[lb, la]
+    ok = (l_a > 0) & (l_a % 2 == 0) & (l_b == l_a - 1)
+    return a[ok], b[ok]
 
 
 def chord_groups(mesh, rem: np.ndarray, layer: np.ndarray) -> np.ndarray:
