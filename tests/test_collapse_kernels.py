@@ -159,3 +159,74 @@ def test_geometry_kernel_2d_bitwise_equal(cell_type):
     big = CO._inverted_and_sj(pts, cell_type, conn, 1.0)  # through the kernel
     ref = CO._inverted_and_sj_2d(pts, cell_type, conn, 1.0)
     assert np.array_equal(big[0], ref[0]) and np.array_equal(big[1].view(np.int64), ref[1].view(np.int64))
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_rank_order_is_the_lexsort(seed):
+    """Group ranks: one argsort when the priorities are distinct, the lexsort
+    (priority, hash of the first candidate) otherwise; the same order."""
+    rng = np.random.default_rng(seed)
+    n = 5000
+    first = rng.permutation(3 * n)[:n].astype(np.int64)
+    for pri in (rng.random(n), rng.integers(0, 50, n).astype(float), np.zeros(n),
+                np.where(rng.random(n) < 0.5, -0.0, 0.0), rng.random(1), np.zeros(0)):
+        f = first[: len(pri)]
+        ref = np.lexsort((CO._splitmix64(f), pri))
+        assert np.array_equal(CO._rank_order(pri, f), ref)
+
+
+def _star_state(rng, n_cells=3000, N=2000):
+    from metriccoarsen.transitions import TYPE_CODE
+
+    st = CO._State.__new__(CO._State)
+    conn = np.full((n_cells, 4), N, np.int64)
+    quad = rng.random(n_cells) < 0.6
+    conn[:, :3] = rng.integers(0, N, (n_cells, 3))
+    conn[quad, 3] = rng.integers(0, N, int(quad.sum()))
+    st.conn = conn
+    st.ctype = np.where(quad, TYPE_CODE["quad"], TYPE_CODE["triangle"]).astype(np.int8)
+    st.alive = rng.random(n_cells) < 0.9
+    import scipy.sparse as sp
+
+    rows = np.repeat(np.arange(n_cells), 4)
+    cols = conn.ravel()
+    ok = cols < N
+    A = sp.csr_matrix((np.ones(int(ok.sum())), (cols[ok], rows[ok])), shape=(N, n_cells))
+    return st, A.indptr.astype(np.int64), A.indices.astype(np.int64), N
+
+
+def test_star_pairs_and_live_pairs_kernels_match_numpy():
+    from metriccoarsen._ckernels import live_pairs, star_pairs
+
+    rng = np.random.default_rng(3)
+    st, indptr, indices, N = _star_state(rng)
+    q = 6000
+    u = rng.integers(0, N, q)
+    v = np.where(rng.random(q) < 0.7, st.conn[rng.integers(0, len(st.conn), q), 1], rng.integers(0, N, q))
+    pc, which, edge = CO._star_pairs_np(indptr, indices, st, u, v)
+    he = np.bincount(which[edge], minlength=q) > 0
+    got = star_pairs(indptr, indices, st.alive, st.conn, st.ctype, CO._ADJ, u, v)
+    for x, y in zip((pc, which, edge, he), got):
+        assert x.dtype == y.dtype and np.array_equal(x, y)
+    assert he.any() and not he.all()
+    live = rng.random(q) < 0.8
+    gci = rng.integers(0, 1000, q)
+    keepc = live[which]
+    ref = (pc[keepc], (np.cumsum(live) - 1)[which[keepc]], gci[which[keepc]])
+    for x, y in zip(ref, live_pairs(pc, which, live, gci)):
+        assert x.dtype == y.dtype and np.array_equal(x, y)
+
+
+def test_compact_blocks_kernel_matches_numpy(monkeypatch):
+    rng = np.random.default_rng(5)
+    st, _, _, N = _star_state(rng, n_cells=9000)
+    zone = rng.integers(0, 3, len(st.conn))
+    coarse_ext = np.append(np.cumsum(rng.random(N) < 0.7) - 1, -1)
+    out = {}
+    for path, thr in (("numpy", 1 << 62), ("kernel", 0)):
+        monkeypatch.setattr(CO, "_TABLE_KERNEL_MIN_ROWS", thr)
+        out[path] = CO._compact_blocks(st.conn, st.ctype, st.alive, zone, coarse_ext)
+    (b0, z0, r0), (b1, z1, r1) = out["numpy"], out["kernel"]
+    assert [b.type for b in b0] == [b.type for b in b1] == ["triangle", "quad"]
+    for x, y in zip([b.data for b in b0] + z0 + r0, [b.data for b in b1] + z1 + r1):
+        assert x.dtype == y.dtype and x.shape == y.shape and np.array_equal(x, y)

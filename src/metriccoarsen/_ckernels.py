@@ -926,9 +926,10 @@ def _star_pairs_py(indptr, indices, alive, conn, ctype, adj, u, v):  # pragma: n
     indptr, indices : the input point -> cell CSR; alive : (n_cells,) bool;
     conn : (n_cells, W) int64; ctype : (n_cells,) int8; adj : (n_types, 8, 8)
     bool local edges; u, v : (q,) int64 removed / kept point of each
-    candidate. Returns (pc, which, edge): the alive cells around each u in CSR
-    order, the candidate of each, and whether (u, v) is an edge of the cell
-    (first local position of u and of v, as ``argmax`` of the comparisons).
+    candidate. Returns (pc, which, edge, has_edge): the alive cells around
+    each u in CSR order, the candidate of each, whether (u, v) is an edge of
+    the cell (first local position of u and of v, as ``argmax`` of the
+    comparisons), and (q,) bool whether it is an edge of one of them.
     """
     q = len(u)
     tot = 0
@@ -939,6 +940,7 @@ def _star_pairs_py(indptr, indices, alive, conn, ctype, adj, u, v):  # pragma: n
     pc = np.empty(tot, np.int64)
     which = np.empty(tot, np.int64)
     edge = np.zeros(tot, np.bool_)
+    has_edge = np.zeros(q, np.bool_)
     W = conn.shape[1]
     e = 0
     for i in range(q):
@@ -959,14 +961,122 @@ def _star_pairs_py(indptr, indices, alive, conn, ctype, adj, u, v):  # pragma: n
                     pv = j
             if pv >= 0:
                 edge[e] = adj[ctype[c], pu if pu >= 0 else 0, pv]
+                if edge[e]:
+                    has_edge[i] = True
             e += 1
-    return pc, which, edge
+    return pc, which, edge, has_edge
 
 
 _PY["star_pairs"] = _star_pairs_py
 
 
 def star_pairs(indptr, indices, alive, conn, ctype, adj, u, v):
-    """(pc, which, edge) of one collapse round; see ``_star_pairs_py``."""
+    """(pc, which, edge, has_edge) of one collapse round; see ``_star_pairs_py``."""
     c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
     return _get("star_pairs")(c64(indptr), c64(indices), alive, conn, ctype, adj, c64(u), c64(v))
+
+
+# --------------------------------------------------------------------------- _compact
+
+
+def _compact_blocks_py(conn, ctype, alive, NN, coarse_ext):  # pragma: no cover - compiled
+    """Alive rows of a padded connectivity grouped by type, renumbered.
+
+    conn : (n, W) int64; ctype : (n,) int8 type codes; alive : (n,) bool;
+    NN : (n_types,) int64 nodes per type; coarse_ext : (N + 1,) int64 new
+    number of every point. Returns (idx (a,) int64 the alive rows by type
+    code, then by row; cnt (n_types,) int64 rows per type; data (sum over
+    types of cnt * NN,) int64 ``coarse_ext[conn[row, :NN[type]]]`` of the
+    rows of idx, row after row).
+    """
+    n = conn.shape[0]
+    nt = len(NN)
+    cnt = np.zeros(nt, np.int64)
+    for i in range(n):
+        if alive[i]:
+            cnt[ctype[i]] += 1
+    ro = np.zeros(nt, np.int64)  # first position of each type in idx
+    do = np.zeros(nt, np.int64)  # ... and in data
+    a = 0
+    d = 0
+    for t in range(nt):
+        ro[t] = a
+        do[t] = d
+        a += cnt[t]
+        d += cnt[t] * NN[t]
+    idx = np.empty(a, np.int64)
+    data = np.empty(d, np.int64)
+    for i in range(n):
+        if alive[i]:
+            t = ctype[i]
+            idx[ro[t]] = i
+            ro[t] += 1
+            k = NN[t]
+            p = do[t]
+            for j in range(k):
+                data[p + j] = coarse_ext[conn[i, j]]
+            do[t] = p + k
+    return idx, cnt, data
+
+
+_PY["compact_blocks"] = _compact_blocks_py
+
+
+def compact_blocks(conn, ctype, alive, NN, coarse_ext):
+    """Per type code t with alive rows: (t, rows (n_t,) int64, renumbered nodes
+    (n_t, NN[t]) int64), in type-code order; see ``_compact_blocks_py``."""
+    c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
+    idx, cnt, data = _get("compact_blocks")(c64(conn), np.ascontiguousarray(ctype, np.int8),
+                                            np.ascontiguousarray(alive, np.bool_), c64(NN), c64(coarse_ext))
+    out = []
+    a = d = 0
+    for t in range(len(NN)):
+        c = int(cnt[t])
+        if c:
+            k = int(NN[t])
+            out.append((t, idx[a : a + c], data[d : d + c * k].reshape(c, k)))
+        a += c
+        d += c * int(NN[t])
+    return out
+
+
+def _live_pairs_py(pc, which, live_c, gci):  # pragma: no cover - compiled
+    """The pairs of the live candidates (``collapse._live_pairs``).
+
+    pc, which : (P,) int64 cell and candidate of each pair; live_c : (q,)
+    bool; gci : (q,) int64 group of each candidate. Returns (pc_l, pq, pg)
+    (P_l,) int64: the cells of the pairs of live candidates (in pair order),
+    their candidate's position among the live ones, and its group.
+    """
+    q = len(live_c)
+    pos = np.empty(q, np.int64)
+    c = 0
+    for i in range(q):
+        pos[i] = c
+        if live_c[i]:
+            c += 1
+    n = 0
+    for p in range(len(pc)):
+        if live_c[which[p]]:
+            n += 1
+    pc_l = np.empty(n, np.int64)
+    pq = np.empty(n, np.int64)
+    pg = np.empty(n, np.int64)
+    e = 0
+    for p in range(len(pc)):
+        w = which[p]
+        if live_c[w]:
+            pc_l[e] = pc[p]
+            pq[e] = pos[w]
+            pg[e] = gci[w]
+            e += 1
+    return pc_l, pq, pg
+
+
+_PY["live_pairs"] = _live_pairs_py
+
+
+def live_pairs(pc, which, live_c, gci):
+    """(pc_l, pq, pg) of ``collapse._live_pairs``; see ``_live_pairs_py``."""
+    c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
+    return _get("live_pairs")(c64(pc), c64(which), np.ascontiguousarray(live_c, np.bool_), c64(gci))

@@ -158,6 +158,20 @@ _HASH_K = np.array([0x9E3779B97F4A7C15, 0xC2B2AE3D27D4EB4F, 0x165667B19E3779F9, 
                     0xFF51AFD7ED558CCD, 0xC4CEB9FE1A85EC53, 0x27D4EB2F165667C5, 0x94D049BB133111EB], np.uint64)
 
 
+def _rank_order(gpri: np.ndarray, first: np.ndarray) -> np.ndarray:
+    """Groups in ascending rank: ``np.lexsort((_splitmix64(first), gpri))``.
+
+    gpri : (nG,) float64 finite priorities; first : (nG,) int64 distinct first
+    candidate indices (splitmix64 is a bijection, so no two keys tie and the
+    order is unique). When no two priorities are equal (the usual case: real
+    priorities) one argsort of them is that order; otherwise the lexsort."""
+    o = np.argsort(gpri)
+    s = gpri[o]
+    if len(s) < 2 or (s[1:] != s[:-1]).all():
+        return o
+    return np.lexsort((_splitmix64(first), gpri))
+
+
 def _codes(a: np.ndarray) -> np.ndarray:
     """Distinct values of a small non-negative int array (type codes), sorted."""
     if len(a) == 0:
@@ -666,13 +680,17 @@ def collapse(
     np.minimum.at(first, gid, np.arange(m))
     gpri = np.full(nG, -np.inf)
     np.maximum.at(gpri, gid, pri)
-    order = np.lexsort((_splitmix64(first), gpri))
+    order = _rank_order(gpri, first)
     grank = np.empty(nG, np.int64)
     grank[order] = np.arange(nG)
 
     def reject(cmask, r):
         """Candidates in cmask (undecided) get reason r; their groups fail."""
-        cm = cmask & (reason < 0)
+        reject_idx(np.flatnonzero(cmask), r)
+
+    def reject_idx(idx, r):
+        """Candidates idx (sorted distinct; the undecided ones) get reason r; their groups fail."""
+        cm = idx[reason[idx] < 0]
         reason[cm] = r
         g = np.unique(gid[cm])
         g = g[gfinal[g] < 0]
@@ -715,29 +733,26 @@ def collapse(
         return zcp[np.searchsorted(zcz, ids)]
 
     cz_pos = zone_pos(st.czone) if len(st.czone) else st.czone
+    nzc = int(cz_pos.max()) + 1 if len(cz_pos) else 1  # cell zones
+    z_indptr = Z.indptr.astype(np.int64)
     remap = np.arange(N + 1, dtype=np.int64)
     rounds = 0
 
     for rnd in range(int(max_rounds)):
-        und = reason < 0
-        if not und.any():
+        und_i = np.flatnonzero(reason < 0)
+        if not len(und_i):
             break
         rounds = rnd + 1
         # ---- per-round state checks
-        stale = und & (st.removed[remove] | st.removed[keep] | st.absorbed[remove])
-        reject(stale, Reason.CONFLICT)
-        und = reason < 0
-        # groups of undecided candidates whose group already failed
-        und &= gfinal[gid] < 0
-        ci = np.flatnonzero(und)
+        ru, rk = remove[und_i], keep[und_i]
+        reject_idx(und_i[st.removed[ru] | st.removed[rk] | st.absorbed[ru]], Reason.CONFLICT)
+        # undecided candidates, without those whose group already failed
+        ci = und_i[(reason[und_i] < 0) & (gfinal[gid[und_i]] < 0)]
         if len(ci) == 0:
             break
         u, v = remove[ci], keep[ci]
-        pc, which, edge = _star_pairs(indptr, indices, st, u, v)
-        has_edge = np.bincount(which[edge], minlength=len(ci)) > 0
-        fail = np.zeros(m, bool)
-        fail[ci[~has_edge]] = True
-        reject(fail, Reason.NOT_AN_EDGE)
+        pc, which, edge, has_edge = _star_pairs(indptr, indices, st, u, v)
+        reject_idx(ci[~has_edge], Reason.NOT_AN_EDGE)
         if check_boundary:
             bad = np.zeros(len(ci), bool)
             onb = bpt[u]
@@ -747,7 +762,7 @@ def collapse(
                 inb = (p < len(bedge)) & (bedge[np.minimum(p, len(bedge) - 1)] == key) if len(bedge) else np.zeros(len(u), bool)
                 bad |= onb & ~(bpt[v] & inb)
             if zone_rule and nz and st.falive.any():
-                zp_pos, zw = _expand_rows(Z.indptr.astype(np.int64), u)
+                zp_pos, zw = _expand_rows(z_indptr, u)
                 if len(zp_pos):
                     # facet edges with their zone: key (edge, zone position),
                     # only of the alive facets containing a removed point with
@@ -776,9 +791,8 @@ def collapse(
                     bad |= np.bincount(zw[~hit], minlength=len(ci)) > 0
             if zone_rule:
                 # cell zones around u must all contain a cell with the edge (u, v)
-                czp = cz_pos[pc]
-                nzc = int(cz_pos.max()) + 1 if len(cz_pos) else 1
                 if nzc > 1:
+                    czp = cz_pos[pc]
                     zmin = np.full(len(ci), nzc, np.int64)
                     zmax = np.full(len(ci), -1, np.int64)
                     np.minimum.at(zmin, which, czp)
@@ -789,20 +803,17 @@ def collapse(
                     k_all = np.unique(w_ * nzc + z_)
                     k_edge = np.unique(w_[e_] * nzc + z_[e_])
                     bad |= np.bincount(k_all // nzc, minlength=len(ci)) != np.bincount(k_edge // nzc, minlength=len(ci))
-            fail = np.zeros(m, bool)
-            fail[ci[bad]] = True
-            reject(fail, Reason.BOUNDARY)
+            reject_idx(ci[bad], Reason.BOUNDARY)
         # ---- independent set of the remaining groups
-        live_c = (reason[ci] < 0) & (gfinal[gid[ci]] < 0)
-        # candidates of groups with a failing member are out
-        keepc = live_c[which]
-        pc_l, which_l = pc[keepc], which[keepc]
+        gci = gid[ci]
+        live_c = (reason[ci] < 0) & (gfinal[gci] < 0)
         cand = ci[live_c]
         if len(cand) == 0:
             continue
-        pg = gid[ci[which_l]]  # group of each (candidate, cell) pair
+        # candidates of groups with a failing member are out: the pairs of
+        # the live candidates, their position in cand and their group
+        pc_l, pq, pg = _live_pairs(pc, which, live_c, gci)
         cg = gid[cand]
-        pq = (np.cumsum(live_c) - 1)[which_l]  # pair -> position in cand
         selected = _independent_groups(nG, grank, pq, pc_l, cg, len(st.alive))
         if not selected.any():
             continue
@@ -883,6 +894,12 @@ def _star_pairs(indptr, indices, st, u, v):
         from ._ckernels import star_pairs
 
         return star_pairs(indptr, indices, st.alive, st.conn, st.ctype, _ADJ, u, v)
+    pc, which, edge = _star_pairs_np(indptr, indices, st, u, v)
+    return pc, which, edge, np.bincount(which[edge], minlength=len(u)) > 0
+
+
+def _star_pairs_np(indptr, indices, st, u, v):
+    """(pc, which, edge) of :func:`_star_pairs` in numpy."""
     pos, which = _expand_rows(indptr, u)
     pc = indices[pos]
     okc = st.alive[pc]
@@ -893,6 +910,21 @@ def _star_pairs(indptr, indices, st, u, v):
     pv = hasv.argmax(axis=1)
     edge = hasv.any(axis=1) & _ADJ[st.ctype[pc], pu, pv]
     return pc, which, edge
+
+
+def _live_pairs(pc, which, live_c, gci):
+    """The (candidate, star cell) pairs of the live candidates: (pc_l, pq,
+    pg), their cells, the position of their candidate among the live ones
+    and its group. pc, which : (P,) pairs of the round; live_c : (q,) bool;
+    gci : (q,) int64 group of each candidate. From ``_KERNEL_MIN_ROWS`` pairs
+    on, one compiled pass (``_ckernels.live_pairs``)."""
+    if len(pc) >= _KERNEL_MIN_ROWS:
+        from ._ckernels import live_pairs
+
+        return live_pairs(pc, which, live_c, gci)
+    keepc = live_c[which]
+    which_l = which[keepc]
+    return pc[keepc], (np.cumsum(live_c) - 1)[which_l], gci[which_l]
 
 
 def _boundary_faces(mesh, st, dim):
@@ -1424,6 +1456,32 @@ def _mean_normal(points, conn):
     return np.cross(p - c, q - c).sum(axis=1)
 
 
+def _compact_blocks(conn, ctype, alive, zone, coarse_ext):
+    """The alive rows of a padded connectivity as blocks, one per type in
+    type-code order, nodes renumbered through ``coarse_ext`` (N + 1,):
+    (list of CellBlock, list of (n_b,) zone ids, list of (n_b,) int64 rows).
+    From ``_TABLE_KERNEL_MIN_ROWS`` rows on, one compiled pass
+    (``_ckernels.compact_blocks``)."""
+    blocks, zones, rows = [], [], []
+    if len(conn) >= _TABLE_KERNEL_MIN_ROWS and conn.dtype == np.int64:
+        from ._ckernels import compact_blocks
+
+        for tc, idx, data in compact_blocks(conn, ctype, alive, _NN, coarse_ext):
+            blocks.append(CellBlock(_TYPES[tc], data))
+            zones.append(zone[idx])
+            rows.append(idx)
+        return blocks, zones, rows
+    for tc, t in enumerate(_TYPES):
+        idx = np.flatnonzero(alive & (ctype == tc))
+        if not len(idx):
+            continue
+        k = C.NUM_NODES[t]
+        blocks.append(CellBlock(t, coarse_ext[conn[idx, :k]]))
+        zones.append(zone[idx])
+        rows.append(idx.astype(np.int64))
+    return blocks, zones, rows
+
+
 def _compact(mesh: HybridMesh, st: _State):
     N = st.N
     surv = ~st.removed[:N]
@@ -1431,24 +1489,8 @@ def _compact(mesh: HybridMesh, st: _State):
     parent = np.flatnonzero(surv).astype(np.int64)
     f2c = coarse[st.cur[:N]].astype(np.int64)
     coarse_ext = np.append(coarse, -1)
-    blocks, zones, cpar = [], [], []
-    for tc, t in enumerate(_TYPES):
-        idx = np.flatnonzero(st.alive & (st.ctype == tc))
-        if not len(idx):
-            continue
-        k = C.NUM_NODES[t]
-        blocks.append(CellBlock(t, coarse_ext[st.conn[idx, :k]]))
-        zones.append(st.czone[idx])
-        cpar.append(idx.astype(np.int64))
-    fblocks, fzones, fpar = [], [], []
-    for tc, t in enumerate(_TYPES):
-        idx = np.flatnonzero(st.falive & (st.ftype == tc))
-        if not len(idx):
-            continue
-        k = C.NUM_NODES[t]
-        fblocks.append(CellBlock(t, coarse_ext[st.fconn[idx, :k]]))
-        fzones.append(st.fzone[idx])
-        fpar.append(idx.astype(np.int64))
+    blocks, zones, cpar = _compact_blocks(st.conn, st.ctype, st.alive, st.czone, coarse_ext)
+    fblocks, fzones, fpar = _compact_blocks(st.fconn, st.ftype, st.falive, st.fzone, coarse_ext)
     cell_data = {}
     for name, arrs in mesh.cell_data.items():
         full = np.concatenate(arrs)
