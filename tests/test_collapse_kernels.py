@@ -230,3 +230,96 @@ def test_compact_blocks_kernel_matches_numpy(monkeypatch):
     assert [b.type for b in b0] == [b.type for b in b1] == ["triangle", "quad"]
     for x, y in zip([b.data for b in b0] + z0 + r0, [b.data for b in b1] + z1 + r1):
         assert x.dtype == y.dtype and x.shape == y.shape and np.array_equal(x, y)
+
+
+def _perturbed_grid_2d(n, seed):
+    """n x n quads, 40% split into triangles, interior points jittered (so
+    collapses fail for every reason), boundary lines in one zone."""
+    from metriccoarsen.mesh import HybridMesh
+
+    rng = np.random.default_rng(seed)
+    x, y = np.meshgrid(np.arange(n + 1.0), np.arange(n + 1.0), indexing="ij")
+    idx = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
+    q = np.c_[idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()]
+    split = rng.random(len(q)) < 0.4
+    tris = np.r_[q[split][:, [0, 1, 2]], q[split][:, [0, 2, 3]]]
+    pts = np.c_[x.ravel(), y.ravel()]
+    inner = np.ones(idx.shape, bool)
+    inner[[0, -1], :] = inner[:, [0, -1]] = False
+    pts[inner.ravel()] += rng.uniform(-0.35, 0.35, (int(inner.sum()), 2))
+    ring = np.r_[idx[:-1, 0], idx[-1, :-1], idx[:0:-1, -1], idx[0, :0:-1]]
+    lines = np.c_[ring, np.roll(ring, -1)]
+    return HybridMesh(points=pts, cells=[("triangle", tris), ("quad", q[~split])], facets=[("line", lines)])
+
+
+def test_face_check_2d_matches_generic_pass(monkeypatch):
+    """The 2D face pass gives the generic pass's reasons and deferrals on the
+    calls of real 2D collapses (single candidates and groups of several), and
+    the whole collapse equals the numpy reference formulation."""
+    from metriccoarsen import _ckernels as K
+    from metriccoarsen import geometry as G
+    from metriccoarsen import topology as T
+
+    calls = []
+    orig = K.face_check
+
+    def spy(*a):
+        calls.append([x.copy() if isinstance(x, np.ndarray) else x for x in a])
+        return orig(*a)
+
+    monkeypatch.setattr(K, "face_check", spy)
+    from metriccoarsen.mesh import HybridMesh
+
+    # a third triangle on edge 0-1 (point 4 -> 0), a duplicate triangle (2 -> 3)
+    small = [
+        (HybridMesh(points=np.array([[0, 0], [1, 0], [0.5, 1], [0.5, -1], [-1, 1.2], [1.5, 1.5], [-1.5, 0]]),
+                    cells=[("triangle", np.array([[0, 1, 2], [1, 0, 3], [4, 1, 5], [4, 0, 6]]))]), [4], [0]),
+        (HybridMesh(points=np.array([[0, 0], [1, 0], [0.5, 1], [0.5, -1], [2, 0]]),
+                    cells=[("triangle", np.array([[0, 1, 2], [1, 0, 3], [2, 3, 4]]))]), [2], [3]),
+    ]
+    failed = 0
+    for seed in range(4 + len(small)):
+        if seed < 4:
+            m = _perturbed_grid_2d(40, seed)
+            rng = np.random.default_rng(seed)
+            e = T.edges(m)
+            pick = e[rng.random(len(e)) < 0.35]
+            pick = np.where((rng.random(len(pick)) < 0.5)[:, None], pick[:, ::-1], pick)
+        else:
+            m, r_, k_ = small[seed - 4]
+            m = m.replace(cells=[("triangle", np.where((G.signed_measure(m.points, "triangle", m.cells[0].data)
+                                                       < 0)[:, None], m.cells[0].data[:, [0, 2, 1]],
+                                                      m.cells[0].data))])
+            pick = np.c_[r_, k_]
+        group = rng.integers(0, max(len(pick) // 2, 1), len(pick))  # groups of about two candidates
+        pri = rng.random(len(pick))
+        calls.clear()
+        res = {}
+        for path, thr in (("numpy", 1 << 62), ("kernel", 0)):
+            for name in ("_CHECK_KERNEL_MIN_CELLS", "_TABLE_KERNEL_MIN_ROWS", "_GEOM_KERNEL_MIN_CELLS",
+                         "_KERNEL_MIN_ROWS"):
+                monkeypatch.setattr(CO, name, thr)
+            # no per-point boundary rule: the face checks see boundary points pulled inside
+            res[path] = CO.collapse(m, pick[:, 0], pick[:, 1], group=group, priority=pri, check_boundary=False)
+        a, b = res["numpy"], res["kernel"]
+        assert np.array_equal(a.reason, b.reason) and a.rounds == b.rounds
+        assert np.array_equal(a.mesh.points, b.mesh.points)
+        for x, y in zip(a.mesh.cells, b.mesh.cells):
+            assert x.type == y.type and np.array_equal(x.data, y.data)
+        assert len(set(a.reason.tolist())) >= (4 if seed < 4 else 1)
+        assert calls
+        generic = K._get("face_check")
+        FT = K._face_tables()
+        for c in calls:
+            (N, dim, oc, ot, oo, opn, newrow, nc, nt, no, rc, rt, fc, ft, fo, inP, moved, remap,
+             final, defer, r_nm, r_bnd) = c
+            assert dim == 2
+            f1, d1 = final.copy(), defer.copy()
+            orig(N, dim, oc, ot, oo, opn, newrow, nc, nt, no, rc, rt, fc, ft, fo, inP, moved, remap, f1, d1, r_nm, r_bnd)
+            f2, d2 = final.copy(), defer.copy()
+            i64 = lambda x: np.ascontiguousarray(x, np.int64)  # noqa: E731
+            generic(N, dim, *FT, i64(oc), i64(ot), i64(oo), opn, i64(newrow), i64(nc), i64(nt), i64(no), i64(rc),
+                    i64(rt), i64(fc), i64(ft), i64(fo), inP, moved, i64(remap), f2, d2, r_nm, r_bnd)
+            assert np.array_equal(f1, f2) and np.array_equal(d1, d2)
+            failed += int(((f1 >= 0) & (final < 0)).sum())
+    assert failed > 0  # some face-check failures were compared

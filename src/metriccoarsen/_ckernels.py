@@ -15,7 +15,7 @@ _compiled = {}
 
 #: small helpers of the kernels, compiled with inline="always" on first use
 #: (replaced in the module namespace, where the kernels look them up)
-_INLINE = ("_sort_small", "_find_or_add", "_find", "_grow", "_apply_reason")
+_INLINE = ("_sort_small", "_find_or_add", "_find", "_apply_reason", "_face_verdicts", "_edge_id", "_edge_find")
 
 
 def _get(name):
@@ -333,18 +333,6 @@ def _find(key, w, head, nxt, rows):  # pragma: no cover - compiled, inlined
     return -1
 
 
-def _grow(rows, nxt, nid, need):  # pragma: no cover - compiled, inlined
-    """rows / nxt with room for ``need`` more rows after the first nid (doubled)."""
-    if nid + need <= len(nxt):
-        return rows, nxt
-    cap = 2 * len(nxt) + need
-    r2 = np.empty((cap, rows.shape[1]), rows.dtype)
-    r2[:nid] = rows[:nid]
-    n2 = np.empty(cap, nxt.dtype)
-    n2[:nid] = nxt[:nid]
-    return r2, n2
-
-
 def _apply_reason(i, r, gmin, gmax, flag, final):  # pragma: no cover - compiled, inlined
     """A bad row id: one group involved -> its final reason (unless it has one),
     several -> deferred (flag bit 4; the owners are marked afterwards)."""
@@ -470,10 +458,6 @@ def _face_check_py(N, dim, FT, FS, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, 
     """
     W4 = 2 if dim == 2 else 4  # face rows: edges in 2D, up to quads in 3D
     head = np.full(N + 1, -1, np.int32)
-    cap = max(2 * len(oc) + len(fc), 16)
-    rows = np.empty((cap, W4), np.int32)
-    nxt = np.empty(cap, np.int32)
-    nid = 0
     key = np.empty(W4, np.int64)
     img = np.empty(W4, np.int64)
     # old faces: entry ids and their images
@@ -488,12 +472,18 @@ def _face_check_py(N, dim, FT, FS, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, 
         mn += NF[nt[i]]
     n_id = np.empty(mn, np.int32)
     n_own = np.empty(mn, np.int32)
+    # room for every row at once (an old face and its image per old entry, a
+    # new face per new entry, the facets): the table arrays are never
+    # reassigned inside the loops (a reassigned array costs reference
+    # counting on every iteration); untouched pages cost nothing
+    cap = 2 * mo + mn + len(fc) + 1
+    rows = np.empty((cap, W4), np.int32)
+    nxt = np.empty(cap, np.int32)
+    nid = 0
     done = np.zeros(len(nc), np.bool_)  # new cells whose faces are the old ones' images
     en = 0
     e = 0
     for i in range(len(oc)):
-        if nid + 12 > len(nxt):
-            rows, nxt = _grow(rows, nxt, nid, 12)
         t = ot[i]
         e0 = e
         for f in range(NF[t]):
@@ -560,8 +550,6 @@ def _face_check_py(N, dim, FT, FS, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, 
     for i in range(len(nc)):
         if done[i]:
             continue
-        if nid + 12 > len(nxt):
-            rows, nxt = _grow(rows, nxt, nid, 12)
         t = nt[i]
         for f in range(NF[t]):
             m = FS[t, f]
@@ -587,8 +575,6 @@ def _face_check_py(N, dim, FT, FS, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, 
     f_own = np.empty(len(fc), np.int32)
     e = 0
     for i in range(len(fc)):
-        if nid + 12 > len(nxt):
-            rows, nxt = _grow(rows, nxt, nid, 12)
         m = NN[ft[i]]
         ok = True
         for j in range(W4):
@@ -635,6 +621,17 @@ def _face_check_py(N, dim, FT, FS, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, 
                 r_id[e] = x
                 e += 1
     mr = e
+    _face_verdicts(nid, rows, W4, N, o_id, o_img, o_own, mo, r_id, mr, n_id, n_own, mn, f_id, f_own, mf,
+                   final, defer, r_nm, r_bnd)
+
+
+def _face_verdicts(nid, rows, W4, N, o_id, o_img, o_own, mo, r_id, mr, n_id, n_own, mn, f_id, f_own, mf,
+                   final, defer, r_nm, r_bnd):  # pragma: no cover - compiled, inlined
+    """Counts, owners and reasons of the face rows of ``_face_check_py`` (and
+    ``_face_check_2d_py``). nid rows; rows : (>= nid, W4) their nodes padded
+    with N (only the size of the bad rows is read); the entries: old faces
+    o_id / o_img / o_own [:mo], rest faces r_id [:mr], new faces n_id / n_own
+    [:mn], facets f_id / f_own [:mf]. Updates final and defer in place."""
     # counts, boundary images, owners
     cnt_old = np.zeros(nid, np.int32)
     cnt_new = np.zeros(nid, np.int32)
@@ -730,8 +727,176 @@ def _face_check_py(N, dim, FT, FS, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, 
             defer[f_own[e]] = True
 
 
+def _edge_id(a, b, head, tab, nid):  # pragma: no cover - compiled, inlined
+    """Id of the edge (a, b) (a <= b) in the table chained by its first node:
+    ``head[a]`` the last id of the edges of first node a, ``tab[id]`` = (second
+    node, previous id of the chain or -1), side by side (one cache line per
+    step); a new edge gets id nid."""
+    i = head[a]
+    while i >= 0:
+        if tab[i, 0] == b:
+            return i
+        i = tab[i, 1]
+    tab[nid, 0] = b
+    tab[nid, 1] = head[a]
+    head[a] = nid
+    return nid
+
+
+def _edge_find(a, b, head, tab):  # pragma: no cover - compiled, inlined
+    """Id of the edge (a, b) (a <= b), -1 when absent."""
+    i = head[a]
+    while i >= 0:
+        if tab[i, 0] == b:
+            return i
+        i = tab[i, 1]
+    return -1
+
+
+def _face_check_2d_py(N, FT, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, rc, rt, fc, ft, fo,
+                      inP, moved, remap, final, defer, r_nm, r_bnd):  # pragma: no cover - compiled
+    """``_face_check_py`` for dim == 2, where every face row is an edge: the
+    same rows with the same ids in the same order, the same entries, counts
+    and reasons, with the two nodes of a row held as scalars (no key arrays,
+    no sorts) and only the second node stored (the chain of a row is that of
+    its first node). Every 2D row has two nodes, so the rows' sizes (the
+    order of the reasons) are all one size: the verdicts get the table as
+    (nid, 1) second nodes, never the sentinel, i.e. one size for every row."""
+    head = np.full(N + 1, -1, np.int32)
+    mo = 0
+    for i in range(len(oc)):
+        mo += NF[ot[i]]
+    o_id = np.empty(mo, np.int32)
+    o_img = np.empty(mo, np.int32)
+    o_own = np.empty(mo, np.int32)
+    mn = 0
+    for i in range(len(nc)):
+        mn += NF[nt[i]]
+    n_id = np.empty(mn, np.int32)
+    n_own = np.empty(mn, np.int32)
+    # room for every row at once (an old face and its image per old entry, a
+    # new face per new entry, the facets): no growing, so the table arrays
+    # are never reassigned inside the loops (reassigned arrays cost
+    # reference counting on every iteration); untouched pages cost nothing
+    cap = 2 * mo + mn + len(fc) + 1
+    tab = np.empty((cap, 2), np.int32)
+    nid = 0
+    done = np.zeros(len(nc), np.bool_)
+    en = 0
+    e = 0
+    for i in range(len(oc)):
+        t = ot[i]
+        e0 = e
+        for f in range(NF[t]):
+            a = oc[i, FT[t, f, 0]]
+            if not inP[a]:
+                continue
+            b = oc[i, FT[t, f, 1]]
+            if not inP[b]:
+                continue
+            if a > b:
+                a, b = b, a
+            fid = _edge_id(a, b, head, tab, nid)
+            if fid == nid:
+                nid += 1
+            o_id[e] = fid
+            o_own[e] = oo[i]
+            if not (moved[a] or moved[b]):
+                o_img[e] = fid
+            else:
+                x = remap[a]
+                y = remap[b]
+                if x == y:  # a merged edge: a point, no face
+                    o_img[e] = -1
+                else:
+                    if x > y:
+                        x, y = y, x
+                    o_img[e] = _edge_id(x, y, head, tab, nid)
+                    if o_img[e] == nid:
+                        nid += 1
+            e += 1
+        j = newrow[i]
+        if j >= 0 and opn[i] and nt[j] == t and e - e0 == NF[t]:
+            same = True
+            for c in range(NN[t]):
+                if nc[j, c] != remap[oc[i, c]]:
+                    same = False
+            for q in range(e0, e):
+                if o_img[q] < 0:
+                    same = False
+            if same:
+                for q in range(e0, e):
+                    n_id[en] = o_img[q]
+                    n_own[en] = no[j]
+                    en += 1
+                done[j] = True
+    mo = e
+    e = en
+    for i in range(len(nc)):
+        if done[i]:
+            continue
+        t = nt[i]
+        for f in range(NF[t]):
+            a = nc[i, FT[t, f, 0]]
+            if not inP[a]:
+                continue
+            b = nc[i, FT[t, f, 1]]
+            if not inP[b]:
+                continue
+            if a > b:
+                a, b = b, a
+            n_id[e] = _edge_id(a, b, head, tab, nid)
+            if n_id[e] == nid:
+                nid += 1
+            n_own[e] = no[i]
+            e += 1
+    mn = e
+    f_id = np.empty(len(fc), np.int32)
+    f_own = np.empty(len(fc), np.int32)
+    e = 0
+    for i in range(len(fc)):
+        a = fc[i, 0]
+        if not inP[a]:
+            continue
+        b = fc[i, 1]
+        if not inP[b]:
+            continue
+        if a > b:
+            a, b = b, a
+        f_id[e] = _edge_id(a, b, head, tab, nid)
+        if f_id[e] == nid:
+            nid += 1
+        f_own[e] = fo[i]
+        e += 1
+    mf = e
+    mr = 0
+    for i in range(len(rc)):
+        mr += NF[rt[i]]
+    r_id = np.empty(mr, np.int32)
+    e = 0
+    for i in range(len(rc)):
+        t = rt[i]
+        for f in range(NF[t]):
+            a = rc[i, FT[t, f, 0]]
+            if not inP[a]:
+                continue
+            b = rc[i, FT[t, f, 1]]
+            if not inP[b]:
+                continue
+            if a > b:
+                a, b = b, a
+            x = _edge_find(a, b, head, tab)
+            if x >= 0:
+                r_id[e] = x
+                e += 1
+    mr = e
+    _face_verdicts(nid, tab, 1, N, o_id, o_img, o_own, mo, r_id, mr, n_id, n_own, mn, f_id, f_own, mf,
+                   final, defer, r_nm, r_bnd)
+
+
 _PY["dup_check"] = _dup_check_py
 _PY["face_check"] = _face_check_py
+_PY["face_check_2d"] = _face_check_2d_py
 
 
 def dup_check(N, nc, no, rc, inP, final, defer, reason):
@@ -774,6 +939,13 @@ def face_check(N, dim, oc, ot, oo, opn, newrow, nc, nt, no, rc, rt, fc, ft, fo, 
     if _FT is None:
         _FT = _face_tables()
     c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
+    if dim == 2 and fc.shape[1] >= 2 and (not len(ft) or (_FT[3][np.asarray(ft)] == 2).all()):
+        # edges only (facets are lines): the specialised pass, the same verdicts
+        FT, FS, NF, NN = _FT
+        _get("face_check_2d")(int(N), FT, NF, NN, c64(oc), c64(ot), c64(oo), np.ascontiguousarray(opn, np.bool_),
+                              c64(newrow), c64(nc), c64(nt), c64(no), c64(rc), c64(rt), c64(fc), c64(ft), c64(fo),
+                              inP, moved, c64(remap), final, defer, int(r_nm), int(r_bnd))
+        return
     _get("face_check")(int(N), int(dim), *_FT, c64(oc), c64(ot), c64(oo), np.ascontiguousarray(opn, np.bool_),
                        c64(newrow), c64(nc), c64(nt), c64(no),
                        c64(rc), c64(rt), c64(fc), c64(ft), c64(fo), inP, moved, c64(remap),
