@@ -323,3 +323,22 @@ def test_face_check_2d_matches_generic_pass(monkeypatch):
             assert np.array_equal(f1, f2) and np.array_equal(d1, d2)
             failed += int(((f1 >= 0) & (final < 0)).sum())
     assert failed > 0  # some face-check failures were compared
+
+
+def test_rest_kernel_matches_numpy(monkeypatch):
+    """The neighbourhood without the changed and the dead cells, compiled and numpy."""
+    rng = np.random.default_rng(11)
+    st, indptr, indices, N = _star_state(rng, n_cells=6000)
+    st.N = N
+    st.cur = np.arange(N + 1)
+    rm = rng.permutation(N)[:300]
+    st.cur[rm] = rng.integers(0, N, 300)
+    st.removed_ids = np.sort(rm).astype(np.int64)
+    old = st.conn[rng.permutation(len(st.conn))[:5000]]
+    A = np.sort(rng.permutation(len(st.conn))[:2500])
+    out = {}
+    for path, thr in (("numpy", 1 << 62), ("kernel", 0)):
+        monkeypatch.setattr(CO, "_CHECK_KERNEL_MIN_CELLS", thr)
+        out[path] = CO._rest(st, old, A, indptr, indices)
+    assert out["numpy"].dtype == out["kernel"].dtype and np.array_equal(out["numpy"], out["kernel"])
+    assert 0 < len(out["kernel"]) < len(st.conn) - len(A)

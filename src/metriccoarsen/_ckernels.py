@@ -631,13 +631,16 @@ def _face_verdicts(nid, rows, W4, N, o_id, o_img, o_own, mo, r_id, mr, n_id, n_o
     ``_face_check_2d_py``). nid rows; rows : (>= nid, W4) their nodes padded
     with N (only the size of the bad rows is read); the entries: old faces
     o_id / o_img / o_own [:mo], rest faces r_id [:mr], new faces n_id / n_own
-    [:mn], facets f_id / f_own [:mf]. Updates final and defer in place."""
-    # counts, boundary images, owners
+    [:mn], facets f_id / f_own [:mf]. Updates final and defer in place.
+
+    Which rows are bad follows from the counts alone; the owners (smallest
+    and largest group over the old, boundary-image, facet and new entries of
+    a row) are only read for bad rows, so they are gathered for those only,
+    in a second pass over the entries (none when no row is bad)."""
+    # counts and boundary images
     cnt_old = np.zeros(nid, np.int32)
     cnt_new = np.zeros(nid, np.int32)
     inB = np.zeros(nid, np.bool_)
-    gmin = np.full(nid, np.iinfo(np.int32).max, np.int32)
-    gmax = np.full(nid, -1, np.int32)
     flag = np.zeros(nid, np.uint8)
     for e in range(mo):
         cnt_old[o_id[e]] += 1
@@ -650,17 +653,9 @@ def _face_verdicts(nid, rows, W4, N, o_id, o_img, o_own, mo, r_id, mr, n_id, n_o
     badl = np.empty(nid, np.int32)
     nb = 0
     for e in range(mo):
-        k = o_id[e]
-        g = o_own[e]
-        if g >= 0:
-            gmin[k] = min(gmin[k], g)
-            gmax[k] = max(gmax[k], g)
         b = o_img[e]
-        if cnt_old[k] == 1 and b >= 0:
+        if b >= 0 and cnt_old[o_id[e]] == 1:
             inB[b] = True
-            if g >= 0:
-                gmin[b] = min(gmin[b], g)
-                gmax[b] = max(gmax[b], g)
             if cnt_new[b] != 1:
                 if flag[b] == 0:
                     badl[nb] = b
@@ -668,10 +663,6 @@ def _face_verdicts(nid, rows, W4, N, o_id, o_img, o_own, mo, r_id, mr, n_id, n_o
                 flag[b] |= 2
     for e in range(mf):
         k = f_id[e]
-        g = f_own[e]
-        if g >= 0:
-            gmin[k] = min(gmin[k], g)
-            gmax[k] = max(gmax[k], g)
         if cnt_new[k] != 1:
             if flag[k] == 0:
                 badl[nb] = k
@@ -679,15 +670,43 @@ def _face_verdicts(nid, rows, W4, N, o_id, o_img, o_own, mo, r_id, mr, n_id, n_o
             flag[k] |= 2
     for e in range(mn):
         k = n_id[e]
-        g = n_own[e]
-        if g >= 0:
-            gmin[k] = min(gmin[k], g)
-            gmax[k] = max(gmax[k], g)
         if cnt_new[k] > 2 or (cnt_new[k] == 1 and not inB[k]):
             if flag[k] == 0:
                 badl[nb] = k
                 nb += 1
             flag[k] |= 1 if cnt_new[k] > 2 else 2
+    if nb == 0:
+        return
+    # owners of the bad rows (set only there: nothing else reads them)
+    gmin = np.empty(nid, np.int32)
+    gmax = np.empty(nid, np.int32)
+    for q in range(nb):
+        gmin[badl[q]] = np.iinfo(np.int32).max
+        gmax[badl[q]] = -1
+    for e in range(mo):
+        g = o_own[e]
+        if g < 0:
+            continue
+        k = o_id[e]
+        if flag[k]:
+            gmin[k] = min(gmin[k], g)
+            gmax[k] = max(gmax[k], g)
+        b = o_img[e]
+        if b >= 0 and flag[b] and cnt_old[k] == 1:
+            gmin[b] = min(gmin[b], g)
+            gmax[b] = max(gmax[b], g)
+    for e in range(mf):
+        k = f_id[e]
+        g = f_own[e]
+        if g >= 0 and flag[k]:
+            gmin[k] = min(gmin[k], g)
+            gmax[k] = max(gmax[k], g)
+    for e in range(mn):
+        k = n_id[e]
+        g = n_own[e]
+        if g >= 0 and flag[k]:
+            gmin[k] = min(gmin[k], g)
+            gmax[k] = max(gmax[k], g)
     # reasons, per face size from the largest: non-manifold, then boundary
     size = np.empty(nb, np.int8)
     for q in range(nb):
@@ -1060,10 +1079,12 @@ def inverted_and_sj_2d(points, conn, corners, is_tri, orient):
     return inv, sj
 
 
-def _region_py(old_conn, N, indptr, indices, cur, removed_ids, n_cells):  # pragma: no cover - compiled
-    """(n_cells,) bool: the cells (of the input point -> cell CSR) around the
-    points of ``old_conn`` (< N) and around the removed points whose current
-    representative is one of them (``collapse._region``)."""
+def _region_py(old_conn, N, indptr, indices, cur, removed_ids, n_cells, exclude, alive):  # pragma: no cover - compiled
+    """The cells (of the input point -> cell CSR) around the points of
+    ``old_conn`` (< N) and around the removed points whose current
+    representative is one of them (``collapse._region``), without the cells
+    ``exclude`` and, when ``alive`` (n_cells,) is not empty, the dead ones:
+    sorted (r,) int64."""
     mark = np.zeros(N + 1, np.bool_)
     cm = np.zeros(n_cells, np.bool_)
     n, W = old_conn.shape
@@ -1078,18 +1099,33 @@ def _region_py(old_conn, N, indptr, indices, cur, removed_ids, n_cells):  # prag
         if mark[cur[r]]:
             for q in range(indptr[r], indptr[r + 1]):
                 cm[indices[q]] = True
-    return cm
+    for c in exclude:
+        cm[c] = False
+    use_alive = len(alive) == n_cells
+    cnt = 0
+    for c in range(n_cells):
+        if cm[c] and (not use_alive or alive[c]):
+            cnt += 1
+    out = np.empty(cnt, np.int64)
+    cnt = 0
+    for c in range(n_cells):
+        if cm[c] and (not use_alive or alive[c]):
+            out[cnt] = c
+            cnt += 1
+    return out
 
 
 _PY["region"] = _region_py
 
 
-def region(old_conn, N, indptr, indices, cur, removed_ids, n_cells):
-    """Sorted cells around the points of old_conn; see ``_region_py``."""
+def region(old_conn, N, indptr, indices, cur, removed_ids, n_cells, exclude=None, alive=None):
+    """Sorted cells around the points of old_conn, without the cells
+    ``exclude`` and, with ``alive`` (n_cells,) bool, the dead ones; see ``_region_py``."""
     c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
-    cm = _get("region")(c64(old_conn).reshape(len(old_conn), -1), int(N), c64(indptr), c64(indices), c64(cur),
-                        c64(removed_ids), int(n_cells))
-    return np.flatnonzero(cm)
+    ex = np.zeros(0, np.int64) if exclude is None else c64(exclude)
+    al = np.zeros(0, np.bool_) if alive is None else np.ascontiguousarray(alive, np.bool_)
+    return _get("region")(c64(old_conn).reshape(len(old_conn), -1), int(N), c64(indptr), c64(indices), c64(cur),
+                          c64(removed_ids), int(n_cells), ex, al)
 
 
 def _star_pairs_py(indptr, indices, alive, conn, ctype, adj, u, v):  # pragma: no cover - compiled

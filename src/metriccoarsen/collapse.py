@@ -1044,6 +1044,22 @@ def _region(st, old_conn, indptr, indices):
     return _uniq_idx(indices[qpos], len(st.alive))
 
 
+def _rest(st, old_conn, Acells, indptr, indices):
+    """The alive cells of the neighbourhood (:func:`_region` of ``old_conn``)
+    other than the changed cells ``Acells``: sorted (r,) int64. From
+    ``_CHECK_KERNEL_MIN_CELLS`` old cells on, one compiled pass
+    (``_ckernels.region`` with the exclusions)."""
+    if len(old_conn) >= _CHECK_KERNEL_MIN_CELLS:
+        from ._ckernels import region
+
+        return region(old_conn, st.N, indptr, indices, st.cur, st.removed_ids, len(st.alive),
+                      exclude=Acells, alive=st.alive)
+    R = _region(st, old_conn, indptr, indices)
+    inA = np.zeros(len(st.alive), bool)
+    inA[Acells] = True
+    return R[~inA[R] & st.alive[R]]
+
+
 def _all_in(mask: np.ndarray, a: np.ndarray) -> np.ndarray:
     """(n,) bool: every entry of the row of ``a`` (n, k) is set in ``mask``
     (column by column: faster than ``mask[a].all(axis=1)`` for small k)."""
@@ -1125,10 +1141,7 @@ def _check(st, mesh, points, rec, sub, remap, indptr, indices, dim, surface, ori
     if len(fa):
         fail(fown[fkind == ILLEGAL], Reason.BOUNDARY)
     # 2. neighbourhood R: current cells containing a point of the old stars
-    R = _region(st, old_conn, indptr, indices)
-    inA = np.zeros(len(st.alive), bool)
-    inA[Acells] = True
-    rest = R[~inA[R] & st.alive[R]]
+    rest = _rest(st, old_conn, Acells, indptr, indices)
     # faces: old A, rest, new A (alive, non-illegal), remapped old A faces
     newA_ok = ~van & (kind != ILLEGAL)
     Aown_new = Aown[newA_ok]
@@ -1175,10 +1188,10 @@ def _check(st, mesh, points, rec, sub, remap, indptr, indices, dim, surface, ori
         _check_faces_np(st, rec, remap, dim, N, inP, old_conn, old_type, Aown, Acells, newA_ok,
                         Aown_new, conn_new, conn_rest, rest, open_, fa, fkind, fown, final, fail_ids)
     # 4. geometry, on the cells of groups that passed so far
-    chk = newA_ok & (final[Aown] < 0) & ~defer[Aown]
+    chk = np.flatnonzero(newA_ok & (final[Aown] < 0) & ~defer[Aown])
     ca = Acells[chk]
     if len(ca):
-        oc, ot = old_conn[chk], old_type[chk]
+        ot = old_type[chk]  # the old cells: old_conn[chk], read where needed only
         ntype = st.ctype[ca]
         inv = np.zeros(len(ca), bool)
         low = np.zeros(len(ca), bool)
@@ -1199,7 +1212,7 @@ def _check(st, mesh, points, rec, sub, remap, indptr, indices, dim, surface, ori
                 t0 = _TYPES[int(to)]
                 k0 = C.NUM_NODES[t0]
                 j = np.flatnonzero(need & (ot[loc] == to))
-                c0 = oc[loc[j], :k0]
+                c0 = old_conn[chk[loc[j]], :k0]
                 sj0 = G.scaled_jacobian(points, t0, c0) * sgn
                 low[loc[j]] = sj[j] < np.minimum(mq, sj0)
                 if surface:
