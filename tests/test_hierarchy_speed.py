@@ -1,9 +1,8 @@
 """The fast paths of one coarsening level equal their reference formulations:
 
-* the edge and face tables (:func:`metriccoarsen.topology.edge_index`,
-  :func:`metriccoarsen.topology.face_index`: one compiled bucket pass each)
-  equal the key-column builds grouped by the counting sort ``lex_group``
-  (``_edge_index_keys``, ``_face_index_keys``);
+* the edge table (:func:`metriccoarsen.topology.edge_index`: one compiled
+  bucket pass) equals the key-column build grouped by the counting sort
+  ``lex_group`` (``_edge_index_keys``);
 * the sheet sweeps' edge masks (``_akernels.thin_edge_mask``,
   ``_akernels.aligned_edge_mask``: vectors and lengths only where an edge can
   pass) equal the numpy forms over all edges (``hierarchy._thin_edge_mask_numpy``,
@@ -34,16 +33,6 @@ def _same_edges(mesh):
         assert x.dtype == y.dtype and x.shape == y.shape and np.array_equal(x, y)
 
 
-def _same_faces(mesh):
-    a = T.face_index(mesh)
-    b = T._face_index_keys(mesh)
-    assert list(a.faces) == list(b.faces)
-    for k in b.faces:
-        for x, y in ((a.faces[k], b.faces[k]), (a.sorted_faces[k], b.sorted_faces[k]),
-                     (a.count[k], b.count[k]), (a.owner[k], b.owner[k])):
-            assert x.dtype == y.dtype and x.shape == y.shape and np.array_equal(x, y)
-
-
 def _soup(n_points, counts, seed):
     """A 3D 'mesh' of random cells (distinct nodes per cell, any overlap):
     large buckets, faces shared by many cells, blocks of every type."""
@@ -62,11 +51,8 @@ def test_edge_table_matches_keys(dim):
     _same_edges(structured_hybrid(3000, dim=dim))
 
 
-def test_face_table_matches_keys_3d():
-    _same_faces(structured_hybrid(3000, dim=3))
-    m = naca0012_3d(n_cells=2000, nz=2)
-    _same_edges(m)
-    _same_faces(m)
+def test_edge_table_matches_keys_naca_3d():
+    _same_edges(naca0012_3d(n_cells=2000, nz=2))
 
 
 @pytest.mark.parametrize("seed", [0, 1])
@@ -76,8 +62,7 @@ def test_tables_random_soups(seed):
     for n_points in (9, 40, 400):
         m = _soup(n_points, {"tetra": 60, "pyramid": 25, "wedge": 30, "hexahedron": 20}, seed)
         _same_edges(m)
-        _same_faces(m)
-
+    
 
 def test_tables_empty_and_single_blocks():
     rng = np.random.default_rng(3)
@@ -85,11 +70,9 @@ def test_tables_empty_and_single_blocks():
     hexes = np.array([[0, 1, 2, 3, 4, 5, 6, 7], [4, 5, 6, 7, 8, 9, 10, 11]], np.int64)
     m = HybridMesh(pts, [CellBlock("tetra", np.zeros((0, 4), np.int64)), CellBlock("hexahedron", hexes)])
     _same_edges(m)
-    _same_faces(m)
     m = HybridMesh(pts, [CellBlock("hexahedron", hexes), CellBlock("wedge", np.zeros((0, 6), np.int64)),
                          CellBlock("tetra", np.array([[0, 1, 2, 11]], np.int64))])
     _same_edges(m)
-    _same_faces(m)
 
 
 @pytest.mark.parametrize("dim", [2, 3])

@@ -264,88 +264,57 @@ def _face_index_from_edges(mesh) -> FaceIndex:
     return FaceIndex({2: faces}, {2: ei.edges.copy()}, {2: cnt}, {2: owner})
 
 
-def _face_plan(mesh):
-    """dict face-size k -> list of (block index, block, (nf, k) int64 local
-    faces of size k), sizes in order of first appearance."""
-    plan: dict[int, list] = {}
-    for bi, b in enumerate(mesh.cells):
-        by_k: dict[int, list] = {}
-        for f in C.FACES[b.type]:
-            by_k.setdefault(len(f), []).append(list(f))
-        for k, fl in by_k.items():
-            plan.setdefault(k, []).append((bi, b, np.array(fl, dtype=np.int64)))
-    return plan
-
-
 def face_index(mesh) -> FaceIndex:
     """Unique faces of the volume cells with their cell counts (cached)."""
 
     def build():
         if _edge_faces(mesh):
             return _face_index_from_edges(mesh)
-        # one compiled pass per face size (K.face_table): the rows (block by
-        # block, face by face, then cells) bucketed by their smallest node,
-        # each bucket sorted on the other sorted nodes and grouped, the
-        # oriented nodes and owner read for every group's lowest row: the
-        # same unique rows, first occurrences and counts as _group_rows on the
-        # sorted rows (see _face_index_keys)
+        # one compiled pass per block and face size writes the sorted rows'
+        # grouping keys (the rows in the order of concatenating
+        # ``b.data[:, f]`` block by block, face by face); the stable counting
+        # sort of _group_rows groups them: the same unique rows, first
+        # occurrences and counts as _group_rows on the sorted rows. The
+        # oriented rows and owners are read back for the first occurrences only
         hi = max(int(mesh.n_points), 1)
         off = cell_offsets(mesh)
+        plan: dict[int, list] = {}
+        for bi, b in enumerate(mesh.cells):
+            by_k: dict[int, list] = {}
+            for f in C.FACES[b.type]:
+                by_k.setdefault(len(f), []).append(list(f))
+            for k, fl in by_k.items():
+                plan.setdefault(k, []).append((b, np.array(fl, dtype=np.int64), int(off[bi])))
         faces, sfaces, count, owner = {}, {}, {}, {}
-        for k, items in _face_plan(mesh).items():
-            m = int(sum(len(b) * len(F) for _, b, F in items))
-            ro = np.concatenate([[0], np.cumsum([len(b) * len(F) for _, b, F in items])]).astype(np.int64)
-            keep = [i for i, (_, b, _) in enumerate(items) if len(b)]
+        for k in plan:  # sizes in order of first appearance, as before
+            m = int(sum(len(b) * len(F) for b, F, _ in plan[k]))
             it = np.int32 if max(m, hi) < 2**31 - 1 else np.int64
-            if not keep:
-                z = np.zeros((0, k), np.int64)
-                faces[k], sfaces[k], count[k], owner[k] = z, z.copy(), np.zeros(0, np.int64), np.zeros(0, np.int64)
-                continue
-            datas = tuple(np.ascontiguousarray(items[i][1].data, dtype=np.int64) for i in keep)
-            Fs = tuple(items[i][2] for i in keep)
-            offs = ro[keep]
-            gid0 = np.array([off[items[i][0]] for i in keep], np.int64)
-            sf, fo, ow, ct = K.face_table(datas, Fs, offs, gid0, hi, np.empty((m, 4), it))
-            faces[k], sfaces[k], count[k], owner[k] = fo, sf, ct, ow
+            c0 = np.empty(m, it)
+            k1 = np.empty(m, it if k == 2 else np.int64)
+            k2 = np.empty(m if k == 4 else 0, it)
+            o = 0
+            for b, F, g0 in plan[k]:
+                K.face_key_cols(np.ascontiguousarray(b.data), F, o, hi, c0, k1, k2)
+                o += len(b) * len(F)
+            order, inv, starts = K.lex_group(c0, k1, k2, hi)
+            first = order[starts[:-1]].astype(np.int64)
+            u = K.face_sorted_rows(first, c0, k1, k2, hi, k)
+            # oriented nodes and owner of every first occurrence: row r of a
+            # block's range is face (r - o) // n of cell (r - o) % n
+            fk = np.empty((len(first), k), np.int64)
+            ow = np.empty(len(first), np.int64)
+            o = 0
+            for b, F, g0 in plan[k]:
+                if len(b):
+                    K.face_rows(first, np.ascontiguousarray(b.data), F, o, g0, fk, ow)
+                o += len(b) * len(F)
+            faces[k] = fk
+            sfaces[k] = u
+            count[k] = np.diff(starts)
+            owner[k] = ow
         return FaceIndex(faces, sfaces, count, owner)
 
     return _cached(mesh, "face_index", build)
-
-
-def _face_index_keys(mesh) -> FaceIndex:
-    """The reference build of :func:`face_index` for volume cells (not
-    cached): key columns per block and face size
-    (:func:`metriccoarsen._akernels.face_key_cols`) grouped by the stable
-    counting sort :func:`metriccoarsen._akernels.lex_group`."""
-    hi = max(int(mesh.n_points), 1)
-    off = cell_offsets(mesh)
-    plan = {k: [(b, F, int(off[bi])) for bi, b, F in items] for k, items in _face_plan(mesh).items()}
-    faces, sfaces, count, owner = {}, {}, {}, {}
-    for k in plan:
-        m = int(sum(len(b) * len(F) for b, F, _ in plan[k]))
-        it = np.int32 if max(m, hi) < 2**31 - 1 else np.int64
-        c0 = np.empty(m, it)
-        k1 = np.empty(m, it if k == 2 else np.int64)
-        k2 = np.empty(m if k == 4 else 0, it)
-        o = 0
-        for b, F, g0 in plan[k]:
-            K.face_key_cols(np.ascontiguousarray(b.data), F, o, hi, c0, k1, k2)
-            o += len(b) * len(F)
-        order, inv, starts = K.lex_group(c0, k1, k2, hi)
-        first = order[starts[:-1]].astype(np.int64)
-        u = K.face_sorted_rows(first, c0, k1, k2, hi, k)
-        fk = np.empty((len(first), k), np.int64)
-        ow = np.empty(len(first), np.int64)
-        o = 0
-        for b, F, g0 in plan[k]:
-            if len(b):
-                K.face_rows(first, np.ascontiguousarray(b.data), F, o, g0, fk, ow)
-            o += len(b) * len(F)
-        faces[k] = fk
-        sfaces[k] = u
-        count[k] = np.diff(starts)
-        owner[k] = ow
-    return FaceIndex(faces, sfaces, count, owner)
 
 
 def boundary_faces(mesh) -> dict:
