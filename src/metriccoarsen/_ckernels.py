@@ -114,33 +114,38 @@ def _greedy_groups_py(nG, grank, pq, pc, cg, n_cells, max_iter):  # pragma: no c
     live = np.zeros(nG, np.bool_)
     for q in range(len(cg)):
         live[cg[q]] = True
-    # group -> pairs and cell -> pairs (counting sorts)
+    # group -> its cells (a counting sort; the pairs as they are when they
+    # already come grouped by group)
     gcnt = np.zeros(nG + 1, np.int64)
-    ccnt = np.zeros(n_cells + 1, np.int64)
-    for p in range(P):
-        gcnt[cg[pq[p]] + 1] += 1
-        ccnt[pc[p] + 1] += 1
-    for i in range(nG):
-        gcnt[i + 1] += gcnt[i]
-    for i in range(n_cells):
-        ccnt[i + 1] += ccnt[i]
-    gpos = gcnt[:-1].copy()
-    cpos = ccnt[:-1].copy()
-    g_cells = np.empty(P, np.int64)
-    c_groups = np.empty(P, np.int64)
+    grouped = True
+    prev = -1
     for p in range(P):
         g = cg[pq[p]]
-        g_cells[gpos[g]] = pc[p]
-        gpos[g] += 1
-        c = pc[p]
-        c_groups[cpos[c]] = g
-        cpos[c] += 1
+        gcnt[g + 1] += 1
+        if g < prev:
+            grouped = False
+        prev = g
+    for i in range(nG):
+        gcnt[i + 1] += gcnt[i]
+    if grouped:
+        g_cells = pc
+    else:
+        gpos = gcnt[:-1].copy()
+        g_cells = np.empty(P, np.int64)
+        for p in range(P):
+            g = cg[pq[p]]
+            g_cells[gpos[g]] = pc[p]
+            gpos[g] += 1
     by_rank = np.empty(nG, np.int64)
     for g in range(nG):
         by_rank[grank[g]] = g
+    # In descending rank order, the higher-ranked neighbours of a group are
+    # exactly the groups decided before it on its cells: per cell, the
+    # earliest iteration of a selected group on it (blk_c) and the latest
+    # of a blocked one (lat_c) so far are all a group needs from them.
     big = np.int64(1) << 62
-    t = np.zeros(nG, np.int64)  # iteration of the decision
-    selg = np.zeros(nG, np.bool_)
+    blk_c = np.full(n_cells, big, np.int64)
+    lat_c = np.zeros(n_cells, np.int64)
     out = np.zeros(nG, np.bool_)
     for r in range(nG - 1, -1, -1):
         g = by_rank[r]
@@ -150,20 +155,22 @@ def _greedy_groups_py(nG, grank, pq, pc, cg, n_cells, max_iter):  # pragma: no c
         lat = np.int64(0)
         for i in range(gcnt[g], gcnt[g + 1]):
             c = g_cells[i]
-            for j in range(ccnt[c], ccnt[c + 1]):
-                h = c_groups[j]
-                if grank[h] > r:
-                    if selg[h]:
-                        if t[h] < blk:
-                            blk = t[h]
-                    elif t[h] > lat:
-                        lat = t[h]
-        if blk < big:
-            t[g] = blk
-        else:
-            t[g] = lat + 1
-            selg[g] = True
-            out[g] = lat + 1 <= max_iter
+            if blk_c[c] < blk:
+                blk = blk_c[c]
+            if lat_c[c] > lat:
+                lat = lat_c[c]
+        if blk < big:  # blocked in the iteration of its earliest selected neighbour
+            for i in range(gcnt[g], gcnt[g + 1]):
+                c = g_cells[i]
+                if blk > lat_c[c]:
+                    lat_c[c] = blk
+        else:  # selected in the iteration after its latest decided neighbour
+            t = lat + 1
+            out[g] = t <= max_iter
+            for i in range(gcnt[g], gcnt[g + 1]):
+                c = g_cells[i]
+                if t < blk_c[c]:
+                    blk_c[c] = t
     return out
 
 
