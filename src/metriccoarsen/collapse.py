@@ -1480,8 +1480,8 @@ def _compact_blocks(conn, ctype, alive, zone, coarse_ext):
         from ._ckernels import compact_blocks
 
         for tc, idx, data in compact_blocks(conn, ctype, alive, _NN, coarse_ext):
-            blocks.append(CellBlock(_TYPES[tc], data))
-            zones.append(zone[idx])
+            blocks.append(CellBlock(_TYPES[tc], _readonly(data)))
+            zones.append(_readonly(zone[idx]))
             rows.append(idx)
         return blocks, zones, rows
     for tc, t in enumerate(_TYPES):
@@ -1489,10 +1489,17 @@ def _compact_blocks(conn, ctype, alive, zone, coarse_ext):
         if not len(idx):
             continue
         k = C.NUM_NODES[t]
-        blocks.append(CellBlock(t, coarse_ext[conn[idx, :k]]))
-        zones.append(zone[idx])
+        blocks.append(CellBlock(t, _readonly(coarse_ext[conn[idx, :k]])))
+        zones.append(_readonly(zone[idx]))
         rows.append(idx.astype(np.int64))
     return blocks, zones, rows
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    """A fresh array of :func:`_compact` marked read-only: the mesh takes it
+    as it is instead of copying it (nothing else holds it)."""
+    a.flags.writeable = False
+    return a
 
 
 def _compact(mesh: HybridMesh, st: _State):
@@ -1507,10 +1514,10 @@ def _compact(mesh: HybridMesh, st: _State):
     cell_data = {}
     for name, arrs in mesh.cell_data.items():
         full = np.concatenate(arrs)
-        cell_data[name] = tuple(full[p] for p in cpar)
-    point_data = {k: np.asarray(v)[parent] for k, v in mesh.point_data.items()}
+        cell_data[name] = tuple(_readonly(full[p]) for p in cpar)
+    point_data = {k: _readonly(np.asarray(v)[parent]) for k, v in mesh.point_data.items()}
     out = HybridMesh(
-        points=mesh.points[parent],
+        points=_readonly(mesh.points[parent]),
         cells=tuple(blocks),
         facets=tuple(fblocks),
         cell_zone=tuple(zones),
