@@ -205,9 +205,10 @@ def test_star_pairs_and_live_pairs_kernels_match_numpy():
     v = np.where(rng.random(q) < 0.7, st.conn[rng.integers(0, len(st.conn), q), 1], rng.integers(0, N, q))
     pc, which, edge = CO._star_pairs_np(indptr, indices, st, u, v)
     he = np.bincount(which[edge], minlength=q) > 0
-    got = star_pairs(indptr, indices, st.alive, st.conn, st.ctype, CO._ADJ, u, v)
-    for x, y in zip((pc, which, edge, he), got):
-        assert x.dtype == y.dtype and np.array_equal(x, y)
+    for it in (np.int64, np.int32):  # the CSR's own int32 arrays are taken as they are
+        got = star_pairs(indptr.astype(it), indices.astype(it), st.alive, st.conn, st.ctype, CO._ADJ, u, v)
+        for x, y in zip((pc, which, edge, he), got):
+            assert x.dtype == y.dtype and np.array_equal(x, y)
     assert he.any() and not he.all()
     live = rng.random(q) < 0.8
     gci = rng.integers(0, 1000, q)
@@ -340,5 +341,7 @@ def test_rest_kernel_matches_numpy(monkeypatch):
     for path, thr in (("numpy", 1 << 62), ("kernel", 0)):
         monkeypatch.setattr(CO, "_CHECK_KERNEL_MIN_CELLS", thr)
         out[path] = CO._rest(st, old, A, indptr, indices)
-    assert out["numpy"].dtype == out["kernel"].dtype and np.array_equal(out["numpy"], out["kernel"])
+        out[path + "32"] = CO._rest(st, old, A, indptr.astype(np.int32), indices.astype(np.int32))
+    for k in ("numpy32", "kernel", "kernel32"):
+        assert out["numpy"].dtype == out[k].dtype and np.array_equal(out["numpy"], out[k])
     assert 0 < len(out["kernel"]) < len(st.conn) - len(A)

@@ -13,6 +13,15 @@ import numpy as np
 _compiled = {}
 
 
+def _ix(a):
+    """An index array for the kernels that take int32 or int64 (a point ->
+    cell CSR): as it is when it is one of them and C-contiguous, else int64."""
+    a = np.asarray(a)
+    if a.dtype == np.int32 or a.dtype == np.int64:
+        return np.ascontiguousarray(a)
+    return np.ascontiguousarray(a, dtype=np.int64)
+
+
 #: small helpers of the kernels, compiled with inline="always" on first use
 #: (replaced in the module namespace, where the kernels look them up)
 _INLINE = ("_sort_small", "_find_or_add", "_find", "_apply_reason", "_face_verdicts", "_edge_id", "_edge_find")
@@ -1131,7 +1140,7 @@ def region(old_conn, N, indptr, indices, cur, removed_ids, n_cells, exclude=None
     c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
     ex = np.zeros(0, np.int64) if exclude is None else c64(exclude)
     al = np.zeros(0, np.bool_) if alive is None else np.ascontiguousarray(alive, np.bool_)
-    return _get("region")(c64(old_conn).reshape(len(old_conn), -1), int(N), c64(indptr), c64(indices), c64(cur),
+    return _get("region")(c64(old_conn).reshape(len(old_conn), -1), int(N), _ix(indptr), _ix(indices), c64(cur),
                           c64(removed_ids), int(n_cells), ex, al)
 
 
@@ -1188,7 +1197,7 @@ _PY["star_pairs"] = _star_pairs_py
 def star_pairs(indptr, indices, alive, conn, ctype, adj, u, v):
     """(pc, which, edge, has_edge) of one collapse round; see ``_star_pairs_py``."""
     c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
-    return _get("star_pairs")(c64(indptr), c64(indices), alive, conn, ctype, adj, c64(u), c64(v))
+    return _get("star_pairs")(_ix(indptr), _ix(indices), alive, conn, ctype, adj, c64(u), c64(v))
 
 
 # --------------------------------------------------------------------------- _compact

@@ -186,6 +186,14 @@ def _uniq_idx(a: np.ndarray, n: int) -> np.ndarray:
     return np.flatnonzero(m)
 
 
+def _index_array(a: np.ndarray) -> np.ndarray:
+    """An index array as int32 or int64 (C-contiguous; other types as int64):
+    the compiled passes take both, so a CSR's int32 arrays need no copy."""
+    if a.dtype in (np.int32, np.int64):
+        return np.ascontiguousarray(a)
+    return np.ascontiguousarray(a, dtype=np.int64)
+
+
 def _expand_rows(indptr: np.ndarray, rows: np.ndarray):
     """Positions of the CSR entries of ``rows``: (entry positions, row position of each)."""
     start = indptr[rows]
@@ -669,7 +677,7 @@ def collapse(
     points = mesh.points
     st = _State(mesh)
     A = T.point_cells(mesh)
-    indptr, indices = A.indptr.astype(np.int64), A.indices.astype(np.int64)
+    indptr, indices = _index_array(A.indptr), _index_array(A.indices)  # int32 or int64, no copy
     nG = int(gid.max()) + 1 if m else 0
 
     reason = np.full(m, -1, np.int16)  # -1 undecided
@@ -901,7 +909,7 @@ def _star_pairs(indptr, indices, st, u, v):
 def _star_pairs_np(indptr, indices, st, u, v):
     """(pc, which, edge) of :func:`_star_pairs` in numpy."""
     pos, which = _expand_rows(indptr, u)
-    pc = indices[pos]
+    pc = indices[pos].astype(np.int64)
     okc = st.alive[pc]
     pc, which = pc[okc], which[okc]
     cc = np.take(st.conn, pc, axis=0)
