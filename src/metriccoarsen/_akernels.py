@@ -444,7 +444,7 @@ def size_tensors3(pts, data, E, ct, out):  # pragma: no cover - compiled
 
 
 @numba.njit(**_JIT)
-def cell_eigen3(G, tiny):  # pragma: no cover - compiled
+def cell_eigen3(G, tiny, with_metric=True):  # pragma: no cover - compiled
     """From the cell size tensors G (n, 3, 3): the clamped eigenvalues'
     square roots and two tensors, one Jacobi decomposition per cell.
 
@@ -452,12 +452,13 @@ def cell_eigen3(G, tiny):  # pragma: no cover - compiled
     -------
     s : (n, 3) float64, ``sqrt(max(w, tiny))`` ascending (the cell sizes).
     half : (n, 3, 3) float64, ``V diag(s) V^T = G^1/2 = M_T^-1/2``.
-    cellM : (n, 3, 3) float64, ``V diag(1 / max(w, tiny)) V^T = M_T``.
+    cellM : (n, 3, 3) float64, ``V diag(1 / max(w, tiny)) V^T = M_T``;
+        (0, 3, 3) when ``with_metric`` is False (not computed).
     """
     n = G.shape[0]
     s = np.empty((n, 3))
     half = np.empty((n, 3, 3))
-    cm = np.empty((n, 3, 3))
+    cm = np.empty((n if with_metric else 0, 3, 3))
     a = np.empty((3, 3))
     v = np.empty((3, 3))
     U = np.empty((3, 3))
@@ -482,7 +483,8 @@ def cell_eigen3(G, tiny):  # pragma: no cover - compiled
         s[p, 1] = s1
         s[p, 2] = s2
         _compose_into(s0, s1, s2, U, half, p)
-        _compose_into(1.0 / w0, 1.0 / w1, 1.0 / w2, U, cm, p)
+        if with_metric:
+            _compose_into(1.0 / w0, 1.0 / w1, 1.0 / w2, U, cm, p)
     return s, half, cm
 
 
@@ -1205,16 +1207,17 @@ def _compose2_cs(w0, w1, cs, sn, out, p):  # pragma: no cover - compiled
 
 
 @numba.njit(**_JIT)
-def cell_parts2(w, cs, sn, tiny):  # pragma: no cover - compiled
+def cell_parts2(w, cs, sn, tiny, with_metric=True):  # pragma: no cover - compiled
     """Cell sizes, ``G^1/2`` and cell metric of 2D size tensors from their
     eigen-parts: w (n, 2) ascending eigenvalues, cs, sn (n,) cos / sin of the
     direction angle -> s (n, 2) = sqrt(max(w, tiny)), half (n, 2, 2) =
     compose(s, V), cellM (n, 2, 2) = compose(1 / max(w, tiny), V), with V =
-    [[-sn, cs], [cs, sn]]: ``metric._point_metric_parts``' 2D steps, bit for bit."""
+    [[-sn, cs], [cs, sn]]: ``metric._point_metric_parts``' 2D steps, bit for bit.
+    cellM is (0, 2, 2) (not computed) when ``with_metric`` is False."""
     n = w.shape[0]
     s = np.empty((n, 2))
     half = np.empty((n, 2, 2))
-    cellM = np.empty((n, 2, 2))
+    cellM = np.empty((n if with_metric else 0, 2, 2))
     for p in range(n):
         w0 = w[p, 0]
         w1 = w[p, 1]
@@ -1227,8 +1230,96 @@ def cell_parts2(w, cs, sn, tiny):  # pragma: no cover - compiled
         s[p, 0] = s0
         s[p, 1] = s1
         _compose2_cs(s0, s1, cs[p], sn[p], half, p)
-        _compose2_cs(1.0 / w0, 1.0 / w1, cs[p], sn[p], cellM, p)
+        if with_metric:
+            _compose2_cs(1.0 / w0, 1.0 / w1, cs[p], sn[p], cellM, p)
     return s, half, cellM
+
+
+@numba.njit(**_JIT)
+def point_means2(indptr, indices, data, s, half, correct):  # pragma: no cover - compiled
+    """Point means of the 2D cell parts, one pass per point, and the closed-form
+    eigen-parts of the averaged ``M_T^-1/2`` (``eig2_parts``).
+
+    indptr, indices, data : the (N, n_cells) CSR mean matrix A (entries summed
+        in CSR order from 0.0, like scipy's ``A @ X``).
+    s : (n_cells, 2) ascending cell sizes; half : (n_cells, 2, 2) ``M_T^-1/2``.
+    correct : sizes = ``A @ s`` (the eigenvalue correction) or the eigenvalues
+        of ``Hm = A @ half``.
+
+    Returns
+    -------
+    h : (N, 2) the sizes before the floor (``A @ s`` or the eigenvalues of Hm).
+    y, x : (N,) ``eig2_parts(Hm)``'s angle parts (direction ``atan2(y, x) / 2``).
+    orphan : (N,) bool, points in no cell (row weights not summing above 0).
+    """
+    n = indptr.shape[0] - 1
+    h = np.empty((n, 2))
+    y = np.empty(n)
+    x = np.empty(n)
+    orphan = np.empty(n, np.bool_)
+    for p in range(n):
+        m00 = 0.0
+        m01 = 0.0
+        m10 = 0.0
+        m11 = 0.0
+        h0 = 0.0
+        h1 = 0.0
+        tot = 0.0
+        for k in range(indptr[p], indptr[p + 1]):
+            c = indices[k]
+            wt = data[k]
+            tot += wt
+            m00 += wt * half[c, 0, 0]
+            m01 += wt * half[c, 0, 1]
+            m10 += wt * half[c, 1, 0]
+            m11 += wt * half[c, 1, 1]
+            h0 += wt * s[c, 0]
+            h1 += wt * s[c, 1]
+        # eig2_parts of [[m00, m01], [m10, m11]]
+        b = 0.5 * (m01 + m10)
+        if not correct:
+            mm = 0.5 * (m00 + m11)
+            r = np.hypot(0.5 * (m00 - m11), b)
+            h0 = mm - r
+            h1 = mm + r
+        h[p, 0] = h0
+        h[p, 1] = h1
+        y[p] = 2.0 * b
+        x[p] = m00 - m11
+        orphan[p] = not tot > 0.0
+    return h, y, x, orphan
+
+
+@numba.njit(**_JIT)
+def point_compose2(w2, cs, sn, orphan):  # pragma: no cover - compiled
+    """``compose(w2, U)`` of 2D points with U = [[-sn, cs], [cs, sn]] (the
+    columns of ``metric.sym_eigh``), U = I at the orphan points: w2 (N, 2),
+    cs, sn (N,), orphan (N,) bool -> (N, 2, 2), the same products in the same
+    order as ``compose``."""
+    n = w2.shape[0]
+    M = np.empty((n, 2, 2))
+    for p in range(n):
+        if orphan[p]:
+            w0 = w2[p, 0]
+            w1 = w2[p, 1]
+            # compose with V = I: V00 w0 V00 + V01 w1 V01 etc.
+            a00 = 1.0 * w0
+            a01 = 0.0 * w1
+            a10 = 0.0 * w0
+            a11 = 1.0 * w1
+            m = a00 * 1.0
+            m += a01 * 0.0
+            M[p, 0, 0] = m
+            m = a00 * 0.0
+            m += a01 * 1.0
+            M[p, 0, 1] = m
+            M[p, 1, 0] = m
+            m = a10 * 0.0
+            m += a11 * 1.0
+            M[p, 1, 1] = m
+        else:
+            _compose2_cs(w2[p, 0], w2[p, 1], cs[p], sn[p], M, p)
+    return M
 
 
 # ------------------------------------------------------------------ smoothing

@@ -90,7 +90,7 @@ def _num(name, v, *, gt):
     return x
 
 
-def _metric_sizes(mesh, hshock, hshock_sweeps):
+def _metric_sizes(mesh, hshock, hshock_sweeps, cells=True):
     """Point metric after H-shock with its sizes and directions:
     (M (N, d, d), cell metric (n_cells, d, d), h (N, d) ascending sizes,
     V (N, d, d) directions as columns, changed (N,) bool).
@@ -102,13 +102,13 @@ def _metric_sizes(mesh, hshock, hshock_sweeps):
     sizes). 2D keeps the closed-form eigen-solve of the corrected metric.
     """
     if Mt.metric_dim(mesh) == 3:
-        M, cellM, hp, U = Mt._point_metric_parts(mesh)
+        M, cellM, hp, U = Mt._point_metric_parts(mesh, cells=cells)
         scale, changed = Mt._hshock_scale(mesh, M, beta=hshock, max_sweeps=hshock_sweeps)
         if scale is None:
             return M, cellM, hp, U, changed
         h = hp / np.sqrt(scale)[:, None]
         return M * scale[:, None, None], cellM, h, U, changed
-    M, cellM = Mt.point_metric(mesh, return_cell_metric=True)
+    M, cellM = Mt.point_metric(mesh, return_cell_metric=True) if cells else (Mt.point_metric(mesh), None)
     M, changed = Mt.hshock(mesh, M, beta=hshock, max_sweeps=hshock_sweeps)
     h, V = Mt.sizes_directions(M)
     return M, cellM, h, V, changed
@@ -176,5 +176,5 @@ def point_classes(mesh, *, hshock: float | None = Mt.DEFAULT_HSHOCK, aniso_thres
     thr = DEFAULT_ANISO_THRESHOLD if aniso_threshold is None else _num("aniso_threshold", aniso_threshold, gt=1)
     if isinstance(n_classes, bool) or not isinstance(n_classes, (int, np.integer)) or n_classes < 1:
         raise ParameterError(f"n_classes must be an integer >= 1, got {n_classes!r}")
-    _, _, h, _, _ = _metric_sizes(mesh, hshock, hshock_sweeps)
+    _, _, h, _, _ = _metric_sizes(mesh, hshock, hshock_sweeps, cells=False)  # no cell metric needed
     return aniso_classes(h[:, -1] / h[:, 0], threshold=thr, n_classes=int(n_classes), edges=class_edges)

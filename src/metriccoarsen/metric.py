@@ -251,14 +251,17 @@ def point_metric(mesh, *, correct: bool = True, return_cell_metric: bool = False
     -------
     metric : (N, d, d) float64 SPD (points in no cell get the identity).
     """
-    out = _point_metric_parts(mesh, correct=correct)
+    out = _point_metric_parts(mesh, correct=correct, parts=False, cells=return_cell_metric)
     if return_cell_metric:
         return out[0], out[1]
     return out[0]
 
 
-def _point_metric_parts(mesh, *, correct: bool = True):
+def _point_metric_parts(mesh, *, correct: bool = True, parts: bool = True, cells: bool = True):
     """:func:`point_metric` with its decomposition.
+
+    ``parts=False`` (2D only) skips h and U (None), ``cells=False`` the cell
+    metric (None): the other outputs are unchanged.
 
     Returns
     -------
@@ -272,13 +275,41 @@ def _point_metric_parts(mesh, *, correct: bool = True):
     if d == 3:
         # one compiled pass per cell (Jacobi eigen, sqrt sizes, M_T^-1/2,
         # M_T) and one per point (weighted means, Jacobi eigen, compose)
-        s, half, cellM = K.cell_eigen3(np.ascontiguousarray(G), _TINY)
+        s, half, cellM = K.cell_eigen3(np.ascontiguousarray(G), _TINY, bool(cells))
         A = _mean_matrix(mesh)
         M, h, U = K.point_eigen3(A.indptr, A.indices, A.data, s, half, bool(correct), np.sqrt(_TINY))
-        return M, cellM, h, U
+        return M, (cellM if cells else None), h, U
     # sym_eigh's closed form (numpy's trigonometry for the angle), then the
     # clamped sizes s (ascending), M_T^-1/2 = G^1/2 and M_T in one compiled
     # pass, without the (n, 2, 2) eigenvector array
+    w, y, x = K.eig2_parts(np.ascontiguousarray(G))
+    th = 0.5 * np.arctan2(y, x)
+    s, half, cellM = K.cell_parts2(w, np.cos(th), np.sin(th), _TINY, bool(cells))
+    A = _mean_matrix(mesh)
+    # per point, one compiled pass: Hm = A @ half (the averaged M_T^-1/2)
+    # with its closed-form eigen-parts, hbar = A @ s (the rank-wise mean of
+    # the cells' ascending sizes) and the orphans (points in no cell); the
+    # same sums in the same order as scipy's products (pinned by
+    # tests/test_analysis_speed2.py against _point_metric_parts_numpy)
+    h, y, x, orphan = K.point_means2(A.indptr, A.indices, A.data, s, half, bool(correct))
+    th = 0.5 * np.arctan2(y, x)  # direction of the largest eigenvalue of Hm
+    cs, sn = np.cos(th), np.sin(th)
+    h = np.maximum(h, np.sqrt(_TINY))
+    h[orphan] = 1.0
+    M = K.point_compose2(h ** -2.0, cs, sn, orphan)
+    U = None
+    if parts:
+        U = np.stack([-sn, cs, cs, sn], axis=1).reshape(-1, d, d)
+        if orphan.any():
+            U[orphan] = np.eye(d)
+    return M, (cellM if cells else None), (h if parts else None), U
+
+
+def _point_metric_parts_numpy(mesh, *, correct: bool = True):
+    """The reference formulation of the 2D :func:`_point_metric_parts`
+    (scipy products and ``sym_eigh``); kept for the tests."""
+    G = _cell_size_tensors(mesh)
+    n, d = G.shape[0], G.shape[1]
     w, y, x = K.eig2_parts(np.ascontiguousarray(G))
     th = 0.5 * np.arctan2(y, x)
     s, half, cellM = K.cell_parts2(w, np.cos(th), np.sin(th), _TINY)
@@ -286,11 +317,7 @@ def _point_metric_parts(mesh, *, correct: bool = True):
     Hm = (A @ half.reshape(n, d * d)).reshape(-1, d, d)
     a, U = sym_eigh(Hm)  # ascending sizes of the averaged tensor
     orphan = ~(np.asarray(A.sum(axis=1)).ravel() > 0)
-    if correct:
-        hbar = A @ s  # rank-wise mean of the cells' ascending sizes
-        h = hbar
-    else:
-        h = a
+    h = A @ s if correct else a
     h = np.where(orphan[:, None], 1.0, np.maximum(h, np.sqrt(_TINY)))
     if orphan.any():
         U[orphan] = np.eye(d)

@@ -1,0 +1,69 @@
+"""Fast paths of the analysis (second batch) against their reference forms,
+bit for bit: the fused 2D point means, the metric-free cell passes of
+``point_classes``."""
+
+import numpy as np
+import pytest
+
+from metriccoarsen import _akernels as K
+from metriccoarsen import metric as Mt
+from metriccoarsen.analysis import _metric_sizes, analyse, point_classes
+from metriccoarsen.default_mesh import structured_hybrid
+from metriccoarsen.mesh import HybridMesh
+
+
+def _with_orphans(m):
+    """The mesh plus two points in no cell (identity metric)."""
+    pts = np.vstack([m.points, m.points[:2] + 0.123])
+    return m.replace(points=pts)
+
+
+def _same(a, b):
+    assert (a is None) == (b is None)
+    if a is not None:
+        assert a.dtype == b.dtype and a.shape == b.shape
+        assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("correct", [True, False])
+@pytest.mark.parametrize("orphans", [False, True])
+def test_point_metric_parts_2d_matches_numpy(correct, orphans):
+    m = structured_hybrid(6000, dim=2)
+    if orphans:
+        m = _with_orphans(m)
+    ref = Mt._point_metric_parts_numpy(m, correct=correct)
+    got = Mt._point_metric_parts(m, correct=correct)
+    for g, r in zip(got, ref):
+        _same(g, r)
+    # the skipped parts leave the rest unchanged
+    M, cM, h, U = Mt._point_metric_parts(m, correct=correct, parts=False, cells=False)
+    assert cM is None and h is None and U is None
+    _same(M, ref[0])
+    _same(Mt.point_metric(m, correct=correct), ref[0])
+
+
+def test_cell_kernels_without_metric():
+    rng = np.random.default_rng(1)
+    G3 = rng.standard_normal((300, 3, 3))
+    G3 = G3 @ G3.transpose(0, 2, 1)
+    s, half, cm = K.cell_eigen3(G3, 1e-300)
+    s2, half2, cm2 = K.cell_eigen3(G3, 1e-300, False)
+    assert np.array_equal(s, s2) and np.array_equal(half, half2) and cm2.shape == (0, 3, 3)
+    w = np.sort(rng.random((300, 2)), axis=1)
+    th = rng.random(300) * 3
+    s, half, cm = K.cell_parts2(w, np.cos(th), np.sin(th), 1e-300)
+    s2, half2, cm2 = K.cell_parts2(w, np.cos(th), np.sin(th), 1e-300, False)
+    assert np.array_equal(s, s2) and np.array_equal(half, half2) and cm2.shape == (0, 2, 2)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_metric_sizes_without_cells(dim):
+    m = structured_hybrid(4000 if dim == 2 else 3000, dim=dim)
+    full = _metric_sizes(m, 2.0, 100)
+    lean = _metric_sizes(m.replace(), 2.0, 100, cells=False)
+    assert lean[1] is None
+    for i in (0, 2, 3, 4):
+        _same(np.asarray(lean[i]), np.asarray(full[i]))
+    a = analyse(m)
+    c, e = point_classes(m.replace())
+    assert np.array_equal(c, a.aniso_class) and np.array_equal(e, a.class_edges)
