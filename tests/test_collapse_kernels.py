@@ -345,3 +345,20 @@ def test_rest_kernel_matches_numpy(monkeypatch):
     for k in ("numpy32", "kernel", "kernel32"):
         assert out["numpy"].dtype == out[k].dtype and np.array_equal(out["numpy"], out[k])
     assert 0 < len(out["kernel"]) < len(st.conn) - len(A)
+
+
+def test_star_cells_kernel_matches_numpy(monkeypatch):
+    rng = np.random.default_rng(13)
+    st, _, _, N = _star_state(rng, n_cells=5000)
+    nG = 700
+    owner = rng.integers(0, nG, len(st.conn))  # every cell in the star of one group
+    pc = rng.integers(0, len(st.conn), 9000)
+    pg = owner[pc]
+    sel = rng.random(nG) < 0.4
+    out = {}
+    for path, thr in (("numpy", 1 << 62), ("kernel", 0)):
+        monkeypatch.setattr(CO, "_KERNEL_MIN_ROWS", thr)
+        out[path] = CO._star_cells(sel, pg, pc, st)
+    for x, y in zip(out["numpy"], out["kernel"]):
+        assert x.dtype == y.dtype and x.shape == y.shape and np.array_equal(x, y)
+    assert 0 < len(out["kernel"][1]) < len(st.conn)

@@ -1304,3 +1304,49 @@ def live_pairs(pc, which, live_c, gci):
     """(pc_l, pq, pg) of ``collapse._live_pairs``; see ``_live_pairs_py``."""
     c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
     return _get("live_pairs")(c64(pc), c64(which), np.ascontiguousarray(live_c, np.bool_), c64(gci))
+
+
+def _star_cells_py(sel, pg, pc, n_cells, conn, ctype):  # pragma: no cover - compiled
+    """The changed cells of a batch (``collapse._apply``).
+
+    sel : (nG,) bool selected groups; pg, pc : (P,) int64 group and cell of
+    each (candidate, star cell) pair; conn : (n_cells, W) int64; ctype :
+    (n_cells,) int8. Returns (cown (n_cells,) int64 owner group of every
+    cell or -1, Acells (a,) int64 the cells with an owner in ascending
+    order, Aown (a,) their owners, old_conn (a, W) and old_type (a,) int8
+    copies of their rows). Stars of selected groups are disjoint, so a cell
+    has one owner.
+    """
+    cown = np.full(n_cells, -1, np.int64)
+    for p in range(len(pg)):
+        g = pg[p]
+        if sel[g]:
+            cown[pc[p]] = g
+    a = 0
+    for c in range(n_cells):
+        if cown[c] >= 0:
+            a += 1
+    W = conn.shape[1]
+    Acells = np.empty(a, np.int64)
+    Aown = np.empty(a, np.int64)
+    old_conn = np.empty((a, W), np.int64)
+    old_type = np.empty(a, np.int8)
+    a = 0
+    for c in range(n_cells):
+        if cown[c] >= 0:
+            Acells[a] = c
+            Aown[a] = cown[c]
+            for j in range(W):
+                old_conn[a, j] = conn[c, j]
+            old_type[a] = ctype[c]
+            a += 1
+    return cown, Acells, Aown, old_conn, old_type
+
+
+_PY["star_cells"] = _star_cells_py
+
+
+def star_cells(sel, pg, pc, n_cells, conn, ctype):
+    """(cown, Acells, Aown, old_conn, old_type) of ``collapse._apply``; see ``_star_cells_py``."""
+    c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
+    return _get("star_cells")(np.ascontiguousarray(sel, np.bool_), c64(pg), c64(pc), int(n_cells), conn, ctype)

@@ -988,14 +988,7 @@ def _apply(st, sel, gid, remove, keep, cand, cg, pc_l, pg, remap):
     owner_pt = np.full(N + 1, -1, np.int64)
     owner_pt[us] = gid[csel]
     # affected cells and their owner group
-    pm = sel[pg]
-    nc = len(st.alive)
-    cown = np.full(nc, -1, np.int64)
-    cown[pc_l[pm]] = pg[pm]  # stars of different selected groups are disjoint
-    Acells = np.flatnonzero(cown >= 0)
-    Aown = cown[Acells]
-    old_conn = np.take(st.conn, Acells, axis=0)
-    old_type = st.ctype[Acells].copy()
+    cown, Acells, Aown, old_conn, old_type = _star_cells(sel, pg, pc_l, st)
     kind = np.empty(len(Acells), np.int8)
     _apply_table(st.conn, st.ctype, Acells, remap, kind, N)
     st.alive[Acells[kind == VANISH]] = False
@@ -1013,6 +1006,23 @@ def _apply(st, sel, gid, remove, keep, cand, cg, pc_l, pg, remap):
     return dict(us=us, ug=gid[csel], cown=cown, Acells=Acells, Aown=Aown, old_conn=old_conn,
                 old_type=old_type, kind=kind, fa=fa, fold_conn=fold_conn, fold_type=fold_type,
                 fkind=fkind, fown=fown)
+
+
+def _star_cells(sel, pg, pc_l, st):
+    """The cells changed by the groups ``sel`` (nG,) bool, from the live
+    pairs (pg, pc_l): (cown (n_cells,) owner group or -1, Acells sorted,
+    Aown, old_conn, old_type copies). From ``_KERNEL_MIN_ROWS`` pairs on, one
+    compiled pass (``_ckernels.star_cells``)."""
+    nc = len(st.alive)
+    if len(pg) >= _KERNEL_MIN_ROWS and st.conn.dtype == np.int64 and st.ctype.dtype == np.int8:
+        from ._ckernels import star_cells
+
+        return star_cells(sel, pg, pc_l, nc, st.conn, st.ctype)
+    pm = sel[pg]
+    cown = np.full(nc, -1, np.int64)
+    cown[pc_l[pm]] = pg[pm]  # stars of different selected groups are disjoint
+    Acells = np.flatnonzero(cown >= 0)
+    return cown, Acells, cown[Acells], np.take(st.conn, Acells, axis=0), st.ctype[Acells].copy()
 
 
 def _undo(st, rec, groups, remap):
