@@ -1036,11 +1036,12 @@ def _apply_table_py(conn, ctype, cells, remap, codes, kind, new_type, order, NN,
             ctype[c] = t2
 
 
-def _inv_sj_2d_py(X, Y, conn, corners, is_tri, orient, inv, sj):  # pragma: no cover - compiled
+def _inv_sj_2d_py(P, conn, corners, is_tri, orient, inv, sj):  # pragma: no cover - compiled
     """Inverted flag and scaled Jacobian of planar 2D cells of one type, into
     ``inv`` (n,) bool and ``sj`` (n,) float64: the floating-point operations of
     ``collapse._inverted_and_sj_2d`` in the same order (bit for bit the same
-    values, NaN included). X, Y : (N,) float64 coordinates; conn : (n, k)
+    values, NaN included). P : (N, 2) float64 coordinates (C order: the two
+    coordinates of a point side by side); conn : (n, k)
     int64; corners : (c, 3) int64 (``cells.CORNERS``)."""
     s3 = 2.0 / np.sqrt(3.0)
     for i in range(conn.shape[0]):
@@ -1050,9 +1051,9 @@ def _inv_sj_2d_py(X, Y, conn, corners, is_tri, orient, inv, sj):  # pragma: no c
             p0 = conn[i, corners[c, 0]]
             p1 = conn[i, corners[c, 1]]
             p2 = conn[i, corners[c, 2]]
-            kx, ky = X[p0], Y[p0]
-            ax, ay = X[p1] - kx, Y[p1] - ky
-            bx, by = X[p2] - kx, Y[p2] - ky
+            kx, ky = P[p0, 0], P[p0, 1]
+            ax, ay = P[p1, 0] - kx, P[p1, 1] - ky
+            bx, by = P[p2, 0] - kx, P[p2, 1] - ky
             d = ax * by - ay * bx
             if d * orient <= 0:
                 bad = True
@@ -1088,9 +1089,8 @@ def inverted_and_sj_2d(points, conn, corners, is_tri, orient):
     inv = np.zeros(n, np.bool_)
     sj = np.empty(n, np.float64)
     if n:
-        X = np.ascontiguousarray(points[:, 0], dtype=np.float64)
-        Y = np.ascontiguousarray(points[:, 1], dtype=np.float64)
-        _get("inv_sj_2d")(X, Y, conn, np.ascontiguousarray(corners, dtype=np.int64), bool(is_tri),
+        P = np.ascontiguousarray(points, dtype=np.float64)  # (N, 2): no copy of a mesh's points
+        _get("inv_sj_2d")(P, conn, np.ascontiguousarray(corners, dtype=np.int64), bool(is_tri),
                           float(orient), inv, sj)
     return inv, sj
 
