@@ -67,3 +67,49 @@ def test_metric_sizes_without_cells(dim):
     a = analyse(m)
     c, e = point_classes(m.replace())
     assert np.array_equal(c, a.aniso_class) and np.array_equal(e, a.class_edges)
+
+
+# ------------------------------------------------------------ selection
+from metriccoarsen import selection as S  # noqa: E402
+from metriccoarsen import topology as T  # noqa: E402
+
+
+def _corner_points_2d_numpy(mesh, turning_angle=30.0):
+    """The former full-length (N) formulation of ``corner_points`` in 2D."""
+    n = mesh.n_points
+    corner = np.asarray(T.point_zones(mesh).sum(axis=1)).ravel() >= 2
+    f = np.concatenate([b.data for b in mesh.facets if b.type == "line" and len(b)])
+    d = mesh.points[f[:, 1]] - mesh.points[f[:, 0]]
+    d = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-300)
+    tin = np.zeros((n, d.shape[1]))
+    tout = np.zeros((n, d.shape[1]))
+    np.add.at(tin, f[:, 1], d)
+    np.add.at(tout, f[:, 0], d)
+    deg = np.bincount(f.ravel(), minlength=n)
+    cos = (tin * tout).sum(1) / np.maximum(np.linalg.norm(tin, axis=1) * np.linalg.norm(tout, axis=1), 1e-300)
+    corner |= (deg == 2) & (cos < np.cos(np.radians(turning_angle)))
+    corner |= (deg > 0) & (deg != 2)
+    return corner
+
+
+@pytest.mark.parametrize("angle", [5.0, 30.0, 80.0])
+def test_corner_points_2d_matches_full_length_form(angle):
+    from metriccoarsen.default_mesh import naca0012
+
+    for m in (structured_hybrid(6000, dim=2), naca0012()):
+        got = S.corner_points(m, turning_angle=angle)
+        assert np.array_equal(got, _corner_points_2d_numpy(m, angle))
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_boundary_edge_mask_sorted_and_unsorted_edges(dim):
+    m = structured_hybrid(6000 if dim == 2 else 3000, dim=dim)
+    e = T.edges(m)
+    ref = np.isin(e[:, 0] * m.n_points + e[:, 1], np.unique(np.concatenate(
+        [np.sort(b.data[:, np.c_[np.arange(b.data.shape[1]), np.roll(np.arange(b.data.shape[1]), -1)]].reshape(-1, 2)
+                 if b.data.shape[1] > 2 else b.data, axis=1) for b in m.facets if len(b)])
+        @ np.array([m.n_points, 1])))
+    assert ref.any()
+    assert np.array_equal(S.boundary_edge_mask(m, e), ref)  # sorted: facet keys looked up
+    perm = np.random.default_rng(0).permutation(len(e))
+    assert np.array_equal(S.boundary_edge_mask(m, e[perm]), ref[perm])  # unsorted: edge keys looked up

@@ -164,10 +164,19 @@ def boundary_edge_mask(mesh, e: np.ndarray) -> np.ndarray:
     n = int(max(e.max(initial=0), fe.max(initial=0))) + 1
     ek = e[:, 0] * n + e[:, 1]
     fk = np.unique(fe[:, 0] * n + fe[:, 1])
+    if not len(fk):
+        return np.zeros(len(e), bool)
+    if len(ek) > 1 and bool((ek[1:] > ek[:-1]).all()):
+        # the mesh's edges (sorted unique rows): each (few) facet key looked
+        # up in the edge keys, the same membership as the search below
+        out = np.zeros(len(e), bool)
+        pos = np.minimum(np.searchsorted(ek, fk), len(ek) - 1)
+        out[pos[ek[pos] == fk]] = True
+        return out
     # membership by binary search in the (few) sorted facet keys: np.isin's
     # answer without sorting the edge keys
-    pos = np.minimum(np.searchsorted(fk, ek), max(len(fk) - 1, 0))
-    return fk[pos] == ek if len(fk) else np.zeros(len(e), bool)
+    pos = np.minimum(np.searchsorted(fk, ek), len(fk) - 1)
+    return fk[pos] == ek
 
 
 def corner_points(mesh, *, turning_angle: float = 30.0, feature_angle: float = 45.0) -> np.ndarray:
@@ -187,16 +196,18 @@ def corner_points(mesh, *, turning_angle: float = 30.0, feature_angle: float = 4
             d = mesh.points[f[:, 1]] - mesh.points[f[:, 0]]
             d = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-300)
             # sum of unit tangents in and out: at a straight point the incoming
-            # (end at p) and outgoing (start at p) tangents are equal
-            tin = np.zeros((n, d.shape[1]))
-            tout = np.zeros((n, d.shape[1]))
-            np.add.at(tin, f[:, 1], d)
-            np.add.at(tout, f[:, 0], d)
-            deg = np.bincount(f.ravel(), minlength=n)
+            # (end at p) and outgoing (start at p) tangents are equal. Only
+            # the facets' points (bp, sorted) are evaluated: local ids fl
+            bp, fl = np.unique(f, return_inverse=True)
+            fl = fl.reshape(f.shape)
+            tin = np.zeros((len(bp), d.shape[1]))
+            tout = np.zeros((len(bp), d.shape[1]))
+            np.add.at(tin, fl[:, 1], d)
+            np.add.at(tout, fl[:, 0], d)
+            deg = np.bincount(fl.ravel(), minlength=len(bp))
             both = deg == 2
             cos = (tin * tout).sum(1) / np.maximum(np.linalg.norm(tin, axis=1) * np.linalg.norm(tout, axis=1), 1e-300)
-            corner |= both & (cos < np.cos(np.radians(turning_angle)))
-            corner |= (deg > 0) & (deg != 2)
+            corner[bp] |= (both & (cos < np.cos(np.radians(turning_angle)))) | (deg != 2)
     else:
         corner |= feature_points_3d(mesh, feature_angle=feature_angle)
     return corner
@@ -343,19 +354,22 @@ def mis_candidates(mesh, *, conflict: np.ndarray, length: np.ndarray, active: np
     bnd = T.boundary_points(mesh) | (np.asarray(T.point_zones(mesh).sum(axis=1)).ravel() > 0)
     if boundary_edge is None:
         boundary_edge = boundary_edge_mask(mesh, e)
-    act_e = conflict & active[e[:, 0]] & active[e[:, 1]]
+    e0, e1 = e[:, 0], e[:, 1]
+    act_e = conflict & active[e0] & active[e1]
+    both_b = bnd[e0] & bnd[e1]  # edges with two boundary end points
     # phase 1: boundary points through boundary edges
-    eb = e[act_e & boundary_edge & bnd[e[:, 0]] & bnd[e[:, 1]]]
+    on_b = act_e & boundary_edge & both_b
+    eb = e[on_b]
     keep_b = luby_mis(n, eb, priority, active=active & bnd, forced=protect & bnd)
     # phase 2: interior points; kept boundary points (and protected) are forced in
-    ei = e[act_e & ~(bnd[e[:, 0]] & bnd[e[:, 1]])]
+    ei = e[act_e & ~both_b]
     forced = keep_b | (protect & active)
     keep_i = luby_mis(n, ei, priority, active=active & ~(bnd & ~keep_b), forced=forced)
     kept = keep_b | keep_i | ~active
     removed_b = active & bnd & ~keep_b
     removed_i = active & ~bnd & ~keep_i
     # targets: nearest kept conflict neighbour (boundary points: along boundary edges)
-    rb, tb = nearest_target(removed_b, kept & bnd, eb, length[act_e & boundary_edge & bnd[e[:, 0]] & bnd[e[:, 1]]], rank=rank)
+    rb, tb = nearest_target(removed_b, kept & bnd, eb, length[on_b], rank=rank)
     ri, ti = nearest_target(removed_i, kept, e[act_e], length[act_e], rank=rank)
     rem = np.r_[rb, ri].astype(np.int64)
     tgt = np.r_[tb, ti].astype(np.int64)
