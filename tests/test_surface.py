@@ -329,3 +329,41 @@ def test_two_region_sweep_on_a_large_mesh():
     assert np.array_equal(res.fine_to_coarse[res.point_parent], np.arange(len(res.points)))
     again = coarsen_surface(P, F, target_ratio=0.1)
     assert np.array_equal(again.points, res.points) and np.array_equal(again.faces["triangle"], T)
+
+
+def test_merge_queue_keeps_live_entries_in_bin_order():
+    """The sequential sweep after the two region sweeps starts from their merged
+    queues: every live entry of both, none of the stale ones, cheapest bin first."""
+    from metriccoarsen.surface import _greedy as G
+    from metriccoarsen.surface.coarsen import _new_queue, _new_state
+
+    n = 64
+    ver = np.zeros(n, np.int64)
+    rng = np.random.default_rng(5)
+    qa, qb = _new_queue(200), _new_queue(200)
+    sa, sb = _new_state(0, 0, 0), _new_state(0, 0, 0)
+    for q, s in ((qa, sa), (qb, sb)):
+        G.init_queue(*q, s)
+    pushed = []
+    for q, s, lo in ((qa, sa, 0), (qb, sb, 32)):
+        for _ in range(60):
+            a, b = sorted(rng.choice(np.arange(lo, lo + 32), 2, replace=False))
+            c = float(2.0 ** rng.uniform(-20, 5))
+            G._push(*q, s, c, int(a), int(b), ver, n)
+            pushed.append((G._bin(c), int(a), int(b)))
+    ver[[3, 40]] = 1  # entries touching points 3 and 40 are stale
+    sa[10] = 0
+    G.merge_queue(*qa, sa, qb[0], qb[2], qb[3], qb[4], ver, n)
+    assert sa[10] == 0
+    got = []
+    while True:
+        key, stamp = G._pop(*qa, sa)
+        if key < 0:
+            break
+        a, b = key >> 32, key & 0xFFFFFFFF
+        if stamp == ((ver[a] << 32) | ver[b]):
+            got.append((a, b, sa[8]))
+    live = sorted((a, b) for k, a, b in pushed if a not in (3, 40) and b not in (3, 40))
+    assert sorted((a, b) for a, b, _ in got) == live
+    bins = [k for _, _, k in got]
+    assert bins == sorted(bins)

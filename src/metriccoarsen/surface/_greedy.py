@@ -795,6 +795,76 @@ def fill_queue(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, qscale, 
     mark[:] = 0
 
 
+@njit(cache=True)
+def merge_queue(head, gocc, blocks, bnext, bcount, st, shead, sblocks, sbnext, sbcount, ver, n):
+    """Append the live entries of a second queue (its own arrays: shead,
+    sblocks, sbnext, sbcount) to this one, bin by bin in their pop order's
+    reverse (so within a bin the second queue's entries pop first, in their own
+    order). The two region sweeps' queues become the sequential sweep's one
+    without evaluating a cost again. Stops early (st[10] = 3) if blocks run out."""
+    nb = sbnext.shape[0]
+    chain = np.empty(nb, np.int64)
+    for k in range(NBINS):
+        b = shead[k]
+        m = 0
+        while b >= 0:
+            chain[m] = b
+            m += 1
+            b = sbnext[b]
+        for i in range(m - 1, -1, -1):  # bottom block first: the push order
+            b = chain[i]
+            for j in range(sbcount[b]):
+                key = sblocks[b, j, 0]
+                stamp = sblocks[b, j, 1]
+                if stamp != _stamp(ver, key >> 32, key & 0xFFFFFFFF):
+                    continue
+                if st[11] < RESERVE:
+                    st[10] = 3
+                    return
+                _append(head, gocc, blocks, bnext, bcount, st, k, key, stamp)
+                if k < st[8]:
+                    st[8] = k
+                st[0] += 1
+
+
+@njit(cache=True, _nrt=False, nogil=True)
+def push_point_edges(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, qscale, sw, mark, work,
+                     sel, head, gocc, blocks, bnext, bcount, st):
+    """Push every live edge with a finite cost that has an end point with
+    ``sel`` (n,) bool set (an edge between two such points once), without
+    emptying the queue: the seam of the two region sweeps, whose points were
+    locked there. mark (n,) int64 scratch (zeros, left zeroed)."""
+    n = P.shape[0]
+    X = work[0]
+    for a in range(n):
+        if not sel[a] or vdead[a]:
+            continue
+        stamp = a + 1
+        for t in range(cnt[a]):
+            f = refs[start[a] + t]
+            if fdead[f]:
+                continue
+            for c in range(3):
+                b = T[f, c]
+                if b == a or mark[b] == stamp or (sel[b] and b < a):
+                    continue
+                mark[b] = stamp
+                if st[11] < RESERVE:
+                    st[10] = 3
+                    return
+                lo, hi = (a, b) if a < b else (b, a)
+                cost, u, v = _edge_cost(lo, hi, P, QM, cls, fnb, qscale, sw, X)
+                if cost < np.inf:
+                    _push(head, gocc, blocks, bnext, bcount, st, cost, lo, hi, ver, n)
+    for a in range(n):
+        if sel[a]:
+            stamp = a + 1
+            for t in range(cnt[a]):
+                f = refs[start[a] + t]
+                for c in range(3):
+                    mark[T[f, c]] = 0
+
+
 @njit(cache=True, _nrt=False, nogil=True)
 def fill_repair(P, T, fdead, ver, sfloor2, head, gocc, blocks, bnext, bcount, st):
     """Empty the queue, then push the edges of every live face whose smallest

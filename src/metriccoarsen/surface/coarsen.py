@@ -110,6 +110,11 @@ def _diagonal(P):
 _REPAIR_COST = 4.0  # repair collapses: cost cap / largest cost the sweep accepted
 _FLIP_DIHEDRAL = 30.0  # clean-up flips: largest bend (deg) between the two faces
 _FLIP_TOL = 0.5  # clean-up flips: largest distance between the two diagonals / (tol x length factor)
+# fraction of the removal done by the two region sweeps; the rest, the seam
+# first (its small faces are the cheapest), by the sequential sweep. Measured
+# at 500k -> 50k faces, same run: 0.8 -> 0.92 s, 0.9 -> 0.83-0.89 s, 0.95 ->
+# 0.82 s, Hausdorff max 1.03e-4 for all three
+_SHARE = 0.95
 _TWO_REGION_MIN_FACES = 200_000  # below, one thread is as fast (thread start, seam sweep)
 
 
@@ -250,6 +255,7 @@ def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges
     # The last part of the work, the seam included, is one sequential sweep.
     rend0 = rend
     fst = np.zeros(2)  # largest accepted cost; repair cap
+    queue = None
     if F0 >= _TWO_REGION_MIN_FACES and F0 - target > 0.2 * F0:
         region = (np.arange(n) >= n // 2).astype(np.int8)
         seam = np.zeros(n, bool)
@@ -259,7 +265,7 @@ def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges
         cls_par = cls.copy()
         cls_par[seam] = 2
         seg = (len(refs) - rend0) // 2
-        share = 0.8 * (F0 - target)
+        share = _SHARE * (F0 - target)
         nf_r = np.bincount(region[T[:, 0]], minlength=2)
         jobs = []
         for r in range(2):
@@ -289,17 +295,33 @@ def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges
         cls[~seam] = cls_par[~seam]
         ends = seam & (cls == 1) & (fnb[:, 0] == fnb[:, 1])
         cls[ends] = 2
+        # the sequential sweep's queue: region 1's live entries appended to region
+        # 0's (no cost evaluated again), plus the edges of the seam points, which
+        # were locked in the region sweeps (a full refill cost as much as a third
+        # of the region sweeps)
+        q0, q1 = jobs[0][3], jobs[1][3]
+        st0 = outs[0]
+        st0[10] = 0
+        G.merge_queue(*q0, st0, q1[0], q1[2], q1[3], q1[4], ver, n)
+        if st0[10] == 0:
+            G.push_point_edges(*shared, qscale, sw, np.zeros(n, np.int64), np.zeros((2, 3)), seam, *q0, st0)
         st_stats = np.sum([x for x in outs], axis=0)
         rend = G.compact_refs(start, vcnt, refs, fdead, vdead)
         st = _new_state(rend, len(refs), F0 - removed)
         st[3:8] = st_stats[3:8]
         st[5] = 0
         fst[0] = max(fsts[0][0], fsts[1][0])
+        if st0[10] == 0:
+            queue = q0
+            for i in (0, 8, 9, 11):  # the queue's scalars
+                st[i] = st0[i]
         report(removed)
     else:
         st = _new_state(rend0, len(refs), F0)
     # ---------------------------------------------------------------- one sweep
-    queue = _new_queue(E)
+    prefilled = queue is not None
+    if not prefilled:
+        queue = _new_queue(E)
     mark, nbuf, work = np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros((2, 3))
     relaxed = 0
     chunk = max((F0 - target) // 20, 1000)
@@ -307,7 +329,8 @@ def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges
     for phase in range(o.max_passes):
         if st[2] <= target:
             break
-        G.fill_queue(*shared, qscale, sw, mark, work, noregion, -1, *queue, st)
+        if phase > 0 or not prefilled:
+            G.fill_queue(*shared, qscale, sw, mark, work, noregion, -1, *queue, st)
         before = st[3]
         while st[2] > target and st[0] > 0:
             G.collapse_greedy(*shared, parent, mark, nbuf, work, *queue, st, max(target, int(st[2]) - chunk),
