@@ -113,3 +113,31 @@ def test_boundary_edge_mask_sorted_and_unsorted_edges(dim):
     assert np.array_equal(S.boundary_edge_mask(m, e), ref)  # sorted: facet keys looked up
     perm = np.random.default_rng(0).permutation(len(e))
     assert np.array_equal(S.boundary_edge_mask(m, e[perm]), ref[perm])  # unsorted: edge keys looked up
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_moved_cells_matches_numpy(dim):
+    m = structured_hybrid(6000 if dim == 2 else 3000, dim=dim)
+    rng = np.random.default_rng(dim)
+    e = T.edges(m)
+    pick = e[rng.random(len(e)) < 0.1]
+    remap = np.arange(m.n_points)
+    remap[pick[:, 0]] = pick[:, 1]
+    is_rem = np.zeros(m.n_points, bool)
+    is_rem[pick[:, 0]] = True
+    for b in m.cells:
+        got = K.moved_cells(b.data, is_rem, remap)
+        ref = S._moved_cells_numpy(b.data, is_rem, remap)
+        assert got.dtype == np.int64 and np.array_equal(got, ref)
+        assert 0 < len(ref) < is_rem[b.data].any(axis=1).sum()  # both kinds of touched cells
+
+
+def test_prune_candidates_unchanged_on_chords():
+    from metriccoarsen.analysis import analyse
+
+    m = structured_hybrid(3000, dim=3)
+    a = analyse(m)
+    lay = S.structured_layers(m, a.layer, wake=a.wake_layer)
+    c = S.chord_candidates(m, lay, a.directions[:, :, 0], anisotropic=a.anisotropic)
+    p = S.prune_candidates(m, c, min_quality=0.0)
+    assert 0 < len(p.remove) <= len(c.remove)

@@ -1590,3 +1590,39 @@ def add_rows_at(acc, idx, vals):  # pragma: no cover - compiled
         p = idx[i]
         for j in range(c):
             acc[p, j] += vals[i, j]
+
+
+@numba.njit(**_JIT)
+def moved_cells(data, is_rem, remap):  # pragma: no cover - compiled
+    """Cells a dry-run collapse only moves: data (n, nv) int64 cell nodes,
+    is_rem (N,) bool removed points, remap (N,) int64 point -> its target.
+
+    Returns (k,) int64 ascending ids of the cells with a removed node whose
+    nodes stay pairwise distinct under ``remap``: ``np.flatnonzero`` of
+    ``touched`` then of ``full`` in ``selection.prune_candidates``' numpy form
+    (``is_rem[data].any(1)``, then the sorted remapped rows without repeats).
+    """
+    n, nv = data.shape
+    out = np.empty(n, np.int64)
+    k = 0
+    for c in range(n):
+        touched = False
+        for i in range(nv):
+            if is_rem[data[c, i]]:
+                touched = True
+                break
+        if not touched:
+            continue
+        ok = True
+        for i in range(nv):
+            ri = remap[data[c, i]]
+            for j in range(i + 1, nv):
+                if remap[data[c, j]] == ri:
+                    ok = False
+                    break
+            if not ok:
+                break
+        if ok:
+            out[k] = c
+            k += 1
+    return out[:k].copy()

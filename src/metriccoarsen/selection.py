@@ -475,16 +475,13 @@ def prune_candidates(mesh, cands: Candidates, *, orientation: float = 1.0, min_q
         for b in mesh.cells:
             if not len(b):
                 continue
-            touched = is_rem[b.data].any(axis=1)
-            if not touched.any():
+            # the cells with a removed node whose nodes stay distinct (only
+            # moved), one compiled pass (the numpy form: _moved_cells_numpy)
+            idx = K.moved_cells(np.ascontiguousarray(b.data, dtype=np.int64), is_rem, remap)
+            if not len(idx):
                 continue
-            old = b.data[touched]
+            old = b.data[idx]
             new = remap[old]
-            s = np.sort(new, axis=1)
-            full = (s[:, 1:] != s[:, :-1]).all(axis=1)
-            if not full.any():
-                continue
-            old, new = old[full], new[full]
             sgn = orientation if mesh.gdim == 2 else 1.0
             # one corner-determinant pass for both (the same values as
             # geometry.inverted_mask and geometry.scaled_jacobian); the old
@@ -505,3 +502,11 @@ def prune_candidates(mesh, cands: Candidates, *, orientation: float = 1.0, min_q
         keep_mask &= ~drop
     sel = np.flatnonzero(keep_mask)
     return Candidates(cands.remove[sel], cands.keep[sel], cands.group[sel], cands.priority[sel], cands.kind[sel])
+
+
+def _moved_cells_numpy(data, is_rem, remap):
+    """Reference form of :func:`metriccoarsen._akernels.moved_cells` (tests)."""
+    touched = np.flatnonzero(is_rem[data].any(axis=1))
+    s = np.sort(remap[data[touched]], axis=1)
+    full = (s[:, 1:] != s[:, :-1]).all(axis=1)
+    return touched[full]
