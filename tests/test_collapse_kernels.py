@@ -362,3 +362,29 @@ def test_star_cells_kernel_matches_numpy(monkeypatch):
     for x, y in zip(out["numpy"], out["kernel"]):
         assert x.dtype == y.dtype and x.shape == y.shape and np.array_equal(x, y)
     assert 0 < len(out["kernel"][1]) < len(st.conn)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_point_cell_csr_matches_topology(dim):
+    from metriccoarsen import topology as T
+    from metriccoarsen._ckernels import point_cell_csr
+    from metriccoarsen.default_mesh import structured_hybrid
+
+    m = structured_hybrid(3000, dim=dim)
+    st = CO._State(m)
+    A = T.point_cells(m)
+    indptr, indices = point_cell_csr(st.conn, st.ctype, CO._NN, st.N)
+    assert np.array_equal(indptr, A.indptr) and np.array_equal(indices, A.indices)
+    assert indices.dtype == np.int32
+    # a repeated node in a row counts once (as the summed COO matrix)
+    conn = st.conn.copy()
+    k = int(CO._NN[st.ctype[0]])
+    conn[0, 1] = conn[0, 0]
+    ip2, ix2 = point_cell_csr(conn, st.ctype, CO._NN, st.N)
+    import scipy.sparse as sp
+
+    rows = [(p, c) for c in range(len(conn)) for p in set(conn[c, : int(CO._NN[st.ctype[c]])].tolist())]
+    r, c = np.array(rows).T
+    B = sp.csr_matrix((np.ones(len(r)), (r, c)), shape=(st.N, len(conn)))
+    B.sort_indices()
+    assert k >= 2 and np.array_equal(ip2, B.indptr) and np.array_equal(ix2, B.indices)

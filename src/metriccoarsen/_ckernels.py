@@ -1318,14 +1318,16 @@ def _star_cells_py(sel, pg, pc, n_cells, conn, ctype):  # pragma: no cover - com
     has one owner.
     """
     cown = np.full(n_cells, -1, np.int64)
+    mark = np.zeros(n_cells, np.bool_)  # the scans read 1 byte per cell, not 8
+    a = 0
     for p in range(len(pg)):
         g = pg[p]
         if sel[g]:
-            cown[pc[p]] = g
-    a = 0
-    for c in range(n_cells):
-        if cown[c] >= 0:
-            a += 1
+            c = pc[p]
+            cown[c] = g
+            if not mark[c]:
+                mark[c] = True
+                a += 1
     W = conn.shape[1]
     Acells = np.empty(a, np.int64)
     Aown = np.empty(a, np.int64)
@@ -1333,7 +1335,7 @@ def _star_cells_py(sel, pg, pc, n_cells, conn, ctype):  # pragma: no cover - com
     old_type = np.empty(a, np.int8)
     a = 0
     for c in range(n_cells):
-        if cown[c] >= 0:
+        if mark[c]:
             Acells[a] = c
             Aown[a] = cown[c]
             for j in range(W):
@@ -1350,3 +1352,65 @@ def star_cells(sel, pg, pc, n_cells, conn, ctype):
     """(cown, Acells, Aown, old_conn, old_type) of ``collapse._apply``; see ``_star_cells_py``."""
     c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
     return _get("star_cells")(np.ascontiguousarray(sel, np.bool_), c64(pg), c64(pc), int(n_cells), conn, ctype)
+
+
+def _point_cell_csr_py(conn, ctype, NN, N, indptr, indices):  # pragma: no cover - compiled
+    """Point -> cell incidence of a padded connectivity as CSR, written into
+    indptr (N + 1,) int64 and indices (nnz,) (nnz: the rows' distinct nodes,
+    counted by the caller or by a first call with an empty ``indices``).
+
+    conn : (n, W) int64 padded with N; ctype : (n,) int8; NN : (n_types,)
+    nodes per type. Row p lists the cells containing p in ascending order,
+    each once (the canonical matrix ``topology.point_cells`` builds).
+    Returns nnz.
+    """
+    n = conn.shape[0]
+    cnt = np.zeros(N + 1, np.int64)
+    for c in range(n):
+        k = NN[ctype[c]]
+        for j in range(k):
+            p = conn[c, j]
+            rep = False
+            for jj in range(j):
+                if conn[c, jj] == p:
+                    rep = True
+            if not rep:
+                cnt[p + 1] += 1
+    indptr[0] = 0
+    for p in range(N):
+        indptr[p + 1] = indptr[p] + cnt[p + 1]
+    nnz = indptr[N]
+    if len(indices) < nnz:
+        return nnz
+    pos = indptr[:-1].copy()
+    for c in range(n):
+        k = NN[ctype[c]]
+        for j in range(k):
+            p = conn[c, j]
+            rep = False
+            for jj in range(j):
+                if conn[c, jj] == p:
+                    rep = True
+            if not rep:
+                indices[pos[p]] = c
+                pos[p] += 1
+    return nnz
+
+
+_PY["point_cell_csr"] = _point_cell_csr_py
+
+
+def point_cell_csr(conn, ctype, NN, N):
+    """(indptr (N + 1,) int64, indices (nnz,) int32, or int64 from 2**31 - 1
+    cells on) of the point -> cell incidence; see ``_point_cell_csr_py``."""
+    c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
+    f = _get("point_cell_csr")
+    conn, NN = c64(conn), c64(NN)
+    ctype = np.ascontiguousarray(ctype, np.int8)
+    indptr = np.empty(N + 1, np.int64)
+    # an upper bound of nnz: the nodes of every row (repeats are rare: one pass)
+    nnz_max = int(NN[ctype].sum()) if len(ctype) else 0
+    it = np.int32 if max(len(conn), nnz_max) < 2**31 - 1 else np.int64
+    indices = np.empty(nnz_max, it)
+    nnz = f(conn, ctype, NN, int(N), indptr, indices)
+    return indptr, indices[:nnz]

@@ -676,8 +676,7 @@ def collapse(
     surface = dim == 2 and mesh.gdim == 3
     points = mesh.points
     st = _State(mesh)
-    A = T.point_cells(mesh)
-    indptr, indices = _index_array(A.indptr), _index_array(A.indices)  # int32 or int64, no copy
+    indptr, indices = _point_cells(mesh, st)
     nG = int(gid.max()) + 1 if m else 0
 
     reason = np.full(m, -1, np.int16)  # -1 undecided
@@ -891,6 +890,20 @@ def collapse(
         facet_parent=fpar,
         rounds=rounds,
     )
+
+
+def _point_cells(mesh, st):
+    """(indptr (N + 1,), indices) int32 or int64 of the input's point -> cell
+    CSR (``topology.point_cells``): the cached matrix when the mesh has one,
+    else from ``_KERNEL_MIN_ROWS`` cells on one compiled counting sort of the
+    packed connectivity (``_ckernels.point_cell_csr``: the same arrays, in
+    about a fifth of the time; not stored in the mesh's cache)."""
+    if "point_cells" not in mesh.cache and len(st.conn) >= _KERNEL_MIN_ROWS and st.conn.dtype == np.int64:
+        from ._ckernels import point_cell_csr
+
+        return point_cell_csr(st.conn, st.ctype, _NN, st.N)
+    A = T.point_cells(mesh)
+    return _index_array(A.indptr), _index_array(A.indices)  # int32 or int64, no copy
 
 
 def _star_pairs(indptr, indices, st, u, v):
