@@ -1039,7 +1039,12 @@ def _star_cells(sel, pg, pc_l, st):
 
 
 def _undo(st, rec, groups, remap):
-    """Revert the groups ``groups`` (nG,) bool of an applied record."""
+    """Revert the groups ``groups`` (nG,) bool of an applied record.
+
+    The record keeps their rows (no copy of the record): a reverted group is
+    out of the batch for good, and every later reader of the record picks
+    the rows of groups still in it (``_check`` through ``sub``, a later
+    ``_undo`` through ``groups``, both subsets of the batch)."""
     a = groups[rec["Aown"]]
     c = rec["Acells"][a]
     st.conn[c] = rec["old_conn"][a]
@@ -1053,10 +1058,6 @@ def _undo(st, rec, groups, remap):
         st.falive[rec["fa"][f]] = True
     u = rec["us"][groups[rec["ug"]]]
     remap[u] = u
-    for k in ("Acells", "Aown", "old_conn", "old_type", "kind"):
-        rec[k] = rec[k][~a]
-    for k in ("fa", "fold_conn", "fold_type", "fkind", "fown"):
-        rec[k] = rec[k][~f]
 
 
 def _region(st, old_conn, indptr, indices):
