@@ -706,20 +706,22 @@ def collapse(
     # ---- static checks
     reject(remove == keep, Reason.NOT_AN_EDGE)
     reject(prot[remove], Reason.PROTECTED)
-    # bad groups: a point removed twice in one group, or removed and kept by one group
-    kr = gid * (N + 1) + remove
-    kk = gid * (N + 1) + keep
-    srt = np.argsort(kr, kind="stable")
-    dup = np.zeros(m, bool)
-    if m > 1:
+    # bad groups: a point removed twice in one group, or removed and kept by
+    # one group (with one candidate per group that is remove == keep, which
+    # has its reason already: nothing to look for)
+    if nG < m:
+        kr = gid * (N + 1) + remove
+        kk = gid * (N + 1) + keep
+        srt = np.argsort(kr, kind="stable")
+        dup = np.zeros(m, bool)
         d = kr[srt][1:] == kr[srt][:-1]
         dup[srt[1:][d]] = True
         dup[srt[:-1][d]] = True
-    if m:  # np.isin(kr, kk) by one sort and a binary search
+        # np.isin(kr, kk) by one sort and a binary search
         skk = np.sort(kk)
         p_ = np.minimum(np.searchsorted(skk, kr), m - 1)
         dup |= skk[p_] == kr
-    reject(dup, Reason.BAD_GROUP)
+        reject(dup, Reason.BAD_GROUP)
 
     bfaces = _boundary_faces(mesh, st, dim)
     bpt = np.zeros(N + 1, bool)
@@ -737,6 +739,8 @@ def collapse(
     zcp = np.array([zpos[i] for i in sorted(zpos)], np.int64)
 
     def zone_pos(ids):
+        if len(zcz) == 1 and len(ids) and (ids == zcz[0]).all():  # one zone: no search
+            return np.full(len(ids), zcp[0], np.int64)
         return zcp[np.searchsorted(zcz, ids)]
 
     cz_pos = zone_pos(st.czone) if len(st.czone) else st.czone
