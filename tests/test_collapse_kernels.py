@@ -388,3 +388,25 @@ def test_point_cell_csr_matches_topology(dim):
     B = sp.csr_matrix((np.ones(len(r)), (r, c)), shape=(st.N, len(conn)))
     B.sort_indices()
     assert k >= 2 and np.array_equal(ip2, B.indptr) and np.array_equal(ix2, B.indices)
+
+
+@pytest.mark.parametrize("cell_type", ["triangle", "quad", "tetra", "pyramid", "wedge", "hexahedron"])
+def test_geometry_of_rows_in_place(cell_type):
+    """_inverted_and_sj_rows (kernels reading rows of the padded connectivity
+    in place) gives the values of _inverted_and_sj on the gathered rows."""
+    from metriccoarsen import cells as C
+
+    rng = np.random.default_rng(8)
+    k = C.NUM_NODES[cell_type]
+    d = 3 if C.CELL_DIM[cell_type] == 3 else 2
+    n, W = 6000, 8
+    pts = rng.normal(size=(n * k, d))
+    conn = np.full((n, W), n * k, np.int64)
+    conn[:, :k] = rng.permutation(n * k).reshape(n, k)
+    rows = np.sort(rng.permutation(n)[: 5000])
+    for orient in (1.0, -1.0):
+        inv0, sj0 = CO._inverted_and_sj(pts, cell_type, conn[rows, :k], orient)
+        for r in (rows, rows[:50]):  # the compiled pass, the numpy one
+            inv1, sj1 = CO._inverted_and_sj_rows(pts, cell_type, conn, r, orient)
+            assert np.array_equal(inv0[: len(r)], inv1)
+            assert np.array_equal(sj0[: len(r)].view(np.int64), sj1.view(np.int64))

@@ -193,11 +193,12 @@ def greedy_groups(nG, grank, pq, pc, cg, n_cells, max_iter=64):
     return _get("greedy_groups")(int(nG), c64(grank), c64(pq), c64(pc), c64(cg), int(n_cells), int(max_iter))
 
 
-def _inv_sj_3d_py(points, conn, corners, faces, fsize, is_tet, orient, inv, sj):  # pragma: no cover - compiled
+def _inv_sj_3d_py(points, conn, rows, k, corners, faces, fsize, is_tet, orient, inv, sj):  # pragma: no cover - compiled
     """Inverted flag and scaled Jacobian of 3D cells of one type, written into
     ``inv`` (n,) bool and ``sj`` (n,) float64.
 
-    points : (N, 3) float64; conn : (n, k) int64; corners : (c, 4) int64 local
+    points : (N, 3) float64; conn : (n, W) int64, of which the cells ``rows``
+    (r,) int64 are read, k nodes each (inv, sj : (r,)); corners : (c, 4) int64 local
     corner node and its three neighbours (``cells.CORNERS``); faces : (f, 4)
     int64 local face nodes, ``fsize`` (f,) int64 of them used; is_tet : bool;
     orient : +1 / -1. The floating-point operations and their order are those
@@ -205,9 +206,9 @@ def _inv_sj_3d_py(points, conn, corners, faces, fsize, is_tet, orient, inv, sj):
     around the face and cell centroids, edge-length products), so the values
     are bit for bit the same.
     """
-    n, k = conn.shape
     s2 = np.sqrt(2.0)
-    for i in range(n):
+    for ii in range(len(rows)):
+        i = rows[ii]
         bad = False
         best = np.inf
         for c in range(corners.shape[0]):
@@ -265,19 +266,23 @@ def _inv_sj_3d_py(points, conn, corners, faces, fsize, is_tet, orient, inv, sj):
                     x2 = ax * by - ay * bx
                     if -(x0 * cx + x1 * cy + x2 * cz) / 6.0 <= 0:
                         bad = True
-        inv[i] = bad
-        sj[i] = best
+        inv[ii] = bad
+        sj[ii] = best
 
 
 _PY["inv_sj_3d"] = _inv_sj_3d_py
 
 
-def inverted_and_sj_3d(points, conn, corners, faces, orient):
+def inverted_and_sj_3d(points, conn, corners, faces, orient, rows=None, k=None):
     """(inverted (n,) bool, scaled Jacobian (n,) float64) of 3D cells of one type;
     see ``_inv_sj_3d_py``. faces : list of tuples of local nodes (``cells.FACES``),
-    empty for tetrahedra (whose sub-tets are not checked)."""
+    empty for tetrahedra (whose sub-tets are not checked). With ``rows``
+    (n,) int64, the cells ``conn[rows, :k]`` (no gathered copy)."""
     conn = np.ascontiguousarray(conn, dtype=np.int64)
-    n = len(conn)
+    if rows is None:
+        rows, k = np.arange(len(conn), dtype=np.int64), conn.shape[1]
+    rows = np.ascontiguousarray(rows, dtype=np.int64)
+    n = len(rows)
     inv = np.zeros(n, np.bool_)
     sj = np.empty(n, np.float64)
     fa = np.zeros((max(len(faces), 1), 4), np.int64)
@@ -286,7 +291,7 @@ def inverted_and_sj_3d(points, conn, corners, faces, orient):
         fa[j, : len(f)] = f
         fs[j] = len(f)
     if n:
-        _get("inv_sj_3d")(np.ascontiguousarray(points, dtype=np.float64), conn,
+        _get("inv_sj_3d")(np.ascontiguousarray(points, dtype=np.float64), conn, rows, int(k),
                           np.ascontiguousarray(corners, dtype=np.int64), fa, fs, len(faces) == 0,
                           float(orient), inv, sj)
     return inv, sj
@@ -1036,15 +1041,17 @@ def _apply_table_py(conn, ctype, cells, remap, codes, kind, new_type, order, NN,
             ctype[c] = t2
 
 
-def _inv_sj_2d_py(P, conn, corners, is_tri, orient, inv, sj):  # pragma: no cover - compiled
+def _inv_sj_2d_py(P, conn, rows, corners, is_tri, orient, inv, sj):  # pragma: no cover - compiled
     """Inverted flag and scaled Jacobian of planar 2D cells of one type, into
     ``inv`` (n,) bool and ``sj`` (n,) float64: the floating-point operations of
     ``collapse._inverted_and_sj_2d`` in the same order (bit for bit the same
     values, NaN included). P : (N, 2) float64 coordinates (C order: the two
-    coordinates of a point side by side); conn : (n, k)
-    int64; corners : (c, 3) int64 (``cells.CORNERS``)."""
+    coordinates of a point side by side); conn : (n, W) int64, of which the
+    cells ``rows`` (r,) int64 are read (inv, sj : (r,)); corners : (c, 3)
+    int64 (``cells.CORNERS``)."""
     s3 = 2.0 / np.sqrt(3.0)
-    for i in range(conn.shape[0]):
+    for ii in range(len(rows)):
+        i = rows[ii]
         bad = False
         best = np.inf
         for c in range(corners.shape[0]):
@@ -1066,8 +1073,8 @@ def _inv_sj_2d_py(P, conn, corners, is_tri, orient, inv, sj):  # pragma: no cove
             # value (so -0.0 / +0.0 come out as in ndarray.min)
             if best == best and not (best < s):
                 best = s
-        inv[i] = bad
-        sj[i] = best
+        inv[ii] = bad
+        sj[ii] = best
 
 
 _PY["apply_table"] = _apply_table_py
@@ -1081,16 +1088,20 @@ def apply_table(conn, ctype, cells, remap, tab, NN, k, kind_out, loc, pad):
                         int(k), kind_out, np.ascontiguousarray(loc, dtype=np.int64), int(pad))
 
 
-def inverted_and_sj_2d(points, conn, corners, is_tri, orient):
+def inverted_and_sj_2d(points, conn, corners, is_tri, orient, rows=None):
     """(inverted (n,) bool, scaled Jacobian (n,) float64) of planar 2D cells of
-    one type; see ``_inv_sj_2d_py``."""
+    one type; see ``_inv_sj_2d_py``. With ``rows`` (n,) int64, the cells
+    ``conn[rows]`` (no gathered copy)."""
     conn = np.ascontiguousarray(conn, dtype=np.int64)
-    n = len(conn)
+    if rows is None:
+        rows = np.arange(len(conn), dtype=np.int64)
+    rows = np.ascontiguousarray(rows, dtype=np.int64)
+    n = len(rows)
     inv = np.zeros(n, np.bool_)
     sj = np.empty(n, np.float64)
     if n:
         P = np.ascontiguousarray(points, dtype=np.float64)  # (N, 2): no copy of a mesh's points
-        _get("inv_sj_2d")(P, conn, np.ascontiguousarray(corners, dtype=np.int64), bool(is_tri),
+        _get("inv_sj_2d")(P, conn, rows, np.ascontiguousarray(corners, dtype=np.int64), bool(is_tri),
                           float(orient), inv, sj)
     return inv, sj
 

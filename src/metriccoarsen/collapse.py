@@ -1236,8 +1236,11 @@ def _check(st, mesh, points, rec, sub, remap, indptr, indices, dim, surface, ori
             t = _TYPES[int(tc)]
             k = C.NUM_NODES[t]
             loc = np.flatnonzero(ntype == tc)
-            conn = st.conn[ca[loc], :k]
-            inv_t, sj = _inverted_and_sj(points, t, conn, orient)
+            if surface:
+                conn = st.conn[ca[loc], :k]
+                inv_t, sj = _inverted_and_sj(points, t, conn, orient)
+            else:  # the rows of st.conn, gathered only by the numpy path
+                inv_t, sj = _inverted_and_sj_rows(points, t, st.conn, ca[loc], orient)
             sj = sj * sgn
             inv[loc] = inv_t
             if surface:
@@ -1433,6 +1436,24 @@ def _inverted_and_sj(points, cell_type, conn, orient):
     elif cell_type == "tetra":
         sj = sj * np.sqrt(2.0)
     return inv, sj.min(axis=1)
+
+
+def _inverted_and_sj_rows(points, cell_type, conn, rows, orient):
+    """:func:`_inverted_and_sj` of the cells ``conn[rows, :k]`` (conn padded,
+    k the type's nodes); the compiled passes read the rows in place."""
+    k = C.NUM_NODES[cell_type]
+    if len(rows) >= _GEOM_KERNEL_MIN_CELLS and conn.dtype == np.int64 and conn.flags.c_contiguous:
+        if C.CELL_DIM[cell_type] == 3 and points.shape[1] == 3:
+            from ._ckernels import inverted_and_sj_3d
+
+            faces = () if cell_type == "tetra" else C.FACES[cell_type]
+            return inverted_and_sj_3d(points, conn, C.CORNERS[cell_type], faces, orient, rows=rows, k=k)
+        if C.CELL_DIM[cell_type] == 2 and points.shape[1] == 2:
+            from ._ckernels import inverted_and_sj_2d
+
+            return inverted_and_sj_2d(points, conn, C.CORNERS[cell_type], cell_type == "triangle", orient,
+                                      rows=rows)
+    return _inverted_and_sj(points, cell_type, conn[rows, :k], orient)
 
 
 def _inverted_and_sj_2d(points, cell_type, conn, orient):
