@@ -209,6 +209,11 @@ def test_star_pairs_and_live_pairs_kernels_match_numpy():
         got = star_pairs(indptr.astype(it), indices.astype(it), st.alive, st.conn, st.ctype, CO._ADJ, u, v)
         for x, y in zip((pc, which, edge, he), got):
             assert x.dtype == y.dtype and np.array_equal(x, y)
+        got = star_pairs(indptr.astype(it), indices.astype(it), st.alive, st.conn, st.ctype, CO._ADJ, u, v,
+                         need_edge=False)
+        for x, y in zip((pc, which, he), got[:2] + got[3:]):
+            assert x.dtype == y.dtype and np.array_equal(x, y)
+        assert len(got[2]) == 0
     assert he.any() and not he.all()
     live = rng.random(q) < 0.8
     gci = rng.integers(0, 1000, q)

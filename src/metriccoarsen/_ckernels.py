@@ -1155,7 +1155,7 @@ def region(old_conn, N, indptr, indices, cur, removed_ids, n_cells, exclude=None
                           c64(removed_ids), int(n_cells), ex, al)
 
 
-def _star_pairs_py(indptr, indices, alive, conn, ctype, adj, u, v):  # pragma: no cover - compiled
+def _star_pairs_py(indptr, indices, alive, conn, ctype, adj, u, v, need_edge):  # pragma: no cover - compiled
     """(candidate, star cell) pairs of one collapse round and their edge flags.
 
     indptr, indices : the input point -> cell CSR; alive : (n_cells,) bool;
@@ -1164,17 +1164,17 @@ def _star_pairs_py(indptr, indices, alive, conn, ctype, adj, u, v):  # pragma: n
     candidate. Returns (pc, which, edge, has_edge): the alive cells around
     each u in CSR order, the candidate of each, whether (u, v) is an edge of
     the cell (first local position of u and of v, as ``argmax`` of the
-    comparisons), and (q,) bool whether it is an edge of one of them.
+    comparisons), and (q,) bool whether it is an edge of one of them. With
+    ``need_edge`` False, edge is empty and a candidate's cells are read only
+    until one has the edge (has_edge is all the caller needs then).
     """
     q = len(u)
-    tot = 0
+    tot = 0  # room for every cell of the rows (dead ones are skipped)
     for i in range(q):
-        for p in range(indptr[u[i]], indptr[u[i] + 1]):
-            if alive[indices[p]]:
-                tot += 1
+        tot += indptr[u[i] + 1] - indptr[u[i]]
     pc = np.empty(tot, np.int64)
     which = np.empty(tot, np.int64)
-    edge = np.zeros(tot, np.bool_)
+    edge = np.zeros(tot if need_edge else 0, np.bool_)
     has_edge = np.zeros(q, np.bool_)
     W = conn.shape[1]
     e = 0
@@ -1186,29 +1186,30 @@ def _star_pairs_py(indptr, indices, alive, conn, ctype, adj, u, v):  # pragma: n
                 continue
             pc[e] = c
             which[e] = i
-            pu = -1
-            pv = -1
-            for j in range(W):
-                x = conn[c, j]
-                if x == a and pu < 0:
-                    pu = j
-                if x == b and pv < 0:
-                    pv = j
-            if pv >= 0:
-                edge[e] = adj[ctype[c], pu if pu >= 0 else 0, pv]
-                if edge[e]:
+            if need_edge or not has_edge[i]:
+                pu = -1
+                pv = -1
+                for j in range(W):
+                    x = conn[c, j]
+                    if x == a and pu < 0:
+                        pu = j
+                    if x == b and pv < 0:
+                        pv = j
+                if pv >= 0 and adj[ctype[c], pu if pu >= 0 else 0, pv]:
                     has_edge[i] = True
+                    if need_edge:
+                        edge[e] = True
             e += 1
-    return pc, which, edge, has_edge
+    return pc[:e], which[:e], edge[:e], has_edge
 
 
 _PY["star_pairs"] = _star_pairs_py
 
 
-def star_pairs(indptr, indices, alive, conn, ctype, adj, u, v):
+def star_pairs(indptr, indices, alive, conn, ctype, adj, u, v, need_edge=True):
     """(pc, which, edge, has_edge) of one collapse round; see ``_star_pairs_py``."""
     c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
-    return _get("star_pairs")(_ix(indptr), _ix(indices), alive, conn, ctype, adj, c64(u), c64(v))
+    return _get("star_pairs")(_ix(indptr), _ix(indices), alive, conn, ctype, adj, c64(u), c64(v), bool(need_edge))
 
 
 # --------------------------------------------------------------------------- _compact

@@ -762,7 +762,8 @@ def collapse(
         if len(ci) == 0:
             break
         u, v = remove[ci], keep[ci]
-        pc, which, edge, has_edge = _star_pairs(indptr, indices, st, u, v)
+        # the per-pair edge flags are read by the cell-zone rule only
+        pc, which, edge, has_edge = _star_pairs(indptr, indices, st, u, v, check_boundary and zone_rule and nzc > 1)
         reject_idx(ci[~has_edge], Reason.NOT_AN_EDGE)
         if check_boundary:
             bad = np.zeros(len(ci), bool)
@@ -910,15 +911,17 @@ def _point_cells(mesh, st):
     return _index_array(A.indptr), _index_array(A.indices)  # int32 or int64, no copy
 
 
-def _star_pairs(indptr, indices, st, u, v):
-    """(candidate, star cell) pairs of a round: (pc, which, edge), the alive
-    cells around each removed point u (CSR order), the candidate of each and
-    whether (u, v) is an edge of the cell. From ``_CHECK_KERNEL_MIN_CELLS``
-    candidates on, one compiled pass (``_ckernels.star_pairs``)."""
+def _star_pairs(indptr, indices, st, u, v, need_edge=True):
+    """(candidate, star cell) pairs of a round: (pc, which, edge, has_edge),
+    the alive cells around each removed point u (CSR order), the candidate of
+    each, whether (u, v) is an edge of the cell and (q,) whether it is an
+    edge of one of them. From ``_CHECK_KERNEL_MIN_CELLS`` candidates on, one
+    compiled pass (``_ckernels.star_pairs``), where ``need_edge`` False
+    leaves edge empty (only has_edge is read then)."""
     if len(u) >= _CHECK_KERNEL_MIN_CELLS:
         from ._ckernels import star_pairs
 
-        return star_pairs(indptr, indices, st.alive, st.conn, st.ctype, _ADJ, u, v)
+        return star_pairs(indptr, indices, st.alive, st.conn, st.ctype, _ADJ, u, v, need_edge)
     pc, which, edge = _star_pairs_np(indptr, indices, st, u, v)
     return pc, which, edge, np.bincount(which[edge], minlength=len(u)) > 0
 
