@@ -1291,22 +1291,19 @@ def _live_pairs_py(pc, which, live_c, gci):  # pragma: no cover - compiled
         pos[i] = c
         if live_c[i]:
             c += 1
-    n = 0
-    for p in range(len(pc)):
-        if live_c[which[p]]:
-            n += 1
+    n = len(pc)  # room for every pair: one pass
     pc_l = np.empty(n, np.int64)
     pq = np.empty(n, np.int64)
     pg = np.empty(n, np.int64)
     e = 0
-    for p in range(len(pc)):
+    for p in range(n):
         w = which[p]
         if live_c[w]:
             pc_l[e] = pc[p]
             pq[e] = pos[w]
             pg[e] = gci[w]
             e += 1
-    return pc_l, pq, pg
+    return pc_l[:e], pq[:e], pg[:e]
 
 
 _PY["live_pairs"] = _live_pairs_py
