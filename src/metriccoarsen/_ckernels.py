@@ -378,10 +378,10 @@ def _dup_check_py(N, nc, no, rc, inP, final, defer, reason):  # pragma: no cover
     (nG,) bool are updated in place.
     """
     W = nc.shape[1]
-    head = np.full(N + 1, -1, np.int64)
+    head = np.full(N + 1, -1, np.int32)
     cap = max(len(nc) + len(rc), 16)
     rows = np.empty((cap, W), np.int32)
-    nxt = np.empty(cap, np.int64)
+    nxt = np.empty(cap, np.int32)
     nid = 0
     key = np.empty(W, np.int64)
     a_id = np.full(len(nc), -1, np.int64)
@@ -423,20 +423,34 @@ def _dup_check_py(N, nc, no, rc, inP, final, defer, reason):  # pragma: no cover
                 break
             k = nxt[k]
     cnt = np.zeros(nid, np.int64)
-    gmin = np.full(nid, np.iinfo(np.int64).max, np.int64)
-    gmax = np.full(nid, -1, np.int64)
-    flag = np.zeros(nid, np.uint8)
     for i in range(len(nc)):
         k = a_id[i]
         if k >= 0:
             cnt[k] += 1
+    for i in range(len(rc)):
+        if r_id[i] >= 0:
+            cnt[r_id[i]] += 1
+    # the owners are read for repeated rows only (few): gathered for those
+    nb = 0
+    for k in range(nid):
+        if cnt[k] > 1:
+            nb += 1
+    if nb == 0:
+        return
+    gmin = np.empty(nid, np.int64)
+    gmax = np.empty(nid, np.int64)
+    for k in range(nid):
+        if cnt[k] > 1:
+            gmin[k] = np.iinfo(np.int64).max
+            gmax[k] = -1
+    for i in range(len(nc)):
+        k = a_id[i]
+        if k >= 0 and cnt[k] > 1:
             g = no[i]
             if g >= 0:
                 gmin[k] = min(gmin[k], g)
                 gmax[k] = max(gmax[k], g)
-    for i in range(len(rc)):
-        if r_id[i] >= 0:
-            cnt[r_id[i]] += 1
+    flag = np.zeros(nid, np.uint8)
     for k in range(nid):
         if cnt[k] > 1:
             _apply_reason(k, reason, gmin, gmax, flag, final)
