@@ -50,3 +50,32 @@ def test_arrays_read_only_and_input_not_frozen():
 def test_invalid_meshes_raise(kwargs, match):
     with pytest.raises(mc.InvalidMeshError, match=match):
         HybridMesh(**kwargs)
+
+
+@pytest.mark.parametrize("k", [3, 4, 5, 6, 8])
+def test_repeated_node_kernel_matches_pairwise_columns(k):
+    from metriccoarsen import mesh as M
+    from metriccoarsen._mkernels import repeated_node_rows
+
+    rng = np.random.default_rng(k)
+    data = rng.integers(0, 3 * k, size=(5000, k)).astype(np.int64)
+    rep, count = repeated_node_rows(data)
+    s = np.sort(data, axis=1)
+    ref = (s[:, 1:] == s[:, :-1]).any(axis=1)
+    assert np.array_equal(rep, ref) and count == int(ref.sum())
+    small = M._repeated_node_rows(data)  # below the kernel threshold: numpy columns
+    assert np.array_equal(small, ref)
+    clean = np.arange(5000 * k, dtype=np.int64).reshape(5000, k)
+    assert repeated_node_rows(clean)[1] == 0 and M._repeated_node_rows(clean) is None
+
+
+def test_repeated_node_error_on_a_large_block():
+    from metriccoarsen.errors import InvalidMeshError
+    from metriccoarsen.mesh import HybridMesh, _KERNEL_MIN_ROWS
+
+    m = _KERNEL_MIN_ROWS + 10
+    tri = np.arange(3 * m, dtype=np.int64).reshape(m, 3)
+    tri[m - 5, 2] = tri[m - 5, 0]
+    pts = np.random.default_rng(0).random((3 * m, 2))
+    with pytest.raises(InvalidMeshError, match=rf"triangle cell {m - 5} has a repeated node.*\(1 such\)"):
+        HybridMesh(pts, [("triangle", tri)])

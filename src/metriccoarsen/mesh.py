@@ -35,10 +35,19 @@ from . import cells as C
 from .errors import InvalidMeshError
 
 
+_KERNEL_MIN_ROWS = 65536  # from here on the repeated-node check is one compiled pass
+
+
 def _repeated_node_rows(data: np.ndarray):
     """Mask (m,) of the rows of ``data`` (m, k) with a repeated node, or None when
     there is none: every pair of columns compared (k <= 8, so at most 28 (m,)
-    comparisons, several times faster than sorting the rows)."""
+    comparisons, several times faster than sorting the rows); large blocks in one
+    compiled pass over the rows (:mod:`._mkernels`, the same mask)."""
+    if len(data) >= _KERNEL_MIN_ROWS and data.dtype == np.int64:
+        from ._mkernels import repeated_node_rows
+
+        rep, count = repeated_node_rows(np.ascontiguousarray(data))
+        return rep if count else None
     k = data.shape[1]
     cols = [data[:, i] for i in range(k)]
     rep = None

@@ -1,0 +1,37 @@
+"""Compiled checks of the mesh model (numba, ``cache=True``).
+
+Imported lazily by :mod:`metriccoarsen.mesh` for blocks of at least
+``mesh._KERNEL_MIN_ROWS`` rows (importing numba costs ~0.3 s, small meshes
+stay in numpy).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, nogil=True)
+def repeated_node_rows(data):  # pragma: no cover - compiled
+    """(m,) bool: rows of ``data`` (m, k) int64 with a repeated node, and their count.
+
+    Every pair of entries of a row compared (k <= 8): the same mask as the
+    pairwise column comparisons of :func:`metriccoarsen.mesh._repeated_node_rows`,
+    one pass over the rows instead of k (k - 1) / 2 passes over the columns."""
+    m, k = data.shape
+    rep = np.zeros(m, np.bool_)
+    count = 0
+    for r in range(m):
+        hit = False
+        for i in range(k):
+            x = data[r, i]
+            for j in range(i + 1, k):
+                if data[r, j] == x:
+                    hit = True
+                    break
+            if hit:
+                break
+        if hit:
+            rep[r] = True
+            count += 1
+    return rep, count
