@@ -415,3 +415,15 @@ def test_geometry_of_rows_in_place(cell_type):
             inv1, sj1 = CO._inverted_and_sj_rows(pts, cell_type, conn, r, orient)
             assert np.array_equal(inv0[: len(r)], inv1)
             assert np.array_equal(sj0[: len(r)].view(np.int64), sj1.view(np.int64))
+
+
+def test_id_counts_is_the_bincount():
+    from metriccoarsen._ckernels import id_counts
+
+    rng = np.random.default_rng(2)
+    arrs = [rng.integers(0, 500, (300, 3)), rng.integers(0, 500, (200, 4)), np.zeros((0, 4), np.int64)]
+    ref = np.bincount(np.concatenate([a.ravel() for a in arrs]), minlength=600)
+    got = id_counts(arrs, 600)
+    assert got.dtype == ref.dtype and np.array_equal(got, ref)
+    with pytest.raises(ValueError):
+        id_counts([np.array([[600]])], 600)

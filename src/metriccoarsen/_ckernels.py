@@ -1437,3 +1437,27 @@ def point_cell_csr(conn, ctype, NN, N):
     indices = np.empty(nnz_max, it)
     nnz = f(conn, ctype, NN, int(N), indptr, indices)
     return indptr, indices[:nnz]
+
+
+def _add_counts_py(cnt, ids):  # pragma: no cover - compiled
+    """cnt[ids[i, j]] += 1 for every entry of ids (m, k) (ids in range)."""
+    for i in range(ids.shape[0]):
+        for j in range(ids.shape[1]):
+            cnt[ids[i, j]] += 1
+
+
+_PY["add_counts"] = _add_counts_py
+
+
+def id_counts(id_arrays, n):
+    """(n,) int64 occurrences of every id in a list of (m_b, k_b) integer
+    arrays (np.bincount of their concatenation, without concatenating)."""
+    cnt = np.zeros(n, np.int64)
+    f = _get("add_counts")
+    for a in id_arrays:
+        a = np.asarray(a)
+        if a.size:
+            if a.min() < 0 or a.max() >= n:
+                raise ValueError("id out of range")
+            f(cnt, np.ascontiguousarray(a.reshape(len(a), -1)))
+    return cnt

@@ -964,6 +964,11 @@ def _boundary_faces(mesh, st, dim):
         return T.boundary_faces(mesh)
     if dim == 2 and "edge_index" in mesh.cache:
         ei = T.edge_index(mesh)
+        if len(st.conn) >= _KERNEL_MIN_ROWS:
+            from ._ckernels import id_counts
+
+            cnt = id_counts(ei.cell_edges, len(ei.edges))  # the bincount, no concatenation
+            return {2: np.take(ei.edges, np.flatnonzero(cnt == 1), axis=0)}
         ce = np.concatenate([c.ravel() for c in ei.cell_edges])
         cnt = np.bincount(ce, minlength=len(ei.edges))
         return {2: ei.edges[cnt == 1]}
@@ -1541,7 +1546,7 @@ def _compact_blocks(conn, ctype, alive, zone, coarse_ext):
 
         for tc, idx, data in compact_blocks(conn, ctype, alive, _NN, coarse_ext):
             blocks.append(CellBlock(_TYPES[tc], _readonly(data)))
-            zones.append(_readonly(zone[idx]))
+            zones.append(_readonly(np.take(zone, idx)))
             rows.append(idx)
         return blocks, zones, rows
     for tc, t in enumerate(_TYPES):
@@ -1577,7 +1582,7 @@ def _compact(mesh: HybridMesh, st: _State):
         cell_data[name] = tuple(_readonly(full[p]) for p in cpar)
     point_data = {k: _readonly(np.asarray(v)[parent]) for k, v in mesh.point_data.items()}
     out = HybridMesh(
-        points=_readonly(mesh.points[parent]),
+        points=_readonly(np.take(mesh.points, parent, axis=0)),
         cells=tuple(blocks),
         facets=tuple(fblocks),
         cell_zone=tuple(zones),
