@@ -746,6 +746,8 @@ def collapse(
     cz_pos = zone_pos(st.czone) if len(st.czone) else st.czone
     nzc = int(cz_pos.max()) + 1 if len(cz_pos) else 1  # cell zones
     z_indptr = Z.indptr.astype(np.int64)
+    has_zone = np.zeros(N + 1, bool)
+    has_zone[:N] = z_indptr[1:] > z_indptr[:-1]
     remap = np.arange(N + 1, dtype=np.int64)
     rounds = 0
 
@@ -774,7 +776,10 @@ def collapse(
                 inb = (p < len(bedge)) & (bedge[np.minimum(p, len(bedge) - 1)] == key) if len(bedge) else np.zeros(len(u), bool)
                 bad |= onb & ~(bpt[v] & inb)
             if zone_rule and nz and st.falive.any():
-                zp_pos, zw = _expand_rows(z_indptr, u)
+                # (the rows of the candidates with boundary zones only: the same entries)
+                hz = np.flatnonzero(has_zone[u])
+                zp_pos, zw = _expand_rows(z_indptr, u[hz])
+                zw = hz[zw]
                 if len(zp_pos):
                     # facet edges with their zone: key (edge, zone position),
                     # only of the alive facets containing a removed point with
