@@ -64,11 +64,13 @@ candidates and their one-ring (the touched part of the mesh), except the
 independent set, whose iterations after the first only re-examine the
 neighbours of the groups decided in the previous one (see
 ``_independent_groups``), and the face checks, which only build the rows that
-can change the outcome of a group not yet failed. On large inputs the star
-pairs, the transitions, the neighbourhood, the duplicate-cell and face checks
-and the cell geometry are compiled passes of :mod:`metriccoarsen._ckernels`
-(the numpy formulations stay as the reference for small inputs and tests;
-both give the same output). benchmarks/README.md, section "collapse", has the
+can change the outcome of a group not yet failed. On large inputs the
+point -> cell incidence, the star pairs and the live pairs, the independent
+set, the changed cells, the transitions, the neighbourhood, the
+duplicate-cell and face checks (2D: a pass for edges), the cell geometry and
+the compaction are compiled passes of :mod:`metriccoarsen._ckernels` (the
+numpy formulations stay as the reference for small inputs and tests; both
+give the same output). benchmarks/README.md, section "collapse", has the
 figures; ``benchmarks/bench_collapse.py --record / --replay`` compares the
 calls of one level before and after a change.
 
