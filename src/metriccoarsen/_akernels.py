@@ -622,13 +622,7 @@ def face_keys(data, F, off, gid0, hi, a, c0, k1, k2, own):  # pragma: no cover -
                 v = data[c, F[f, j]]
                 a[r, j] = v
                 t[j] = v
-            for s in range(1, k):
-                x = t[s]
-                u = s - 1
-                while u >= 0 and t[u] > x:
-                    t[u + 1] = t[u]
-                    u -= 1
-                t[u + 1] = x
+            _sort_small(t, k)
             c0[r] = t[0]
             if k == 2:
                 k1[r] = t[1]
@@ -1060,13 +1054,7 @@ def face_key_cols(data, F, off, hi, c0, k1, k2):  # pragma: no cover - compiled
             r = off + f * n + c
             for j in range(k):
                 t[j] = data[c, F[f, j]]
-            for s in range(1, k):
-                x = t[s]
-                u = s - 1
-                while u >= 0 and t[u] > x:
-                    t[u + 1] = t[u]
-                    u -= 1
-                t[u + 1] = x
+            _sort_small(t, k)
             c0[r] = t[0]
             if k == 2:
                 k1[r] = t[1]

@@ -133,27 +133,18 @@ def _cell_size_tensors(mesh) -> np.ndarray:
     """G_T = M_T^-1 = (sum x_e x_e^T) / C_T per cell: (n_cells, d, d) float64."""
     d = metric_dim(mesh)
     pts = _coords(mesh)
-    if d == 3 and all(b.dim == 3 for b in mesh.cells):
-        # 3D volume cells: one compiled pass per block straight into the
-        # result (no (n, ne, 3) edge vectors, no concatenation)
-        out3 = np.empty((sum(len(b) for b in mesh.cells), 3, 3))
+    if d in (2, 3) and all(b.dim == d for b in mesh.cells):
+        # volume cells (3D) / planar cells (2D): one compiled pass per block
+        # straight into the result (no (n, ne, d) edge vectors, no concatenation)
+        kern = K.size_tensors3 if d == 3 else K.size_tensors2
+        out = np.empty((sum(len(b) for b in mesh.cells), d, d))
         o = 0
         for b in mesh.cells:
             e = C.EDGES[b.type]
-            K.size_tensors3(pts, np.ascontiguousarray(b.data), np.ascontiguousarray(e, dtype=np.int64),
-                            float(len(e) / b.dim), out3[o : o + len(b)])
+            kern(pts, np.ascontiguousarray(b.data), np.ascontiguousarray(e, dtype=np.int64),
+                 float(len(e) / b.dim), out[o : o + len(b)])
             o += len(b)
-        return out3
-    if d == 2 and all(b.dim == 2 for b in mesh.cells):
-        # planar 2D cells: the same, one compiled pass per block
-        out2 = np.empty((sum(len(b) for b in mesh.cells), 2, 2))
-        o = 0
-        for b in mesh.cells:
-            e = C.EDGES[b.type]
-            K.size_tensors2(pts, np.ascontiguousarray(b.data), np.ascontiguousarray(e, dtype=np.int64),
-                            float(len(e) / b.dim), out2[o : o + len(b)])
-            o += len(b)
-        return out2
+        return out
     out = []
     for b in mesh.cells:
         if not len(b):
