@@ -856,13 +856,7 @@ def push_point_edges(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, qs
                 cost, u, v = _edge_cost(lo, hi, P, QM, cls, fnb, qscale, sw, X)
                 if cost < np.inf:
                     _push(head, gocc, blocks, bnext, bcount, st, cost, lo, hi, ver, n)
-    for a in range(n):
-        if sel[a]:
-            stamp = a + 1
-            for t in range(cnt[a]):
-                f = refs[start[a] + t]
-                for c in range(3):
-                    mark[T[f, c]] = 0
+    mark[:] = 0
 
 
 @njit(cache=True, _nrt=False, nogil=True)

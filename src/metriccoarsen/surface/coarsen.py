@@ -393,7 +393,8 @@ def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges
     n = len(P)
     fk = np.unique(pack(fedges[:, 0], fedges[:, 1], n)) if len(fedges) else np.zeros(0, np.int64)
     sfl = np.sin(np.radians(max(o.angle_floor_deg, 1.0)))
-    if o.smooth_iter > 0 and len(T) and bool((_sin_min_angle(P[T[:, 0]], P[T[:, 1]], P[T[:, 2]])[0] < sfl).any()):
+    sm = _sin_min_angle(P[T[:, 0]], P[T[:, 1]], P[T[:, 2]])[0]  # (f,) of the current points
+    if o.smooth_iter > 0 and len(T) and bool((sm < sfl).any()):
         ea, eb, keys, cnt, fe = edge_table(T, n)
         feat = in_sorted(keys, fk) | (cnt == 1)
         fval = np.bincount(ea[feat], minlength=n) + np.bincount(eb[feat], minlength=n)
@@ -401,14 +402,13 @@ def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges
         Q4 = _expand(Q)
         for _ in range(o.smooth_iter):
             # only around faces below the angle floor: elsewhere QEM placement is better
-            sm, _, _, _ = _sin_min_angle(P[T[:, 0]], P[T[:, 1]], P[T[:, 2]])
             near = np.zeros(n, bool)
             near[T[sm < sfl].ravel()] = True
             if not (near & free).any():
                 break
             P = _smooth(P, T, Q4, free & near)
-    if o.angle_floor_deg > 0 and len(T) > 1 and bool(
-            (_sin_min_angle(P[T[:, 0]], P[T[:, 1]], P[T[:, 2]])[0] < np.sin(np.radians(o.angle_floor_deg))).any()):
+            sm = _sin_min_angle(P[T[:, 0]], P[T[:, 1]], P[T[:, 2]])[0]
+    if o.angle_floor_deg > 0 and len(T) > 1 and bool((sm < np.sin(np.radians(o.angle_floor_deg))).any()):
         # faces still below the floor (both ends of their short edge locked, e.g.
         # a lone crease edge of a scan): the diagonal of such a face and its
         # neighbour is swapped when that raises the pair's smallest angle, the two
