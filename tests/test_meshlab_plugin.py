@@ -60,9 +60,7 @@ def test_filter_adds_current_valid_mesh(rel):
     assert np.array_equal(ms.mesh(0).vertex_matrix(), P0)
     faces = {"triangle": T}
     assert nonmanifold_edges(faces) <= nonmanifold_edges({"triangle": T0})
-    flipped = flipped_faces(P, faces, P0, T0)
-    if not rel.endswith("suzanne.obj"):
-        assert flipped == 0
+    assert flipped_faces(P, faces, P0, T0) == 0
     # every feature (and border) edge of the input has an output feature polyline nearby
     a0, b0 = _feature_segments(P0, T0)
     far = 0.0
@@ -75,15 +73,16 @@ def test_filter_adds_current_valid_mesh(rel):
         far = float(_dist_to_segments(samples, a1, b1).max() / diag)
     if not rel.endswith("suzanne.obj"):
         assert far < 0.01
-    if rel.endswith("suzanne.obj") and (flipped or far >= 0.01 or st["hausdorff_max_rel"] >= 0.02):
-        # measured (the checks above hold): PyMeshLab splits our strongly bent quads
-        # along their shorter diagonal and 7 of its triangles face away from the input
-        # (2 of our own faces do, exact nearest-face measure); to reach the count the
-        # quad engine relaxes creases below 75-150 deg, so input creases end up to
-        # 0.09 x diagonal from an output crease; the chord collapses leave a Hausdorff
-        # error of ~0.046 x diagonal (QEM on the triangulated input: 0.025)
-        pytest.xfail(f"suzanne: {flipped} flipped triangles, crease {far:.3f} x diag away, "
-                     f"hausdorff {st['hausdorff_max_rel']:.3f}")
+    if rel.endswith("suzanne.obj") and (far >= 0.01 or st["hausdorff_max_rel"] >= 0.02):
+        # blocked, measured (the checks above hold, no face folds): 277 of Suzanne's
+        # polygon edges are creases at 60 deg; with creases kept the quad engine stalls
+        # at 321 faces (target 251), so it relaxes them (up to 150 deg) and input creases
+        # end up to 0.094 x diagonal from an output crease. No tool we measured does
+        # better: PyMeshLab's QEM at 484 triangles (twice our polygon count) 0.023, our
+        # triangle engine with every crease kept at 480 triangles 0.032 (it shortens the
+        # crease polylines: 0.025 already at 771 triangles). Hausdorff ~0.046 x diagonal
+        # (QEM on the triangulated input at 250 triangles: 0.025)
+        pytest.xfail(f"suzanne: crease {far:.3f} x diag away, hausdorff {st['hausdorff_max_rel']:.3f}")
     assert st["hausdorff_max_rel"] < 0.02
 
 

@@ -230,9 +230,15 @@ def test_suzanne_default_feature_angle_quad_dominant_on_target():
     assert st["quad_fraction"] >= 0.85
     assert st["nonmanifold_edges"] == 0
     fin = normalize_faces(F, len(P))
-    # measured: 4 triangles (of the quads split along (0, 2)) face away from the nearest
-    # input faces, in the eye sockets (two walls facing each other); not yet 0
-    assert flipped_faces(res.points, res.faces, P, triangulate(fin)) <= 4
+    # no face turns more than 90 deg from the input near it, whichever diagonal splits
+    # an output quad and whichever splits an input quad (the host chooses): before the
+    # unfold step 4 did under (0, 2) splits (eye sockets); it moves 10 points and
+    # splits 3 quads, and the count stays within 5 %
+    assert st["folded_faces"] == 0 and st["unfold_split"] <= 5
+    for qin in (fin["quad"], fin["quad"][:, [1, 2, 3, 0]]):
+        ref = triangulate({"triangle": fin["triangle"], "quad": qin})
+        for qout in (res.faces["quad"], res.faces["quad"][:, [1, 2, 3, 0]]):
+            assert flipped_faces(res.points, {"triangle": res.faces["triangle"], "quad": qout}, P, ref) == 0
     hmax, hmean = hausdorff(P, fin, res.points, res.faces, n_samples=20_000)
     # measured ~0.045 (max) / ~0.004 (mean) of the diagonal; PyMeshLab's QEM at 252
     # triangles: 0.025, at 484 triangles: 0.013 (the plugin test's 0.02 is not reached)

@@ -89,7 +89,8 @@ def meshing_decimation_metric_coarsening(ms, targetfacenum: int = 0, targetperc:
     Returns
     -------
     dict: faces_before, faces_after, target_faces, vertices_before, vertices_after,
-    quad_fraction, min_angle_deg, frac_angle_below_10, hausdorff_max, hausdorff_mean
+    quad_fraction, min_angle_deg, frac_angle_below_10, folded_faces (faces turned more
+    than 90 deg from the input near them, quads under either split), hausdorff_max, hausdorff_mean
     (absolute), hausdorff_max_rel, hausdorff_mean_rel (/ bbox diagonal), time_s,
     mesh_id, mesh_name
     """
@@ -168,6 +169,7 @@ def meshing_decimation_metric_coarsening(ms, targetfacenum: int = 0, targetperc:
         "quad_fraction": res.stats["quad_fraction"],
         "min_angle_deg": res.stats["min_angle_deg"],
         "frac_angle_below_10": res.stats["frac_angle_below_10"],
+        "folded_faces": res.stats["folded_faces"],
         "time_s": t1,
         "mesh_id": int(new_id),
         "mesh_name": new_name,

@@ -21,7 +21,11 @@ Method (see :mod:`.coarsen` for the engine, :mod:`._greedy` for the metric and t
   when those still stop above 105 % of the target: split into triangle pairs,
   coarsen the triangles, recombine into quads by a maximal matching on the dual
   graph (:mod:`.quads`), the triangle target adjusted until the *face* count
-  lands on the target.
+  lands on the target. Then faces that fold against the input (normal more than
+  90 deg from the 4 input faces nearest their centroid, under both diagonal
+  splits of every quad, since the host picks one) are repaired (:mod:`.folding`):
+  their free points relax, and a quad folding under one split becomes the two
+  triangles of the other.
 * exactly doubled input faces (same point set) are dropped (with a warning).
 * point data: mean over the merged fine points (:mod:`.attributes`).
 """
@@ -40,6 +44,7 @@ from .coarsen import TriOptions, _diagonal, coarsen_triangles
 from .chords import coarsen_quads
 from .quads import recombine, split_quads
 from .quality import summary
+from .folding import unfold
 
 __all__ = ["coarsen_surface", "SurfaceResult", "coarsen_surface_mesh", "normalize_faces"]
 
@@ -57,7 +62,7 @@ class SurfaceResult:
     point_data : dict of transferred point arrays
     stats : dict (faces_before, faces_after, triangles, quads, quad_fraction,
         min_angle_deg, frac_angle_below_10, passes, collapses, feature_edges_in,
-        feature_edges_out, time_s, stalled)
+        feature_edges_out, time_s, stalled, unfold_moved, unfold_split, folded_faces)
     """
 
     points: np.ndarray
@@ -271,6 +276,7 @@ def coarsen_surface(points, faces, *, target_ratio=0.5, target_faces=None, geom_
     parent = np.arange(N0)
     passes = collapses = 0
     stalled = False
+    uinfo = {"moved": 0, "split": 0, "folded_after": 0}
     if has_quads and keep_quads:
         Pc, Q4, T3, f2c, parent, info = coarsen_quads(
             P, fd["quad"], fd["triangle"], target_faces=Ft, tol=tol, preserve_boundary=preserve_boundary,
@@ -279,6 +285,7 @@ def coarsen_surface(points, faces, *, target_ratio=0.5, target_faces=None, geom_
         passes, collapses = info["passes"], info["collapses"]
         faces_out = {"triangle": T3, "quad": Q4}
         feat_out = info["feature_edges"]
+        locked_out = info["locked"]
         if len(Q4) + len(T3) > 1.05 * Ft:
             # the quad operators stalled (features): finish on triangles, then recombine
             Pc, faces_out, m2, par2, feat_out, inf2 = _finish_on_triangles(
@@ -288,7 +295,18 @@ def coarsen_surface(points, faces, *, target_ratio=0.5, target_faces=None, geom_
             passes += inf2["passes"]
             collapses += inf2["collapses"]
             info = dict(info, stalled=inf2["stalled"])
+            locked_out = inf2["locked"]
         stalled = info["stalled"] and len(faces_out["quad"]) + len(faces_out["triangle"]) > 1.05 * Ft
+        # faces folding against the input (checked under both splits of every quad, output
+        # and input): relax their free points, then split quads folding under one split.
+        # Quad path only: the triangle engine checks every step against the faces before
+        # it, and is measured (tests) to leave none folded; its 500k-face benchmark would
+        # pay the input normals and the screen (~0.1 s of ~0.65 s).
+        fv = np.bincount(np.asarray(feat_out, np.int64).ravel(), minlength=len(Pc))
+        movable = (fv == 0) & ~np.asarray(locked_out, bool)
+        Pc, q4, t3, uinfo = unfold(Pc, faces_out["quad"], faces_out["triangle"], P, fd["triangle"], fd["quad"],
+                                   movable, parent)
+        faces_out = {"triangle": t3, "quad": q4}
     else:
         Pc, Tc, f2c, parent, info = coarsen_triangles(P, tris, options=opts(Ft), extra_feature_edges=fe,
                                                       progress=progress)
@@ -314,6 +332,9 @@ def coarsen_surface(points, faces, *, target_ratio=0.5, target_faces=None, geom_
         "feature_edges_in": int(info["feature_edges_in"]),
         "feature_edges_out": int(len(feat_out)),
         "stalled": bool(stalled),
+        "unfold_moved": int(uinfo["moved"]),
+        "unfold_split": int(uinfo["split"]),
+        "folded_faces": int(uinfo["folded_after"]),
         "time_s": time.perf_counter() - t0,
     }
     if progress is not None:

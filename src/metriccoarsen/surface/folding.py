@@ -1,0 +1,252 @@
+"""Coarse faces that fold against the input surface, and their repair (vectorised).
+
+Every check of the engines compares a face with its state one step before (the
+normal-turn limit); over many steps a face can turn further. This module
+compares the result with the *input* surface instead:
+
+* a coarse triangle *folds* when its normal is more than ``max_deg`` (default
+  90 degrees) from the normal of each of the ``k = 4`` input faces whose
+  centroids are nearest its centroid (the measure of
+  :func:`.quality.flipped_faces`);
+* a quad is checked through its four corner triangles, i.e. both diagonal
+  splits, because the host that draws or stores it chooses the diagonal
+  (PyMeshLab splits every polygon along its shorter one; measured on Suzanne: 5
+  of our quads folded only under that split).
+
+Repair (:func:`unfold`):
+
+1. *relaxation rounds*: each free point (no feature edge, not locked) of a
+   folding face moves to the centroid of its polygon neighbours, projected onto
+   the plane of the input face nearest to that centroid, by a full, half or
+   quarter step. The points moved in one round share no face (one Luby round
+   on hashed ranks), so each face sees at most one move; a move is kept only
+   when its star then has fewer folding triangles and none that did not fold
+   before.
+2. a quad that still folds under one split but not under the other becomes the
+   two triangles of the good split (the face count grows by one per quad).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..geometry import cross3
+from ._topo import unit
+
+_CORNER_TRIS = ((0, 1, 2), (0, 2, 3), (1, 2, 3), (1, 3, 0))  # split 0-2: rows 0, 1; split 1-3: rows 2, 3
+_STEPS = (1.0, 0.5, 0.25)
+
+
+class _Reference:
+    """Input surface as face centroids (kd-tree) and unit normals, once per way of
+    splitting its quads: an input quad bent along one diagonal has triangles far
+    apart in normal, and the host's split of the input is not known, so a face
+    must pass against both (measured on Suzanne's nose: an output triangle equal
+    to one triangle of an input quad faced away from PyMeshLab's split of it)."""
+
+    def __init__(self, points, tris, quads=None, k=4):
+        from scipy.spatial import cKDTree
+
+        P = np.asarray(points, np.float64)
+        t = np.asarray(tris, np.int64).reshape(-1, 3)
+        q = np.zeros((0, 4), np.int64) if quads is None else np.asarray(quads, np.int64).reshape(-1, 4)
+        splits = [t] if len(q) == 0 else [np.concatenate([t, q[:, [0, 1, 2]], q[:, [0, 2, 3]]]),
+                                          np.concatenate([t, q[:, [1, 2, 3]], q[:, [1, 3, 0]]])]
+        self.refs = []
+        for rt in splits:
+            X = P[rt]
+            c = X.mean(axis=1)
+            self.refs.append((c, unit(cross3(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0])), cKDTree(c)))
+        self.k = min(k, len(splits[0]))
+
+    def best_cos(self, P, T):
+        """(F,) for triangles T (F, 3) on points P: the largest cosine between their
+        normal and the normals of the k input faces nearest their centroid, the
+        smaller over the input's splits (-2 for a degenerate triangle)."""
+        if len(T) == 0:
+            return np.zeros(0)
+        X = P[T]
+        nn = cross3(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0])
+        ln = np.linalg.norm(nn, axis=1)
+        nu = nn / np.maximum(ln, 1e-300)[:, None]
+        cen = X.mean(axis=1)
+        cos = np.full(len(T), np.inf)
+        for _, rn, tree in self.refs:
+            _, idx = tree.query(cen, k=self.k)
+            cos = np.minimum(cos, np.einsum("fi,fki->fk", nu, rn[idx.reshape(len(T), -1)]).max(axis=1))
+        return np.where(ln > 0, cos, -2.0)
+
+    def project(self, X):
+        """Points X (M, 3) projected onto the plane of the input face nearest each."""
+        c, rn, tree = self.refs[0]
+        _, i = tree.query(X, k=1)
+        n = rn[i]
+        return X - np.einsum("mi,mi->m", X - c[i], n)[:, None] * n
+
+
+def _sub_tris(quads, tris):
+    """(F3 + 4 F4, 3) triangles: the triangles, then the four corner triangles of each quad
+    (quad f's rows at F3 + 4 f + r, r as in ``_CORNER_TRIS``)."""
+    parts = [np.asarray(tris, np.int64).reshape(-1, 3)]
+    q = np.asarray(quads, np.int64).reshape(-1, 4)
+    if len(q):
+        parts.append(np.stack([q[:, list(c)] for c in _CORNER_TRIS], axis=1).reshape(-1, 3))
+    return np.concatenate(parts)
+
+
+def folded_faces(P, quads, tris, ref: _Reference, max_deg=90.0):
+    """Folding state of each face: (F3,) bool for the triangles, (F4, 2) bool for the
+    quads (column 0: split 0-2 folds, column 1: split 1-3 folds)."""
+    S = _sub_tris(quads, tris)
+    bad = ref.best_cos(P, S) < np.cos(np.radians(max_deg))
+    F3 = len(tris)
+    bq = bad[F3:].reshape(-1, 4)
+    return bad[:F3], np.stack([bq[:, 0] | bq[:, 1], bq[:, 2] | bq[:, 3]], axis=1)
+
+
+def _polygon_edges(quads, tris):
+    """Directed polygon edges both ways: (2E,) from, (2E,) to."""
+    rows = []
+    for F in (np.asarray(quads, np.int64).reshape(-1, 4), np.asarray(tris, np.int64).reshape(-1, 3)):
+        if len(F):
+            rows.append(np.stack([F, np.roll(F, -1, axis=1)], axis=2).reshape(-1, 2))
+    e = np.unique(np.sort(np.concatenate(rows), axis=1), axis=0)
+    return np.concatenate([e[:, 0], e[:, 1]]), np.concatenate([e[:, 1], e[:, 0]])
+
+
+def _neighbour_centroids(P, a, b):
+    """(n, 3) centroid of each point's polygon-edge neighbours (edges a -> b, both ways)."""
+    n = len(P)
+    cnt = np.maximum(np.bincount(a, minlength=n), 1)
+    return np.stack([np.bincount(a, weights=P[b, i], minlength=n) for i in range(3)], axis=1) / cnt[:, None]
+
+
+def _vertex_normals(P, tris, quads, at):
+    """(N, 3) unit area-weighted normals of the input points ``at`` (M,) (zero
+    elsewhere); a quad counts through the cross product of its diagonals, i.e.
+    twice its vector area. Only the faces touching those points are summed."""
+    need = np.zeros(len(P), bool)
+    need[at] = True
+    acc = np.zeros((len(P), 3))
+    for F, nn in ((tris, lambda X: cross3(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0])),
+                  (quads, lambda X: cross3(X[:, 2] - X[:, 0], X[:, 3] - X[:, 1]))):
+        if len(F):
+            F = F[need[F].any(axis=1)]
+            v = nn(P[F])
+            for k in range(F.shape[1]):
+                for i in range(3):
+                    acc[:, i] += np.bincount(F[:, k], weights=v[:, i], minlength=len(P))
+    return unit(acc)
+
+
+def _independent(cand, S, seed):
+    """Subset of candidate points (mask (n,)) of which no two share a triangle of S
+    (F, 3): a candidate is kept when its hashed rank is the smallest among the
+    candidates of every triangle it is in."""
+    n = len(cand)
+    rank = np.full(n, np.inf)
+    ids = np.flatnonzero(cand)
+    rank[ids] = ((ids + 1 + seed) * 2654435761 % 4294967291).astype(np.float64)
+    tmin = rank[S].min(axis=1)
+    lose = cand[S] & (rank[S] > tmin[:, None])
+    out = cand.copy()
+    out[S[lose]] = False
+    return out
+
+
+def unfold(P, quads, tris, ref_points, ref_tris, ref_quads, movable, point_parent, *,
+           max_deg=90.0, screen_deg=45.0, rounds=12):
+    """Repair faces that fold against the input surface (see the module docstring).
+
+    Parameters
+    ----------
+    P : (n, 3) float64 coarse points; quads : (F4, 4) int64; tris : (F3, 3) int64
+    ref_points : (N, 3) float64, ref_tris : (M3, 3) int64, ref_quads : (M4, 4) int64 -- the input
+    movable : (n,) bool, points that may move (free points: no feature edge, not locked)
+    point_parent : (n,) int64 input point each coarse point descends from
+
+    Screen: when no corner triangle is more than ``screen_deg`` from the input
+    normal at one of its corners' parents, nothing is measured (the kd-tree of the
+    input is the cost: 0.7 s of CPU for the 204,800-face UV sphere at 10 %, where
+    the screen finds none and the step takes ~0.05 s); otherwise every face is.
+
+    Returns
+    -------
+    P (n, 3), quads (F4', 4), tris (F3', 3), info dict: folded_before, moved, split,
+    folded_after (folding triangles, quad corner triangles of the drawn splits
+    included: a quad left folding under both splits counts once)
+    """
+    P = np.array(P, np.float64, copy=True)
+    quads = np.asarray(quads, np.int64).reshape(-1, 4)
+    tris = np.asarray(tris, np.int64).reshape(-1, 3)
+    P0 = np.asarray(ref_points, np.float64)
+    rt = np.asarray(ref_tris, np.int64).reshape(-1, 3)
+    rq = np.asarray(ref_quads, np.int64).reshape(-1, 4)
+    info = {"folded_before": 0, "moved": 0, "split": 0, "folded_after": 0}
+    S = _sub_tris(quads, tris)
+    n = len(P)
+    # screen: corner triangles against the input normals at their corners' parents
+    par = np.asarray(point_parent, np.int64)
+    VN = _vertex_normals(P0, rt, rq, par)
+    X = P[S]
+    nu = unit(cross3(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0]))
+    c_min = np.einsum("fi,fki->fk", nu, VN[par[S]]).min(axis=1)
+    sus = c_min < np.cos(np.radians(screen_deg))
+    if not sus.any():
+        return P, quads, tris, info
+    # something looks turned: measure every face against the whole input (on thin parts,
+    # Suzanne's ears, the input faces nearest a face can be those of the other side
+    # while its corners agree with their parents, so the screen alone would miss them)
+    ref = _Reference(P0, rt, rq)
+    cmax = np.cos(np.radians(max_deg))
+    bad = ref.best_cos(P, S) < cmax
+    info["folded_before"] = int(bad.sum())
+    ea, eb = _polygon_edges(quads, tris)
+    step = 0
+    fails = 0
+    for r in range(rounds * len(_STEPS)):
+        if not bad.any() or fails == len(_STEPS):
+            break
+        cand = np.zeros(n, bool)
+        cand[S[bad].ravel()] = True
+        cand &= movable
+        if not cand.any():
+            break
+        ids = np.flatnonzero(_independent(cand, S, r))
+        cen = _neighbour_centroids(P, ea, eb)
+        X = ref.project(P[ids] + _STEPS[step] * (cen[ids] - P[ids]))
+        # star triangles of the moved points (each holds at most one of them)
+        owner = np.full(n, -1)
+        owner[ids] = np.arange(len(ids))
+        o = owner[S].max(axis=1)
+        hit = np.flatnonzero(o >= 0)
+        Pn = P.copy()
+        Pn[ids] = X
+        bad_new = ref.best_cos(Pn, S[hit]) < cmax
+        was = bad[hit]
+        fixed = np.bincount(o[hit], weights=(was & ~bad_new).astype(float), minlength=len(ids))
+        broke = np.bincount(o[hit], weights=(~was & bad_new).astype(float), minlength=len(ids))
+        acc = (broke == 0) & (fixed > 0)
+        if acc.any():
+            P[ids[acc]] = X[acc]
+            keep = acc[o[hit]]
+            bad[hit[keep]] = bad_new[keep]
+            info["moved"] += int(acc.sum())
+            fails = 0
+        else:
+            fails += 1
+            step = (step + 1) % len(_STEPS)
+    F3 = len(tris)
+    bq = bad[F3:].reshape(-1, 4)
+    b02, b13 = bq[:, 0] | bq[:, 1], bq[:, 2] | bq[:, 3]
+    split = b02 ^ b13  # folds under exactly one split: keep the other as two triangles
+    if split.any():
+        q = quads[split]
+        g02 = ~b02[split]
+        t1 = np.where(g02[:, None], q[:, [0, 1, 2]], q[:, [1, 2, 3]])
+        t2 = np.where(g02[:, None], q[:, [0, 2, 3]], q[:, [1, 3, 0]])
+        tris = np.concatenate([tris, t1, t2])
+        quads = quads[~split]
+        info["split"] = int(split.sum())
+    info["folded_after"] = int(bad[:F3].sum() + (b02 & b13).sum())
+    return P, quads, tris, info

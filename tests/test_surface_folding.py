@@ -1,0 +1,102 @@
+"""Faces folding against the input surface, and their repair (surface.folding)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from metriccoarsen.surface.folding import _Reference, folded_faces, unfold
+
+
+def _quad_grid(n):
+    """Flat (n x n)-quad grid on [0, 1]^2 at z = 0: points ((n+1)^2, 3), quads (n^2, 4)
+    counter-clockwise seen from +z."""
+    x = np.linspace(0.0, 1.0, n + 1)
+    X, Y = np.meshgrid(x, x, indexing="ij")
+    P = np.stack([X.ravel(), Y.ravel(), np.zeros(X.size)], axis=1)
+    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    a = (i * (n + 1) + j).ravel()
+    Q = np.stack([a, a + n + 1, a + n + 2, a + 1], axis=1)
+    return P, Q
+
+
+def _normals_z(P, T):
+    X = P[T]
+    return np.cross(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0])[:, 2]
+
+
+def test_folded_faces_measures_both_splits():
+    # unit square, point 2 pulled inside triangle (0, 1, 3): the quad is reflex at 2;
+    # split 0-2 gives two faces up (+z), split 1-3 gives (1, 2, 3) facing down
+    P0 = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float)
+    ref = _Reference(P0, np.array([[0, 1, 2], [0, 2, 3]]))
+    P = P0.copy()
+    P[2] = [0.2, 0.2, 0.0]
+    bt, bq = folded_faces(P, np.array([[0, 1, 2, 3]]), np.zeros((0, 3), np.int64), ref)
+    assert bt.shape == (0,)
+    assert bq.tolist() == [[False, True]]
+    # a triangle facing down against an upward input folds, one facing up does not
+    bt, _ = folded_faces(P0, np.zeros((0, 4), np.int64), np.array([[0, 2, 1], [0, 1, 2]]), ref)
+    assert bt.tolist() == [True, False]
+
+
+def test_quad_folding_under_one_split_becomes_two_triangles():
+    P0 = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float)
+    P = P0.copy()
+    P[2] = [0.2, 0.2, 0.0]
+    Pn, q, t, info = unfold(P, np.array([[0, 1, 2, 3]]), np.zeros((0, 3), np.int64), P0,
+                            np.zeros((0, 3), np.int64), np.array([[0, 1, 2, 3]]), np.zeros(4, bool), np.arange(4))
+    assert info == {"folded_before": 1, "moved": 0, "split": 1, "folded_after": 0}
+    assert len(q) == 0
+    assert sorted(map(tuple, t.tolist())) == [(0, 1, 2), (0, 2, 3)]
+    assert (_normals_z(Pn, t) > 0).all()
+    assert np.array_equal(Pn, P)  # nothing movable: no point moved
+
+
+def test_free_point_dragged_across_neighbours_is_relaxed_back():
+    P0, Q = _quad_grid(6)
+    c = 3 * 7 + 3  # interior point (0.5, 0.5)
+    P = P0.copy()
+    P[c] = [0.5 + 0.3, 0.5 + 0.3, 0.0]  # beyond its upper-right neighbour: its quads invert
+    movable = np.zeros(len(P), bool)
+    movable[c] = True
+    ref_tris = np.zeros((0, 3), np.int64)
+    ids = np.arange(len(P))
+    Pn, q, t, info = unfold(P, Q, ref_tris, P0, ref_tris, Q, movable, ids)
+    assert info["folded_before"] > 0
+    assert info["moved"] >= 1 and info["split"] == 0 and info["folded_after"] == 0
+    assert len(q) == len(Q) and len(t) == 0
+    # the point went back to the centroid of its 4 neighbours, on the input plane
+    assert np.allclose(Pn[c], [0.5, 0.5, 0.0])
+    others = np.arange(len(P)) != c
+    assert np.array_equal(Pn[others], P[others])
+    for split in ([0, 1, 2], [0, 2, 3], [1, 2, 3], [1, 3, 0]):
+        assert (_normals_z(Pn, q[:, split]) > 0).all()
+
+
+def test_nothing_to_do_leaves_mesh_unchanged():
+    P0, Q = _quad_grid(4)
+    e = np.zeros((0, 3), np.int64)
+    ids = np.arange(len(P0))
+    Pn, q, t, info = unfold(P0, Q, e, P0, e, Q, np.ones(len(P0), bool), ids)
+    assert info == {"folded_before": 0, "moved": 0, "split": 0, "folded_after": 0}
+    assert np.array_equal(Pn, P0) and np.array_equal(q, Q) and len(t) == 0
+
+
+def test_reference_needs_both_splits_of_a_bent_input_quad():
+    # input quad bent by 120 deg along its diagonal 0-2: its split 1-3 has triangles
+    # whose normals differ from the 0-2 split's; a face is judged against both
+    P0 = np.array([[0, 0, 0], [1, 0, 1.5], [1, 1, 0], [0, 1, 1.5]], float)
+    Qin = np.array([[0, 1, 2, 3]])
+    ref = _Reference(P0, np.zeros((0, 3), np.int64), Qin)
+    # the output triangle (1, 2, 3) equals a triangle of split 1-3 but faces away from split 0-2
+    t = np.array([[1, 2, 3]])
+    X = P0[t[0]]
+    n = np.cross(X[1] - X[0], X[2] - X[0])
+    n /= np.linalg.norm(n)
+    X2 = P0[[0, 1, 2]]
+    n02 = np.cross(X2[1] - X2[0], X2[2] - X2[0])
+    n02 /= np.linalg.norm(n02)
+    X3 = P0[[0, 2, 3]]
+    n03 = np.cross(X3[1] - X3[0], X3[2] - X3[0])
+    n03 /= np.linalg.norm(n03)
+    assert np.isclose(ref.best_cos(P0, t)[0], max(n @ n02, n @ n03))
