@@ -11,9 +11,9 @@ pymeshlab = pytest.importorskip("pymeshlab")
 from metriccoarsen_meshlab import MetricCoarseningParameterError, meshing_decimation_metric_coarsening  # noqa: E402
 from metriccoarsen_meshlab.filter import hausdorff  # noqa: E402
 
-from metriccoarsen.surface._topo import dihedral_feature_edges, edge_table, min_angles_deg  # noqa: E402
+from metriccoarsen.surface._topo import min_angles_deg  # noqa: E402
 from metriccoarsen.surface import normalize_faces  # noqa: E402
-from metriccoarsen.surface.quality import flipped_faces, nonmanifold_edges  # noqa: E402
+from metriccoarsen.surface.quality import flipped_faces, flipped_polygons, nonmanifold_edges  # noqa: E402
 
 pytestmark = pytest.mark.shared
 
@@ -24,22 +24,83 @@ def _load(rel):
     return ms
 
 
-def _feature_segments(P, T, angle=60.0):
-    ea, eb, _, cnt, fe = edge_table(T, len(P))
-    f = dihedral_feature_edges(P, T, fe, cnt, angle) | (cnt == 1)
-    return P[ea[f]], P[eb[f]]
+def _mesh_polygons(m):
+    """The faces of a PyMeshLab mesh as the user's polygons ({'triangle', 'quad'}), read
+    as the filter reads them (a polygon of more than 4 points: PyMeshLab's triangles)."""
+    from metriccoarsen_meshlab.filter import _polygons
+
+    return normalize_faces(_polygons(m), m.vertex_number())
 
 
-def _dist_to_segments(x, a, b):
-    """Distance (M,) from points x (M, 3) to the nearest of the segments a-b (K, 3)."""
+def _polygon_normals(P, F):
+    """Unit Newell normals (F, 3) of polygons F (F, k): no diagonal chosen."""
+    X = P[F]
+    n = np.cross(X, np.roll(X, -1, axis=1)).sum(axis=1)
+    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+
+
+def _polygon_feature_segments(P, faces, angle):
+    """End points (K, 3), (K, 3) of the feature edges of a polygon mesh: edges of one
+    polygon or of more than two, and edges whose two polygons' normals differ by more
+    than ``angle`` degrees. PyMeshLab's face_matrix would add the diagonals it chose
+    for bent quads, and choose them differently when the same polygons are loaded from
+    a file or handed over (measured on Suzanne: the unchanged mesh handed back then has
+    input creases up to 0.025 x diagonal from a detected crease and 4 flipped triangles)."""
+    n = len(P)
+    e, fid, N = [], [], []
+    off = 0
+    for F in faces.values():
+        F = np.asarray(F, np.int64)
+        if len(F):
+            e.append(np.stack([F, np.roll(F, -1, axis=1)], axis=2).reshape(-1, 2))
+            fid.append(np.repeat(np.arange(len(F)) + off, F.shape[1]))
+            N.append(_polygon_normals(P, F))
+            off += len(F)
+    e, fid, N = np.concatenate(e), np.concatenate(fid), np.concatenate(N)
+    k = np.minimum(e[:, 0], e[:, 1]) * n + np.maximum(e[:, 0], e[:, 1])
+    o = np.argsort(k, kind="stable")
+    k, fid = k[o], fid[o]
+    u, st, cnt = np.unique(k, return_index=True, return_counts=True)
+    feat = cnt != 2
+    two = np.flatnonzero(cnt == 2)
+    cos = np.einsum("ij,ij->i", N[fid[st[two]]], N[fid[st[two] + 1]])
+    feat[two[cos < np.cos(np.radians(angle))]] = True
+    return P[u[feat] // n], P[u[feat] % n]
+
+
+def _far_creases(P0, faces0, P, faces, diag):
+    """Largest distance / diag from the input's feature edges (5 samples each, 60 deg)
+    to the output's feature edges (detected at 30 deg: a kept crease may be flatter
+    after coarsening, its neighbourhood being coarser)."""
+    a0, b0 = _polygon_feature_segments(P0, faces0, 60.0)
+    if len(a0) == 0:
+        return 0.0
+    a1, b1 = _polygon_feature_segments(P, faces, 30.0)
+    s = np.linspace(0, 1, 5)[:, None, None]
+    samples = (a0[None] * (1 - s) + b0[None] * s).reshape(-1, 3)
+    return float(_dist_to_segments(samples, a1, b1, 1e-3 * diag).max() / diag)
+
+
+def _dist_to_segments(x, a, b, piece):
+    """Distance (M,) from points x (M, 3) to the nearest of the segments a-b (K, 3), to
+    within ``piece``: the segments are cut into pieces no longer than ``piece``, and the
+    exact distance to the 16 pieces with the nearest midpoints is taken (the nearest
+    segment has a piece whose midpoint is within its distance + piece / 2)."""
     from scipy.spatial import cKDTree
 
-    mid = 0.5 * (a + b)
-    _, idx = cKDTree(mid).query(x, k=min(16, len(mid)))
-    A, B = a[idx], b[idx]
-    d = B - A
-    t = np.clip(np.einsum("mki,mki->mk", x[:, None] - A, d) / np.maximum(np.einsum("mki,mki->mk", d, d), 1e-300), 0, 1)
-    return np.linalg.norm(x[:, None] - (A + t[..., None] * d), axis=2).min(axis=1)
+    m = np.maximum(np.ceil(np.linalg.norm(b - a, axis=1) / piece).astype(np.int64), 1)
+    seg = np.repeat(np.arange(len(a)), m)
+    j = np.arange(len(seg)) - np.repeat(np.cumsum(m) - m, m)
+    t0, t1 = j / m[seg], (j + 1) / m[seg]
+    d = b - a
+    A = a[seg] + t0[:, None] * d[seg]
+    B = a[seg] + t1[:, None] * d[seg]
+    _, idx = cKDTree(0.5 * (A + B)).query(x, k=min(16, len(A)))
+    idx = np.asarray(idx).reshape(len(x), -1)
+    A, B = A[idx], B[idx]
+    e = B - A
+    t = np.clip(np.einsum("mki,mki->mk", x[:, None] - A, e) / np.maximum(np.einsum("mki,mki->mk", e, e), 1e-300), 0, 1)
+    return np.linalg.norm(x[:, None] - (A + t[..., None] * e), axis=2).min(axis=1)
 
 
 @pytest.mark.parametrize("rel", ["pmp/fandisk.off", "pmp/bunny.off", "common3d/suzanne.obj"])
@@ -60,30 +121,41 @@ def test_filter_adds_current_valid_mesh(rel):
     assert np.array_equal(ms.mesh(0).vertex_matrix(), P0)
     faces = {"triangle": T}
     assert nonmanifold_edges(faces) <= nonmanifold_edges({"triangle": T0})
+    # PyMeshLab's own triangles of the result (its split of our quads)
     assert flipped_faces(P, faces, P0, T0) == 0
+    # the user's polygons: none flipped against the input's polygons
+    poly0, poly = _mesh_polygons(m0), _mesh_polygons(cur)
+    assert flipped_polygons(P, poly, P0, poly0) == 0
     # every feature (and border) edge of the input has an output feature polyline nearby
-    a0, b0 = _feature_segments(P0, T0)
-    far = 0.0
-    if len(a0):
-        # output curves: borders and creases; a kept crease may be flatter after coarsening
-        # (its neighbourhood is coarser), so detect it at half the angle
-        a1, b1 = _feature_segments(P, T, 30.0)
-        s = np.linspace(0, 1, 5)[:, None, None]
-        samples = (a0[None] * (1 - s) + b0[None] * s).reshape(-1, 3)
-        far = float(_dist_to_segments(samples, a1, b1).max() / diag)
+    far = _far_creases(P0, poly0, P, poly, diag)
     if not rel.endswith("suzanne.obj"):
         assert far < 0.01
     if rel.endswith("suzanne.obj") and (far >= 0.01 or st["hausdorff_max_rel"] >= 0.02):
-        # blocked, measured (the checks above hold, no face folds): 277 of Suzanne's
-        # polygon edges are creases at 60 deg; with creases kept the quad engine stalls
-        # at 321 faces (target 251), so it relaxes them (up to 150 deg) and input creases
-        # end up to 0.094 x diagonal from an output crease. No tool we measured does
-        # better: PyMeshLab's QEM at 484 triangles (twice our polygon count) 0.023, our
-        # triangle engine with every crease kept at 480 triangles 0.032 (it shortens the
-        # crease polylines: 0.025 already at 771 triangles). Hausdorff ~0.046 x diagonal
-        # (QEM on the triangulated input at 250 triangles: 0.025)
+        # blocked, measured (the checks above hold, no face folds): 280 of Suzanne's
+        # polygon edges are creases at 60 deg. With every crease kept the quad engine
+        # stalls at 346 faces (target 251), and already at 400 faces input creases are
+        # 0.021 x diagonal from an output crease (points slide along the curves). To
+        # reach the count it relaxes creases (up to 150 deg): 0.036 x diagonal at 251
+        # faces. Hausdorff ~0.047 x diagonal (QEM on the triangulated input at 250
+        # triangles: 0.025; our own bound, not an item of the issue)
         pytest.xfail(f"suzanne: crease {far:.3f} x diag away, hausdorff {st['hausdorff_max_rel']:.3f}")
     assert st["hausdorff_max_rel"] < 0.02
+
+
+@pytest.mark.parametrize("rel", ["pmp/fandisk.off", "common3d/suzanne.obj"])
+def test_measures_hold_on_the_unchanged_mesh(rel):
+    # the input's own polygons handed back the way the filter adds its result: no
+    # flipped polygon, every feature edge on a feature edge
+    ms = _load(rel)
+    m0 = ms.current_mesh()
+    P0, diag = m0.vertex_matrix().copy(), m0.bounding_box().diagonal()
+    poly0 = _mesh_polygons(m0)
+    lst = [np.asarray(f, np.uint32) for f in poly0["quad"]] + [np.asarray(f, np.uint32) for f in poly0["triangle"]]
+    ms.add_mesh(pymeshlab.Mesh(P0, lst), mesh_name="same", set_as_current=True)
+    poly = _mesh_polygons(ms.current_mesh())
+    assert sum(map(len, poly.values())) == sum(map(len, poly0.values()))
+    assert flipped_polygons(P0, poly, P0, poly0) == 0
+    assert _far_creases(P0, poly0, P0, poly, diag) < 1e-12
 
 
 def test_suzanne_count_with_wider_feature_angle():

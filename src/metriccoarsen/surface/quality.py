@@ -78,6 +78,38 @@ def flipped_faces(points, faces: dict, ref_points, ref_faces, *, max_deg: float 
     return int((best < np.cos(np.radians(max_deg))).sum())
 
 
+def _newell_normals(points, faces: dict):
+    """Centroids (F, 3) and unit Newell normals (F, 3) of all polygons (triangles first,
+    then quads); a Newell normal is the polygon's vector area, whichever diagonal a
+    host would split a bent quad along."""
+    cen, nrm = [], []
+    for f in faces.values():
+        f = np.asarray(f, np.int64)
+        if len(f):
+            X = points[f]
+            cen.append(X.mean(axis=1))
+            nrm.append(unit(cross3(X, np.roll(X, -1, axis=1)).sum(axis=1)))
+    if not cen:
+        return np.zeros((0, 3)), np.zeros((0, 3))
+    return np.concatenate(cen), np.concatenate(nrm)
+
+
+def flipped_polygons(points, faces: dict, ref_points, ref_faces: dict, *, max_deg: float = 90.0) -> int:
+    """Polygons whose Newell normal differs by more than ``max_deg`` from the Newell
+    normal of each of the 4 reference polygons nearest their centroid (the measure of
+    :func:`flipped_faces` on the polygons themselves, no triangulation chosen)."""
+    from scipy.spatial import cKDTree
+
+    rc, rn = _newell_normals(ref_points, ref_faces)
+    c, n = _newell_normals(points, faces)
+    if len(c) == 0:
+        return 0
+    _, idx = cKDTree(rc).query(c, k=min(4, len(rc)))
+    idx = np.asarray(idx).reshape(len(c), -1)
+    best = np.max(np.einsum("fi,fki->fk", n, rn[idx]), axis=1)
+    return int((best < np.cos(np.radians(max_deg))).sum())
+
+
 def summary(points, faces: dict) -> dict:
     """min_angle_deg, frac_angle_below_10, quad_fraction, nonmanifold_edges, faces."""
     a = min_angles(points, faces)
