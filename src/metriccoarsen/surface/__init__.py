@@ -62,7 +62,9 @@ class SurfaceResult:
     point_data : dict of transferred point arrays
     stats : dict (faces_before, faces_after, triangles, quads, quad_fraction,
         min_angle_deg, frac_angle_below_10, passes, collapses, feature_edges_in,
-        feature_edges_out, time_s, stalled, unfold_moved, unfold_split, folded_faces)
+        feature_edges_out, time_s, stalled, unfold_moved, unfold_split, folded_faces
+        (faces turned more than 90 deg from the input near them, quads under either
+        diagonal split; measured on the quad path, -1 on the triangle path))
     """
 
     points: np.ndarray
@@ -276,7 +278,7 @@ def coarsen_surface(points, faces, *, target_ratio=0.5, target_faces=None, geom_
     parent = np.arange(N0)
     passes = collapses = 0
     stalled = False
-    uinfo = {"moved": 0, "split": 0, "folded_after": 0}
+    uinfo = {"moved": 0, "split": 0, "folded_after": -1}  # -1: not measured (triangle path)
     if has_quads and keep_quads:
         Pc, Q4, T3, f2c, parent, info = coarsen_quads(
             P, fd["quad"], fd["triangle"], target_faces=Ft, tol=tol, preserve_boundary=preserve_boundary,
