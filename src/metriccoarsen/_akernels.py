@@ -443,6 +443,116 @@ def size_tensors3(pts, data, E, ct, out):  # pragma: no cover - compiled
         out[c, 2, 2] = s22 / ct
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _cross_into(a0, a1, a2, b0, b1, b2, v):  # pragma: no cover - compiled
+    """``v[:] = a x b`` in ``np.cross``'s arithmetic (``a1 b2 - a2 b1``, ...)."""
+    v[0] = a1 * b2 - a2 * b1
+    v[1] = a2 * b0 - a0 * b2
+    v[2] = a0 * b1 - a1 * b0
+
+
+@numba.njit(**_JIT)
+def surface_size_tensors(pts, data, E, ct, out):  # pragma: no cover - compiled
+    """Size tensors of surface cells (triangles / quads in 3D) into ``out``.
+
+    pts (N, 3) float64, data (n, nv) int cell nodes (nv = 3 triangles, 4
+    quads), E (ne, 2) int64 local edges, ct = ne / 2 (float) -> out (n, 3, 3)
+    float64, ``out[c] = Tb G2 Tb^T + w_max n n^T`` with
+
+    * n: unit normal, the cross of the edges 0->1, 0->2 (triangle) or of the
+      diagonals 0->2, 1->3 (quad, non-planar ones included); a zero normal
+      (degenerate cell) stays zero;
+    * Tb = [t1 t2] (3, 2): t1 the first edge projected on the tangent plane,
+      normalised (by at least 1e-300), t2 = n x t1;
+    * G2 = (sum_e x2_e x2_e^T) / ct, x2_e = Tb^T x_e the edges in tangent
+      coordinates; w_max its largest eigenvalue (``metric.sym_eigh``'s closed
+      form), the size along the normal is the cell's largest tangent size.
+
+    The operations of ``metric._surface_size_tensor_numpy`` in its order
+    (bit-identical, pinned by tests/test_surface_size_kernel.py); no
+    (n, ne, 3) edge-vector array.
+    """
+    n = data.shape[0]
+    ne = E.shape[0]
+    quad = data.shape[1] == 4
+    nv = np.empty(3)  # unit normal
+    t1 = np.empty(3)
+    t2 = np.empty(3)
+    T = np.empty((3, 2))  # tangent basis as columns
+    x2 = np.empty((ne, 2))  # edges in tangent coordinates
+    G2 = np.empty((2, 2))
+    for c in range(n):
+        # normal: triangle edges from corner 0, or the quad's diagonals
+        i0 = data[c, 0]
+        i1 = data[c, 1]
+        i2 = data[c, 2]
+        if quad:
+            i3 = data[c, 3]
+            _cross_into(pts[i2, 0] - pts[i0, 0], pts[i2, 1] - pts[i0, 1], pts[i2, 2] - pts[i0, 2],
+                        pts[i3, 0] - pts[i1, 0], pts[i3, 1] - pts[i1, 1], pts[i3, 2] - pts[i1, 2], nv)
+        else:
+            _cross_into(pts[i1, 0] - pts[i0, 0], pts[i1, 1] - pts[i0, 1], pts[i1, 2] - pts[i0, 2],
+                        pts[i2, 0] - pts[i0, 0], pts[i2, 1] - pts[i0, 1], pts[i2, 2] - pts[i0, 2], nv)
+        nn = np.sqrt(nv[0] * nv[0] + nv[1] * nv[1] + nv[2] * nv[2])
+        if not nn > 0:  # degenerate cell: the normal stays (0 or NaN) / 1
+            nn = 1.0
+        for i in range(3):
+            nv[i] = nv[i] / nn
+        # t1: the first edge minus its normal component, normalised
+        p = data[c, E[0, 0]]
+        q = data[c, E[0, 1]]
+        y0 = pts[q, 0] - pts[p, 0]
+        y1 = pts[q, 1] - pts[p, 1]
+        y2 = pts[q, 2] - pts[p, 2]
+        s = y0 * nv[0] + y1 * nv[1] + y2 * nv[2]
+        t1[0] = y0 - s * nv[0]
+        t1[1] = y1 - s * nv[1]
+        t1[2] = y2 - s * nv[2]
+        tn = np.sqrt(t1[0] * t1[0] + t1[1] * t1[1] + t1[2] * t1[2])
+        if tn < 1e-300:  # (NaN stays NaN, as np.maximum)
+            tn = 1e-300
+        for i in range(3):
+            t1[i] = t1[i] / tn
+        _cross_into(nv[0], nv[1], nv[2], t1[0], t1[1], t1[2], t2)
+        for i in range(3):
+            T[i, 0] = t1[i]
+            T[i, 1] = t2[i]
+        # edges in tangent coordinates, summed over i from 0.0 (as einsum)
+        for e in range(ne):
+            p = data[c, E[e, 0]]
+            q = data[c, E[e, 1]]
+            y0 = pts[q, 0] - pts[p, 0]
+            y1 = pts[q, 1] - pts[p, 1]
+            y2 = pts[q, 2] - pts[p, 2]
+            for k in range(2):
+                a = 0.0
+                a += y0 * T[0, k]
+                a += y1 * T[1, k]
+                a += y2 * T[2, k]
+                x2[e, k] = a
+        # tangent Gram tensor / C_T, summed over the edges from 0.0
+        for k in range(2):
+            for m in range(2):
+                a = 0.0
+                for e in range(ne):
+                    a += x2[e, k] * x2[e, m]
+                G2[k, m] = a / ct
+        # largest eigenvalue, sym_eigh's closed form m + hypot((a - c) / 2, b)
+        ga = G2[0, 0]
+        gb = 0.5 * (G2[0, 1] + G2[1, 0])
+        gc = G2[1, 1]
+        wmax = 0.5 * (ga + gc) + np.hypot(0.5 * (ga - gc), gb)
+        # G = Tb G2 Tb^T (sum over k, l from 0.0) + (w_max n_i) n_j
+        for i in range(3):
+            wn = wmax * nv[i]
+            for j in range(3):
+                a = 0.0
+                for k in range(2):
+                    for m in range(2):
+                        a += T[i, k] * G2[k, m] * T[j, m]
+                out[c, i, j] = a + wn * nv[j]
+
+
 @numba.njit(**_JIT)
 def cell_eigen3(G, tiny, with_metric=True):  # pragma: no cover - compiled
     """From the cell size tensors G (n, 3, 3): the clamped eigenvalues'

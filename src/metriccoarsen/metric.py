@@ -130,35 +130,29 @@ def _coords(mesh) -> np.ndarray:
 
 
 def _cell_size_tensors(mesh) -> np.ndarray:
-    """G_T = M_T^-1 = (sum x_e x_e^T) / C_T per cell: (n_cells, d, d) float64."""
+    """G_T = M_T^-1 = (sum x_e x_e^T) / C_T per cell: (n_cells, d, d) float64.
+
+    Surface cells (triangles / quads of a 3D surface) get the tangent tensor
+    plus the normal direction (:func:`metriccoarsen._akernels.surface_size_tensors`).
+    """
     d = metric_dim(mesh)
     pts = _coords(mesh)
-    if d in (2, 3) and all(b.dim == d for b in mesh.cells):
-        # volume cells (3D) / planar cells (2D): one compiled pass per block
-        # straight into the result (no (n, ne, d) edge vectors, no concatenation)
-        kern = K.size_tensors3 if d == 3 else K.size_tensors2
-        out = np.empty((sum(len(b) for b in mesh.cells), d, d))
-        o = 0
-        for b in mesh.cells:
-            e = C.EDGES[b.type]
-            kern(pts, np.ascontiguousarray(b.data), np.ascontiguousarray(e, dtype=np.int64),
-                 float(len(e) / b.dim), out[o : o + len(b)])
-            o += len(b)
-        return out
-    out = []
+    # volume cells (3D), planar cells (2D) and surface cells (2D cells in 3D):
+    # one compiled pass per block straight into the result (no (n, ne, d)
+    # edge vectors, no concatenation)
+    kerns = {(3, 3): K.size_tensors3, (2, 2): K.size_tensors2, (3, 2): K.surface_size_tensors}
+    out = np.empty((sum(len(b) for b in mesh.cells), d, d))
+    o = 0
     for b in mesh.cells:
-        if not len(b):
-            out.append(np.zeros((0, d, d)))
-            continue
-        e = C.EDGES[b.type]
-        x = K.edge_vectors(pts, np.ascontiguousarray(b.data, dtype=np.int64),
-                           np.ascontiguousarray(e, dtype=np.int64))  # (n, ne, gd)
-        if d == 3 and b.dim == 2:
-            out.append(_surface_size_tensor(b, pts, x))
-            continue
-        S = _outer_sum(x)
-        out.append(S / (len(e) / b.dim))  # C_T = n_edges / d
-    return np.concatenate(out) if len(out) > 1 else out[0]
+        e = np.ascontiguousarray(C.EDGES[b.type], dtype=np.int64)
+        kern = kerns.get((d, b.dim))
+        if kern is not None:
+            kern(pts, np.ascontiguousarray(b.data), e, float(len(e) / b.dim), out[o : o + len(b)])
+        elif len(b):  # other cells (e.g. lines): plain edge sum
+            x = K.edge_vectors(pts, np.ascontiguousarray(b.data, dtype=np.int64), e)  # (n, ne, d)
+            out[o : o + len(b)] = _outer_sum(x) / (len(e) / b.dim)  # C_T = n_edges / dim
+        o += len(b)
+    return out
 
 
 def _outer_sum(x: np.ndarray) -> np.ndarray:
@@ -173,9 +167,15 @@ def _outer_sum(x: np.ndarray) -> np.ndarray:
     return S
 
 
-def _surface_size_tensor(b, pts, x) -> np.ndarray:
+def _surface_size_tensor_numpy(b, pts, x) -> np.ndarray:
     """Size tensor of surface cells: tangent-plane tensor plus the normal
-    direction at the cell's largest tangent size (eigenvalue 1 / h_max^2)."""
+    direction at the cell's largest tangent size (eigenvalue 1 / h_max^2).
+
+    The reference (numpy) formulation of
+    :func:`metriccoarsen._akernels.surface_size_tensors`, kept for the tests:
+    b a surface cell block, pts (N, 3), x (n, ne, 3) its edge vectors
+    (``K.edge_vectors``) -> (n, 3, 3).
+    """
     p = pts[b.data]
     if b.type == "triangle":
         n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
