@@ -13,7 +13,7 @@ from metriccoarsen_meshlab.filter import hausdorff  # noqa: E402
 
 from metriccoarsen.surface._topo import min_angles_deg  # noqa: E402
 from metriccoarsen.surface import normalize_faces  # noqa: E402
-from metriccoarsen.surface.quality import flipped_faces, flipped_polygons, nonmanifold_edges  # noqa: E402
+from metriccoarsen.surface.quality import flipped_faces, flipped_polygons, newell_normals, nonmanifold_edges  # noqa: E402
 
 pytestmark = pytest.mark.shared
 
@@ -32,13 +32,6 @@ def _mesh_polygons(m):
     return normalize_faces(_polygons(m), m.vertex_number())
 
 
-def _polygon_normals(P, F):
-    """Unit Newell normals (F, 3) of polygons F (F, k): no diagonal chosen."""
-    X = P[F]
-    n = np.cross(X, np.roll(X, -1, axis=1)).sum(axis=1)
-    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
-
-
 def _polygon_feature_segments(P, faces, angle):
     """End points (K, 3), (K, 3) of the feature edges of a polygon mesh: edges of one
     polygon or of more than two, and edges whose two polygons' normals differ by more
@@ -47,16 +40,16 @@ def _polygon_feature_segments(P, faces, angle):
     a file or handed over (measured on Suzanne: the unchanged mesh handed back then has
     input creases up to 0.025 x diagonal from a detected crease and 4 flipped triangles)."""
     n = len(P)
-    e, fid, N = [], [], []
+    e, fid = [], []
     off = 0
-    for F in faces.values():
+    for F in faces.values():  # same order as newell_normals
         F = np.asarray(F, np.int64)
         if len(F):
             e.append(np.stack([F, np.roll(F, -1, axis=1)], axis=2).reshape(-1, 2))
             fid.append(np.repeat(np.arange(len(F)) + off, F.shape[1]))
-            N.append(_polygon_normals(P, F))
             off += len(F)
-    e, fid, N = np.concatenate(e), np.concatenate(fid), np.concatenate(N)
+    e, fid = np.concatenate(e), np.concatenate(fid)
+    N = newell_normals(P, faces)[1]
     k = np.minimum(e[:, 0], e[:, 1]) * n + np.maximum(e[:, 0], e[:, 1])
     o = np.argsort(k, kind="stable")
     k, fid = k[o], fid[o]

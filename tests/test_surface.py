@@ -232,8 +232,8 @@ def test_suzanne_default_feature_angle_quad_dominant_on_target():
     fin = normalize_faces(F, len(P))
     # no face turns more than 90 deg from the input near it, whichever diagonal splits
     # an output quad and whichever splits an input quad (the host chooses): before the
-    # unfold step 4 did under (0, 2) splits (eye sockets); it moves 10 points and
-    # splits 3 quads, and the count stays within 5 %
+    # unfold step 4 did under (0, 2) splits (eye sockets); it moves 9 points and
+    # splits 4 quads (262 faces: the count stays within 5 %, at its edge)
     assert st["folded_faces"] == 0 and st["unfold_split"] <= 5
     for qin in (fin["quad"], fin["quad"][:, [1, 2, 3, 0]]):
         ref = triangulate({"triangle": fin["triangle"], "quad": qin})

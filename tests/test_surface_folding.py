@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from metriccoarsen.surface.folding import _Reference, folded_faces, unfold
 
@@ -74,12 +75,60 @@ def test_free_point_dragged_across_neighbours_is_relaxed_back():
 
 
 def test_nothing_to_do_leaves_mesh_unchanged():
+    # the screen (corner normals against the input normals at the parents) passes:
+    # nothing is measured, reported as -1
     P0, Q = _quad_grid(4)
     e = np.zeros((0, 3), np.int64)
     ids = np.arange(len(P0))
     Pn, q, t, info = unfold(P0, Q, e, P0, e, Q, np.ones(len(P0), bool), ids)
-    assert info == {"folded_before": 0, "moved": 0, "split": 0, "folded_after": 0}
+    assert info == {"folded_before": -1, "moved": 0, "split": 0, "folded_after": -1}
     assert np.array_equal(Pn, P0) and np.array_equal(q, Q) and len(t) == 0
+
+
+def _tri_grid_half(n):
+    """The quad grid with its left half split into triangles (0-2 diagonals)."""
+    P, Q = _quad_grid(n)
+    left = (np.arange(len(Q)) // n) < n // 2  # quads with i < n / 2 (x < 0.5)
+    T = np.concatenate([Q[left][:, [0, 1, 2]], Q[left][:, [0, 2, 3]]])
+    return P, Q[~left], T
+
+
+def test_two_neighbouring_points_on_a_mixed_mesh_are_relaxed_in_turn():
+    # two adjacent free points, one on the triangle half, one on the seam with the quad
+    # half, dragged 1.6 cells apart so that faces around them fold; they share faces, so
+    # a round moves at most one of them
+    n = 8
+    P0, Q, T = _tri_grid_half(n)
+    a, b = 3 * (n + 1) + 4, 4 * (n + 1) + 4  # x = 0.375 (triangles) and x = 0.5 (seam), y = 0.5
+    P = P0.copy()
+    P[a] += [0.0, 0.2, 0.0]
+    P[b] += [0.0, -0.2, 0.0]
+    movable = np.zeros(len(P), bool)
+    movable[[a, b]] = True
+    ids = np.arange(len(P))
+    Pn, q, t, info = unfold(P, Q, T, P0, T, Q, movable, ids)
+    assert info["folded_before"] > 0 and info["folded_after"] == 0
+    assert info["moved"] >= 2 and info["split"] == 0
+    # moves stop once nothing folds: each point within a quarter of a cell (0.125) of its
+    # grid position (the centroid of neighbours that have moved too)
+    assert np.linalg.norm(Pn[[a, b]] - P0[[a, b]], axis=1).max() < 0.25 * 0.125
+    assert len(q) == len(Q) and len(t) == len(T)
+    for F in [t] + [q[:, c] for c in ([0, 1, 2], [0, 2, 3], [1, 2, 3], [1, 3, 0])]:
+        assert (_normals_z(Pn, F) > 0).all()
+
+
+def test_no_split_along_a_diagonal_that_is_already_an_edge():
+    # the reflex quad of the first test, plus a triangle on its good diagonal 0-2 (a
+    # flap): splitting would give edge 0-2 a third face, so the quad stays, counted
+    P0 = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0.5, 0.5, 1.0]], float)
+    P = P0.copy()
+    P[2] = [0.2, 0.2, 0.0]
+    quad = np.array([[0, 1, 2, 3]])
+    flap = np.array([[0, 2, 4]])
+    Pn, q, t, info = unfold(P, quad, flap, P0, np.zeros((0, 3), np.int64), quad, np.zeros(5, bool),
+                            np.arange(5))
+    assert info["split"] == 0 and len(q) == 1 and np.array_equal(t, flap)
+    assert info["folded_after"] >= 1
 
 
 def test_reference_needs_both_splits_of_a_bent_input_quad():
@@ -100,3 +149,24 @@ def test_reference_needs_both_splits_of_a_bent_input_quad():
     n03 = np.cross(X3[1] - X3[0], X3[2] - X3[0])
     n03 /= np.linalg.norm(n03)
     assert np.isclose(ref.best_cos(P0, t)[0], max(n @ n02, n @ n03))
+
+
+def test_flipped_polygons_counts_reversed_polygons_whatever_the_split():
+    from metriccoarsen.surface.quality import flipped_polygons
+
+    P0, Q = _quad_grid(4)
+    faces0 = {"quad": Q}
+    assert flipped_polygons(P0, faces0, P0, faces0) == 0
+    # three quads reversed, and the same quads given as triangles of either split
+    R = Q.copy()
+    R[[0, 5, 9]] = R[[0, 5, 9], ::-1]
+    assert flipped_polygons(P0, {"quad": R}, P0, faces0) == 3
+    tri = np.concatenate([R[:, [0, 1, 2]], R[:, [0, 2, 3]]])
+    assert flipped_polygons(P0, {"triangle": tri}, P0, faces0) == 6
+    # a bent quad (one corner lifted by 2 cells): its Newell normal still faces up
+    P = P0.copy()
+    P[6, 2] = 0.5
+    assert flipped_polygons(P, faces0, P0, faces0) == 0
+    assert flipped_polygons(P0, {"quad": np.zeros((0, 4), np.int64)}, P0, faces0) == 0
+    with pytest.raises(ValueError, match="no faces"):
+        flipped_polygons(P0, faces0, P0, {"quad": np.zeros((0, 4), np.int64)})

@@ -64,7 +64,8 @@ class SurfaceResult:
         min_angle_deg, frac_angle_below_10, passes, collapses, feature_edges_in,
         feature_edges_out, time_s, stalled, unfold_moved, unfold_split, folded_faces
         (faces turned more than 90 deg from the input near them, quads under either
-        diagonal split; measured on the quad path, -1 on the triangle path))
+        diagonal split, left after the repair; -1: not measured, i.e. the triangle
+        path, or no face more than 45 deg from the input normals at its corners))
     """
 
     points: np.ndarray

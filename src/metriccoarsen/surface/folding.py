@@ -16,14 +16,22 @@ compares the result with the *input* surface instead:
 Repair (:func:`unfold`):
 
 1. *relaxation rounds*: each free point (no feature edge, not locked) of a
-   folding face moves to the centroid of its polygon neighbours, projected onto
-   the plane of the input face nearest to that centroid, by a full, half or
-   quarter step. The points moved in one round share no face (one Luby round
-   on hashed ranks), so each face sees at most one move; a move is kept only
-   when its star then has fewer folding triangles and none that did not fold
-   before.
+   folding face moves a full, half or quarter step towards the centroid of its
+   polygon neighbours, then onto the plane of the input face (under the 0-2
+   split of input quads) whose centroid is nearest. The points moved in one
+   round share no face (one Luby round on hashed ranks), so each face sees at
+   most one move; a move is kept only when its star then has fewer folding
+   triangles, none that did not fold before, and no corner triangle whose
+   smallest angle falls below ``min(before, 10 deg)``.
 2. a quad that still folds under one split but not under the other becomes the
-   two triangles of the good split (the face count grows by one per quad).
+   two triangles of the good split (the face count grows by one per quad),
+   unless that diagonal is already an edge (a third face on it).
+
+Folds can remain: a face whose corners are all feature or locked points cannot
+be relaxed (measured on Suzanne at 30 %: 6 such triangles), and the count is
+reported. The measure is the nearest-centroid one, so on thin parts (two
+sheets closer than the face size) a face can count as folding when all its
+nearest input faces are on the other sheet.
 """
 
 from __future__ import annotations
@@ -35,6 +43,7 @@ from ._topo import unit
 
 _CORNER_TRIS = ((0, 1, 2), (0, 2, 3), (1, 2, 3), (1, 3, 0))  # split 0-2: rows 0, 1; split 1-3: rows 2, 3
 _STEPS = (1.0, 0.5, 0.25)
+_ANGLE_FLOOR = np.sin(np.radians(10.0))  # moves never push a corner triangle below min(before, 10 deg)
 
 
 class _Reference:
@@ -106,12 +115,23 @@ def folded_faces(P, quads, tris, ref: _Reference, max_deg=90.0):
 
 def _polygon_edges(quads, tris):
     """Directed polygon edges both ways: (2E,) from, (2E,) to."""
-    rows = []
-    for F in (np.asarray(quads, np.int64).reshape(-1, 4), np.asarray(tris, np.int64).reshape(-1, 3)):
-        if len(F):
-            rows.append(np.stack([F, np.roll(F, -1, axis=1)], axis=2).reshape(-1, 2))
-    e = np.unique(np.sort(np.concatenate(rows), axis=1), axis=0)
+    from .quality import polygon_edges
+
+    e, _ = polygon_edges({"quad": quads, "triangle": tris})
     return np.concatenate([e[:, 0], e[:, 1]]), np.concatenate([e[:, 1], e[:, 0]])
+
+
+def _sin_min_angle(P, T):
+    """(F,) sine of the smallest angle of triangles T (F, 3) (0 for degenerate ones)."""
+    X = P[T]
+    e = [X[:, 1] - X[:, 0], X[:, 2] - X[:, 1], X[:, 0] - X[:, 2]]
+    l2 = [np.einsum("fi,fi->f", v, v) for v in e]
+    a2 = np.einsum("fi,fi->f", *(2 * [cross3(e[0], e[2])]))  # (2 x area)^2
+    # the smallest angle is opposite the shortest edge: sin = 2A / (product of the other two)
+    o = np.argmin(np.stack(l2, axis=1), axis=1)
+    L = np.stack(l2, axis=1)
+    prod = np.prod(L, axis=1) / np.maximum(np.take_along_axis(L, o[:, None], axis=1)[:, 0], 1e-300)
+    return np.sqrt(a2 / np.maximum(prod, 1e-300))
 
 
 def _neighbour_centroids(P, a, b):
@@ -122,9 +142,10 @@ def _neighbour_centroids(P, a, b):
 
 
 def _vertex_normals(P, tris, quads, at):
-    """(N, 3) unit area-weighted normals of the input points ``at`` (M,) (zero
-    elsewhere); a quad counts through the cross product of its diagonals, i.e.
-    twice its vector area. Only the faces touching those points are summed."""
+    """(N, 3) unit area-weighted normals of the input points ``at`` (M,); a quad
+    counts through the cross product of its diagonals, i.e. twice its vector area.
+    Only the faces touching those points are summed, so the other rows are partial
+    sums (zero or not): use the rows of ``at`` only."""
     need = np.zeros(len(P), bool)
     need[at] = True
     acc = np.zeros((len(P), 3))
@@ -172,9 +193,10 @@ def unfold(P, quads, tris, ref_points, ref_tris, ref_quads, movable, point_paren
 
     Returns
     -------
-    P (n, 3), quads (F4', 4), tris (F3', 3), info dict: folded_before, moved, split,
-    folded_after (folding triangles, quad corner triangles of the drawn splits
-    included: a quad left folding under both splits counts once)
+    P (n, 3), quads (F4', 4), tris (F3', 3), info dict: moved (points), split (quads),
+    folded_before, folded_after (faces: a triangle that folds, a quad that folds
+    under at least one split before / under both, or under one that could not be
+    split, after; -1 for both when the screen passed and nothing was measured)
     """
     P = np.array(P, np.float64, copy=True)
     quads = np.asarray(quads, np.int64).reshape(-1, 4)
@@ -182,17 +204,18 @@ def unfold(P, quads, tris, ref_points, ref_tris, ref_quads, movable, point_paren
     P0 = np.asarray(ref_points, np.float64)
     rt = np.asarray(ref_tris, np.int64).reshape(-1, 3)
     rq = np.asarray(ref_quads, np.int64).reshape(-1, 4)
-    info = {"folded_before": 0, "moved": 0, "split": 0, "folded_after": 0}
+    info = {"folded_before": -1, "moved": 0, "split": 0, "folded_after": -1}
     S = _sub_tris(quads, tris)
-    n = len(P)
+    n, F3 = len(P), len(tris)
+    if len(S) == 0:
+        return P, quads, tris, info
     # screen: corner triangles against the input normals at their corners' parents
     par = np.asarray(point_parent, np.int64)
     VN = _vertex_normals(P0, rt, rq, par)
     X = P[S]
     nu = unit(cross3(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0]))
     c_min = np.einsum("fi,fki->fk", nu, VN[par[S]]).min(axis=1)
-    sus = c_min < np.cos(np.radians(screen_deg))
-    if not sus.any():
+    if not (c_min < np.cos(np.radians(screen_deg))).any():
         return P, quads, tris, info
     # something looks turned: measure every face against the whole input (on thin parts,
     # Suzanne's ears, the input faces nearest a face can be those of the other side
@@ -200,7 +223,7 @@ def unfold(P, quads, tris, ref_points, ref_tris, ref_quads, movable, point_paren
     ref = _Reference(P0, rt, rq)
     cmax = np.cos(np.radians(max_deg))
     bad = ref.best_cos(P, S) < cmax
-    info["folded_before"] = int(bad.sum())
+    info["folded_before"] = int(bad[:F3].sum() + bad[F3:].reshape(-1, 4).any(axis=1).sum())
     ea, eb = _polygon_edges(quads, tris)
     step = 0
     fails = 0
@@ -220,33 +243,50 @@ def unfold(P, quads, tris, ref_points, ref_tris, ref_quads, movable, point_paren
         owner[ids] = np.arange(len(ids))
         o = owner[S].max(axis=1)
         hit = np.flatnonzero(o >= 0)
+        oh = o[hit]
         Pn = P.copy()
         Pn[ids] = X
         bad_new = ref.best_cos(Pn, S[hit]) < cmax
         was = bad[hit]
-        fixed = np.bincount(o[hit], weights=(was & ~bad_new).astype(float), minlength=len(ids))
-        broke = np.bincount(o[hit], weights=(~was & bad_new).astype(float), minlength=len(ids))
-        acc = (broke == 0) & (fixed > 0)
+        fixed = np.bincount(oh, weights=(was & ~bad_new).astype(float), minlength=len(ids))
+        broke = np.bincount(oh, weights=(~was & bad_new).astype(float), minlength=len(ids))
+        # smallest angle of each star, before and after (per moved point)
+        s_before = np.full(len(ids), np.inf)
+        s_after = np.full(len(ids), np.inf)
+        np.minimum.at(s_before, oh, _sin_min_angle(P, S[hit]))
+        np.minimum.at(s_after, oh, _sin_min_angle(Pn, S[hit]))
+        shape_ok = s_after >= np.minimum(s_before, _ANGLE_FLOOR) * (1.0 - 1e-9)
+        acc = (broke == 0) & (fixed > 0) & shape_ok
         if acc.any():
             P[ids[acc]] = X[acc]
-            keep = acc[o[hit]]
+            keep = acc[oh]
             bad[hit[keep]] = bad_new[keep]
             info["moved"] += int(acc.sum())
             fails = 0
+            step = 0
         else:
             fails += 1
             step = (step + 1) % len(_STEPS)
-    F3 = len(tris)
     bq = bad[F3:].reshape(-1, 4)
     b02, b13 = bq[:, 0] | bq[:, 1], bq[:, 2] | bq[:, 3]
     split = b02 ^ b13  # folds under exactly one split: keep the other as two triangles
+    if split.any():
+        # not when the good diagonal is already an edge (it would get a third face)
+        diag_a = np.where(b02, quads[:, 1], quads[:, 0])
+        diag_b = np.where(b02, quads[:, 3], quads[:, 2])
+        e_a, e_b = ea[ea < eb], eb[ea < eb]
+        keys = np.sort(e_a * n + e_b)
+        dk = np.minimum(diag_a, diag_b) * n + np.maximum(diag_a, diag_b)
+        pos = np.minimum(np.searchsorted(keys, dk), max(len(keys) - 1, 0))
+        split &= ~((keys[pos] == dk) if len(keys) else np.zeros(len(dk), bool))
     if split.any():
         q = quads[split]
         g02 = ~b02[split]
         t1 = np.where(g02[:, None], q[:, [0, 1, 2]], q[:, [1, 2, 3]])
         t2 = np.where(g02[:, None], q[:, [0, 2, 3]], q[:, [1, 3, 0]])
         tris = np.concatenate([tris, t1, t2])
-        quads = quads[~split]
         info["split"] = int(split.sum())
-    info["folded_after"] = int(bad[:F3].sum() + (b02 & b13).sum())
+    info["folded_after"] = int(bad[:F3].sum() + ((b02 | b13) & ~split).sum())
+    if split.any():
+        quads = quads[~split]
     return P, quads, tris, info

@@ -60,25 +60,34 @@ def nonmanifold_edges(faces: dict) -> int:
     return int((c > 2).sum())
 
 
+def _nearest_best_cos(c, n, rc, rn, k=4):
+    """(F,) largest cosine between unit normals n (F, 3) and the unit normals rn of the
+    k reference faces whose centroids rc are nearest the centroids c (F, 3)."""
+    from scipy.spatial import cKDTree
+
+    if len(rc) == 0:
+        raise ValueError("the reference surface has no faces")
+    _, idx = cKDTree(rc).query(c, k=min(k, len(rc)))
+    idx = np.asarray(idx).reshape(len(c), -1)
+    return np.max(np.einsum("fi,fki->fk", n, rn[idx]), axis=1)
+
+
 def flipped_faces(points, faces: dict, ref_points, ref_faces, *, max_deg: float = 90.0) -> int:
     """Faces whose normal differs by more than ``max_deg`` from the normal of the
     closest face of the reference (fine) surface at their centroid (needs scipy only:
     nearest reference face centroid)."""
-    from scipy.spatial import cKDTree
-
     tri = triangulate(faces)
+    if len(tri) == 0:
+        return 0
     rt = np.asarray(ref_faces)
     rc = ref_points[rt].mean(axis=1)
     rn = unit(cross3(ref_points[rt[:, 1]] - ref_points[rt[:, 0]], ref_points[rt[:, 2]] - ref_points[rt[:, 0]]))
     c = points[tri].mean(axis=1)
     n = unit(cross3(points[tri[:, 1]] - points[tri[:, 0]], points[tri[:, 2]] - points[tri[:, 0]]))
-    _, idx = cKDTree(rc).query(c, k=min(4, len(rc)))
-    idx = np.atleast_2d(idx.T).T
-    best = np.max(np.einsum("fi,fki->fk", n, rn[idx]), axis=1)
-    return int((best < np.cos(np.radians(max_deg))).sum())
+    return int((_nearest_best_cos(c, n, rc, rn) < np.cos(np.radians(max_deg))).sum())
 
 
-def _newell_normals(points, faces: dict):
+def newell_normals(points, faces: dict):
     """Centroids (F, 3) and unit Newell normals (F, 3) of all polygons (triangles first,
     then quads); a Newell normal is the polygon's vector area, whichever diagonal a
     host would split a bent quad along."""
@@ -97,17 +106,13 @@ def _newell_normals(points, faces: dict):
 def flipped_polygons(points, faces: dict, ref_points, ref_faces: dict, *, max_deg: float = 90.0) -> int:
     """Polygons whose Newell normal differs by more than ``max_deg`` from the Newell
     normal of each of the 4 reference polygons nearest their centroid (the measure of
-    :func:`flipped_faces` on the polygons themselves, no triangulation chosen)."""
-    from scipy.spatial import cKDTree
-
-    rc, rn = _newell_normals(ref_points, ref_faces)
-    c, n = _newell_normals(points, faces)
+    :func:`flipped_faces` on the polygons themselves, no triangulation chosen).
+    Raises ValueError when the reference has no faces."""
+    rc, rn = newell_normals(ref_points, ref_faces)
+    c, n = newell_normals(points, faces)
     if len(c) == 0:
         return 0
-    _, idx = cKDTree(rc).query(c, k=min(4, len(rc)))
-    idx = np.asarray(idx).reshape(len(c), -1)
-    best = np.max(np.einsum("fi,fki->fk", n, rn[idx]), axis=1)
-    return int((best < np.cos(np.radians(max_deg))).sum())
+    return int((_nearest_best_cos(c, n, rc, rn) < np.cos(np.radians(max_deg))).sum())
 
 
 def summary(points, faces: dict) -> dict:
