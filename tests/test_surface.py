@@ -152,6 +152,25 @@ def test_quads_grid_stays_quad_dominant():
     assert nonmanifold_edges(res.faces) == 0
 
 
+def test_half_triangulated_grid_keeps_quads_in_its_quad_half():
+    # a 16 x 16 grid whose left half is split into triangles (128 quads + 256 triangles):
+    # both parts are coarsened in proportion (taking the cheap flat chords first used to
+    # remove every quad: 0 quads at 50 %, smallest angle 0.4 deg)
+    P, Q = grid(16, quads=True)
+    left = P[Q].mean(axis=1)[:, 0] < 0.5
+    T = np.concatenate([Q[left][:, [0, 1, 2]], Q[left][:, [0, 2, 3]]])
+    for ratio, quads_min in ((0.5, 30), (0.3, 10)):
+        res = coarsen_surface(P, {"quad": Q[~left], "triangle": T}, target_ratio=ratio)
+        st = res.stats
+        assert abs(st["faces_after"] - st["target_faces"]) <= 0.05 * st["target_faces"]
+        # measured: 48 and 18 quads, smallest angle 14.0 and 8.1 deg
+        assert st["quads"] >= quads_min
+        assert st["min_angle_deg"] > 5.0
+        assert nonmanifold_edges(res.faces) == 0
+        quad_x = res.points[res.faces["quad"]].mean(axis=1)[:, 0]
+        assert (quad_x > 0.45).all()  # the quads stay where the quads were
+
+
 def test_faces_as_list_and_dict():
     P, Q = grid(4, quads=True)
     lst = [list(q) for q in Q[:-1]] + [[Q[-1, 0], Q[-1, 1], Q[-1, 2]], [Q[-1, 0], Q[-1, 2], Q[-1, 3]]]

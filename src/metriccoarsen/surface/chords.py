@@ -971,17 +971,42 @@ def coarsen_quads(points, quads, tris, *, target_faces, tol, preserve_boundary=T
                 corners=int(lock.sum()), stalled=False)
     maxn = max_normal_deg
     relaxed = 0
+    # A mesh with a large triangle part (>= 25 % of the faces) is coarsened in both
+    # parts in proportion to their face counts: chords are the cheapest operators on
+    # flat quads, and taking them first removed every quad of a grid half split into
+    # triangles (16 x 16 grid, 50 %: 0 quads and a 0.4 deg triangle; shared: 44 quads,
+    # 8.1 deg). On quad-dominant meshes (Suzanne: 7 % triangles) the quad operators go
+    # first and the triangles when they stall, as before (sharing there cost 4-16 faces
+    # over the target).
+    share = len(tris) >= 0.25 * (len(tris) + len(quads))
     for it in range(max_passes):
         need = st.n_faces - target_faces
         if need <= 0:
             break
-        rem, ng, smallest = chord_pass(st, need, qscale=qscale, h2=h2, shape_weight=shape_weight, maxn_deg=maxn,
-                                       pool_frac=chord_pool)
-        if rem:
-            info["chords"] += ng
-        else:
-            rem, ng = diagonal_pass(st, need, qscale=qscale, h2=h2, shape_weight=shape_weight, maxn_deg=maxn)
-            info["diagonals"] += ng
+        F4, F3 = len(st.quads), len(st.tris)
+        need_t = int(round(need * F3 / (F3 + F4))) if share and F4 and F3 >= 2 else 0
+        rem = ng = 0
+        if need - need_t > 0:
+            rem, ng, smallest = chord_pass(st, need - need_t, qscale=qscale, h2=h2, shape_weight=shape_weight,
+                                           maxn_deg=maxn, pool_frac=chord_pool)
+            if rem:
+                info["chords"] += ng
+            else:
+                rem, ng = diagonal_pass(st, need - need_t, qscale=qscale, h2=h2, shape_weight=shape_weight,
+                                        maxn_deg=maxn)
+                info["diagonals"] += ng
+        if need_t > 1:
+            rt, nt = tri_edge_pass(st, need_t, qscale=qscale, h2=h2, shape_weight=shape_weight, maxn_deg=maxn)
+            info["tri_edges"] = info.get("tri_edges", 0) + nt
+            rem, ng = rem + rt, ng + nt
+        if rem == 0 and need_t:
+            rem, ng, smallest = chord_pass(st, need, qscale=qscale, h2=h2, shape_weight=shape_weight, maxn_deg=maxn,
+                                           pool_frac=chord_pool)
+            if rem:
+                info["chords"] += ng
+            else:
+                rem, ng = diagonal_pass(st, need, qscale=qscale, h2=h2, shape_weight=shape_weight, maxn_deg=maxn)
+                info["diagonals"] += ng
         if rem == 0:
             rem, ng = tri_edge_pass(st, need, qscale=qscale, h2=h2, shape_weight=shape_weight, maxn_deg=maxn)
             info["tri_edges"] = info.get("tri_edges", 0) + ng
