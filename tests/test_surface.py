@@ -171,6 +171,17 @@ def test_half_triangulated_grid_keeps_quads_in_its_quad_half():
         assert (quad_x > 0.45).all()  # the quads stay where the quads were
 
 
+def test_quad_path_stall_warns_with_the_final_counts():
+    # every grid edge a user feature edge: every point is a corner, nothing may move
+    P, Q = grid(8, quads=True)
+    e, _ = polygon_edges({"quad": Q})
+    with pytest.warns(RuntimeWarning, match=r"stopped at 64 faces \(target 32\)") as rec:
+        res = coarsen_surface(P, Q, target_ratio=0.5, feature_edges=e)
+    assert sum("stopped at" in str(w.message) for w in rec) == 1  # not the fallback's own
+    assert res.stats["stalled"] and res.stats["faces_after"] == 64 and res.stats["quads"] == 64
+    assert np.array_equal(res.points, P[res.point_parent])  # no point moved
+
+
 def test_faces_as_list_and_dict():
     P, Q = grid(4, quads=True)
     lst = [list(q) for q in Q[:-1]] + [[Q[-1, 0], Q[-1, 1], Q[-1, 2]], [Q[-1, 0], Q[-1, 2], Q[-1, 3]]]

@@ -291,15 +291,16 @@ def coarsen_surface(points, faces, *, target_ratio=0.5, target_faces=None, geom_
         locked_out = info["locked"]
         if len(Q4) + len(T3) > 1.05 * Ft:
             # the quad operators stalled (features): finish on triangles, then recombine
-            Pc, faces_out, m2, par2, feat_out, inf2 = _finish_on_triangles(
-                Pc, Q4, T3, Ft, feat_out, info["locked"], opts, progress)
+            with warnings.catch_warnings():  # its triangle counts are not the user's: warned below
+                warnings.filterwarnings("ignore", message="surface coarsening stopped at", category=RuntimeWarning)
+                Pc, faces_out, m2, par2, feat_out, inf2 = _finish_on_triangles(
+                    Pc, Q4, T3, Ft, feat_out, info["locked"], opts, progress)
             f2c = np.where(f2c >= 0, m2[np.maximum(f2c, 0)], -1)
             parent = parent[par2]
             passes += inf2["passes"]
             collapses += inf2["collapses"]
             info = dict(info, stalled=inf2["stalled"])
             locked_out = inf2["locked"]
-        stalled = info["stalled"] and len(faces_out["quad"]) + len(faces_out["triangle"]) > 1.05 * Ft
         # faces folding against the input (checked under both splits of every quad, output
         # and input): relax their free points, then split quads folding under one split.
         # Quad path only: the triangle engine checks every step against the faces before
@@ -310,6 +311,12 @@ def coarsen_surface(points, faces, *, target_ratio=0.5, target_faces=None, geom_
         Pc, q4, t3, uinfo = unfold(Pc, faces_out["quad"], faces_out["triangle"], P, fd["triangle"], fd["quad"],
                                    movable, parent)
         faces_out = {"triangle": t3, "quad": q4}
+        nf = len(q4) + len(t3)
+        stalled = nf > 1.05 * Ft
+        if stalled:
+            warnings.warn(f"surface coarsening stopped at {nf} faces (target {Ft}): no further valid collapse"
+                          + (f" ({uinfo['split']} folding quads split into triangle pairs)" if uinfo["split"] else ""),
+                          RuntimeWarning, stacklevel=2)
     else:
         Pc, Tc, f2c, parent, info = coarsen_triangles(P, tris, options=opts(Ft), extra_feature_edges=fe,
                                                       progress=progress)
