@@ -46,7 +46,7 @@ def test_quad_folding_under_one_split_becomes_two_triangles():
     P[2] = [0.2, 0.2, 0.0]
     Pn, q, t, info = unfold(P, np.array([[0, 1, 2, 3]]), np.zeros((0, 3), np.int64), P0,
                             np.zeros((0, 3), np.int64), np.array([[0, 1, 2, 3]]), np.zeros(4, bool), np.arange(4))
-    assert info == {"folded_before": 1, "moved": 0, "split": 1, "folded_after": 0}
+    assert info == {"folded_before": 1, "moved": 0, "split": 1, "folded_after": 0, "paired": 0}
     assert len(q) == 0
     assert sorted(map(tuple, t.tolist())) == [(0, 1, 2), (0, 2, 3)]
     assert (_normals_z(Pn, t) > 0).all()
@@ -81,7 +81,7 @@ def test_nothing_to_do_leaves_mesh_unchanged():
     e = np.zeros((0, 3), np.int64)
     ids = np.arange(len(P0))
     Pn, q, t, info = unfold(P0, Q, e, P0, e, Q, np.ones(len(P0), bool), ids)
-    assert info == {"folded_before": -1, "moved": 0, "split": 0, "folded_after": -1}
+    assert info == {"folded_before": -1, "moved": 0, "split": 0, "folded_after": -1, "paired": 0}
     assert np.array_equal(Pn, P0) and np.array_equal(q, Q) and len(t) == 0
 
 
@@ -170,3 +170,32 @@ def test_flipped_polygons_counts_reversed_polygons_whatever_the_split():
     assert flipped_polygons(P0, {"quad": np.zeros((0, 4), np.int64)}, P0, faces0) == 0
     with pytest.raises(ValueError, match="no faces"):
         flipped_polygons(P0, faces0, P0, {"quad": np.zeros((0, 4), np.int64)})
+
+
+def test_split_triangles_pair_with_neighbours_when_over_the_target():
+    # left square a quad bent at corner 3 (pulled to (0.8, 0.2)): split 0-2 folds, so it
+    # becomes (1, 4, 3) + (1, 3, 0); right square two triangles. Over the target, the
+    # best pair is merged: the right square itself; with its diagonal 1-5 a feature edge,
+    # (1, 4, 3) + (1, 5, 4) into the convex quad 3-1-5-4 (corners 121, 90, 45, 104 deg);
+    # with 1-4 a feature edge too, nothing (1-3 was just split: never merged back)
+    P0 = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [0, 1, 0], [1, 1, 0], [2, 1, 0]], float)
+    quad = np.array([[0, 1, 4, 3]])
+    tris = np.array([[1, 2, 5], [1, 5, 4]])
+    P = P0.copy()
+    P[3] = [0.8, 0.2, 0.0]
+    args = (P, quad, tris, P0, tris, quad, np.zeros(6, bool), np.arange(6))
+    _, q, t, info = unfold(*args)  # no target: split only
+    assert info["split"] == 1 and info["paired"] == 0 and len(q) == 0 and len(t) == 4
+
+    def faces(q, t):
+        return sorted(map(lambda f: tuple(sorted(f)), q.tolist())), sorted(map(lambda f: tuple(sorted(f)), t.tolist()))
+
+    for fe, quads, tris_left in ((None, [(1, 2, 4, 5)], [(0, 1, 3), (1, 3, 4)]),
+                                 ([[1, 5]], [(1, 3, 4, 5)], [(0, 1, 3), (1, 2, 5)])):
+        _, q, t, info = unfold(*args, target_faces=3, feature_edges=fe)
+        assert info["split"] == 1 and info["paired"] == 1 and info["folded_after"] == 0
+        assert faces(q, t) == (quads, tris_left)
+        for F in [t] + [q[:, c] for c in ([0, 1, 2], [0, 2, 3], [1, 2, 3], [1, 3, 0])]:
+            assert (_normals_z(P, F) > 0).all()
+    _, q, t, info = unfold(*args, target_faces=3, feature_edges=np.array([[1, 5], [4, 1]]))
+    assert info["paired"] == 0 and len(q) == 0 and len(t) == 4

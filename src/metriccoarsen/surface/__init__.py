@@ -62,7 +62,7 @@ class SurfaceResult:
     point_data : dict of transferred point arrays
     stats : dict (faces_before, faces_after, triangles, quads, quad_fraction,
         min_angle_deg, frac_angle_below_10, passes, collapses, feature_edges_in,
-        feature_edges_out, time_s, stalled, unfold_moved, unfold_split, folded_faces
+        feature_edges_out, time_s, stalled, unfold_moved, unfold_split, unfold_paired, folded_faces
         (faces turned more than 90 deg from the input near them, quads under either
         diagonal split, left after the repair; -1: not measured, i.e. the triangle
         path, or no face more than 45 deg from the input normals at its corners))
@@ -279,7 +279,7 @@ def coarsen_surface(points, faces, *, target_ratio=0.5, target_faces=None, geom_
     parent = np.arange(N0)
     passes = collapses = 0
     stalled = False
-    uinfo = {"moved": 0, "split": 0, "folded_after": -1}  # -1: not measured (triangle path)
+    uinfo = {"moved": 0, "split": 0, "folded_after": -1, "paired": 0}  # -1: not measured (triangle path)
     if has_quads and keep_quads:
         Pc, Q4, T3, f2c, parent, info = coarsen_quads(
             P, fd["quad"], fd["triangle"], target_faces=Ft, tol=tol, preserve_boundary=preserve_boundary,
@@ -309,7 +309,7 @@ def coarsen_surface(points, faces, *, target_ratio=0.5, target_faces=None, geom_
         fv = np.bincount(np.asarray(feat_out, np.int64).ravel(), minlength=len(Pc))
         movable = (fv == 0) & ~np.asarray(locked_out, bool)
         Pc, q4, t3, uinfo = unfold(Pc, faces_out["quad"], faces_out["triangle"], P, fd["triangle"], fd["quad"],
-                                   movable, parent)
+                                   movable, parent, target_faces=Ft, feature_edges=feat_out)
         faces_out = {"triangle": t3, "quad": q4}
         nf = len(q4) + len(t3)
         stalled = nf > 1.05 * Ft
@@ -344,6 +344,7 @@ def coarsen_surface(points, faces, *, target_ratio=0.5, target_faces=None, geom_
         "stalled": bool(stalled),
         "unfold_moved": int(uinfo["moved"]),
         "unfold_split": int(uinfo["split"]),
+        "unfold_paired": int(uinfo.get("paired", 0)),
         "folded_faces": int(uinfo["folded_after"]),
         "time_s": time.perf_counter() - t0,
     }

@@ -25,7 +25,11 @@ Repair (:func:`unfold`):
    smallest angle falls below ``min(before, 10 deg)``.
 2. a quad that still folds under one split but not under the other becomes the
    two triangles of the good split (the face count grows by one per quad),
-   unless that diagonal is already an edge (a third face on it).
+   unless that diagonal is already an edge (a third face on it);
+3. when that leaves more faces than the target, up to that many pairs of
+   triangles are merged into quads that fold under neither split (not across a
+   feature edge, nor along a diagonal just split). Suzanne (PyMeshLab's list):
+   258 -> 256 faces.
 
 Folds can remain: a face whose corners are all feature or locked points cannot
 be relaxed (measured on Suzanne at 30 %: 6 such triangles), and the count is
@@ -176,7 +180,7 @@ def _independent(cand, S, seed):
 
 
 def unfold(P, quads, tris, ref_points, ref_tris, ref_quads, movable, point_parent, *,
-           max_deg=90.0, screen_deg=45.0, rounds=12):
+           max_deg=90.0, screen_deg=45.0, rounds=12, target_faces=None, feature_edges=None):
     """Repair faces that fold against the input surface (see the module docstring).
 
     Parameters
@@ -185,6 +189,10 @@ def unfold(P, quads, tris, ref_points, ref_tris, ref_quads, movable, point_paren
     ref_points : (N, 3) float64, ref_tris : (M3, 3) int64, ref_quads : (M4, 4) int64 -- the input
     movable : (n,) bool, points that may move (free points: no feature edge, not locked)
     point_parent : (n,) int64 input point each coarse point descends from
+    target_faces : int or None; when the splits leave more faces than this, up to that
+        many pairs of triangles (not across ``feature_edges`` (K, 2), nor along a
+        diagonal just split) are merged into quads that fold under neither split
+        (:func:`.quads.recombine`'s shape rules: bend <= 40 deg, corners 25-150 deg)
 
     Screen: when no corner triangle is more than ``screen_deg`` from the input
     normal at one of its corners' parents, nothing is measured (the kd-tree of the
@@ -204,7 +212,7 @@ def unfold(P, quads, tris, ref_points, ref_tris, ref_quads, movable, point_paren
     P0 = np.asarray(ref_points, np.float64)
     rt = np.asarray(ref_tris, np.int64).reshape(-1, 3)
     rq = np.asarray(ref_quads, np.int64).reshape(-1, 4)
-    info = {"folded_before": -1, "moved": 0, "split": 0, "folded_after": -1}
+    info = {"folded_before": -1, "moved": 0, "split": 0, "folded_after": -1, "paired": 0}
     S = _sub_tris(quads, tris)
     n, F3 = len(P), len(tris)
     if len(S) == 0:
@@ -287,6 +295,41 @@ def unfold(P, quads, tris, ref_points, ref_tris, ref_quads, movable, point_paren
         tris = np.concatenate([tris, t1, t2])
         info["split"] = int(split.sum())
     info["folded_after"] = int(bad[:F3].sum() + ((b02 | b13) & ~split).sum())
+    info["paired"] = 0
     if split.any():
         quads = quads[~split]
+        over = len(quads) + len(tris) - target_faces if target_faces is not None else 0
+        if over > 0:
+            fk = np.zeros((0, 2), np.int64) if feature_edges is None else np.asarray(feature_edges, np.int64)
+            keep_e = np.concatenate([fk.reshape(-1, 2), np.stack([diag_a[split], diag_b[split]], axis=1)])
+            quads, tris, info["paired"] = _pair_back(P, quads, tris, ref, keep_e, over, cmax)
     return P, quads, tris, info
+
+
+def _pair_back(P, quads, tris, ref, keep_edges, max_pairs, cmax):
+    """Merge up to ``max_pairs`` pairs of triangles into quads (:func:`.quads.recombine`),
+    never across ``keep_edges`` (K, 2), keeping only quads that fold under neither
+    split. Returns quads, tris, pairs merged."""
+    from .quads import recombine
+
+    n = len(P)
+    k = np.unique(np.minimum(keep_edges[:, 0], keep_edges[:, 1]) * n + np.maximum(keep_edges[:, 0], keep_edges[:, 1]))
+    out = recombine(P, tris, feature_keys=k)
+    q = out["quad"]
+    if len(q) == 0:
+        return quads, tris, 0
+    ok = ~(ref.best_cos(P, _sub_tris(q, np.zeros((0, 3), np.int64))) < cmax).reshape(-1, 4).any(axis=1)
+    q = q[ok][:max_pairs]
+    if len(q) == 0:
+        return quads, tris, 0
+    # the triangles of the chosen quads (both are in the quad's point set)
+    from .chords import rows_in
+
+    ts = np.sort(tris, axis=1)
+    kq = np.sort(q, axis=1)
+    used = np.zeros(len(tris), bool)
+    for c in ((0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3)):
+        used |= rows_in(ts, np.sort(kq[:, list(c)], axis=1))
+    if used.sum() != 2 * len(q):
+        return quads, tris, 0
+    return np.concatenate([quads, q]), tris[~used], len(q)
