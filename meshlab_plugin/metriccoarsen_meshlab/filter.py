@@ -91,7 +91,7 @@ def meshing_decimation_metric_coarsening(ms, targetfacenum: int = 0, targetperc:
     dict: faces_before, faces_after, target_faces, vertices_before, vertices_after,
     quad_fraction, min_angle_deg, frac_angle_below_10, folded_faces (faces turned more
     than 90 deg from the input near them, quads under either split; -1: not measured,
-    i.e. no quads in the input, or no face more than 45 deg from the input normals at
+    i.e. no quads in the input, or no face more than 80 deg from the input normals at
     its corners), hausdorff_max, hausdorff_mean
     (absolute), hausdorff_max_rel, hausdorff_mean_rel (/ bbox diagonal), time_s,
     mesh_id, mesh_name

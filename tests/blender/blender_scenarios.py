@@ -103,17 +103,18 @@ def scenario_uvgrid():
 
 
 def scenario_big():
-    # ~200k faces: a UV sphere (quads + pole fans) vs Decimate at ratio 0.1. Each tool
-    # runs twice on its own fresh copy and the faster run counts for both, so one
-    # hiccup of the shared machine does not decide the comparison.
+    # ~200k faces: a UV sphere (quads + pole fans) vs Decimate at ratio 0.1. The two
+    # tools alternate, three runs each on fresh copies, and each one's fastest run
+    # counts, so neither a hiccup nor a drift of the shared machine's load decides the
+    # comparison (two runs of each, one tool after the other: lost once, 2.63 against
+    # 2.37 s, with another job on the machine).
     bpy.ops.mesh.primitive_uv_sphere_add(segments=512, ring_count=400, radius=1.0)
     src = bpy.context.active_object
     f0, _ = counts(src)
     runs_dec, runs_ours = [], []
-    for _ in range(2):
+    for _ in range(3):
         df, dq, dt_dec = decimate(src, 0.1)
         runs_dec.append(dt_dec)
-    for _ in range(2):
         obj = src.copy()
         obj.data = src.data.copy()
         bpy.context.collection.objects.link(obj)

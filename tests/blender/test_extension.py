@@ -81,7 +81,7 @@ def test_big_mesh_faster_than_decimate(extension_zip, tmp_path):
     r = run_scenario(extension_zip, "big", tmp_path)
     print(f"\n{r['faces_before']} faces -> 10%: metriccoarsen {r['faces_after']} faces in {r['time_s']:.2f} s "
           f"| Decimate {r['decimate_faces']} faces in {r['decimate_time_s']:.2f} s "
-          f"(best of 2 each: ours {r['runs_ours']}, Decimate {r['runs_decimate']})")
+          f"(best of 3 each, alternated: ours {r['runs_ours']}, Decimate {r['runs_decimate']})")
     assert r["faces_before"] >= 200_000
     assert r["ret"] == ["FINISHED"]
     assert abs(r["faces_after"] - 0.1 * r["faces_before"]) <= 0.05 * 0.1 * r["faces_before"]

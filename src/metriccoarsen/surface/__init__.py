@@ -65,7 +65,7 @@ class SurfaceResult:
         feature_edges_out, time_s, stalled, unfold_moved, unfold_split, unfold_paired, folded_faces
         (faces turned more than 90 deg from the input near them, quads under either
         diagonal split, left after the repair; -1: not measured, i.e. the triangle
-        path, or no face more than 45 deg from the input normals at its corners))
+        path, or no face more than 80 deg from the input normals at its corners))
     """
 
     points: np.ndarray

@@ -63,14 +63,23 @@ class _Reference:
         P = np.asarray(points, np.float64)
         t = np.asarray(tris, np.int64).reshape(-1, 3)
         q = np.zeros((0, 4), np.int64) if quads is None else np.asarray(quads, np.int64).reshape(-1, 4)
-        splits = [t] if len(q) == 0 else [np.concatenate([t, q[:, [0, 1, 2]], q[:, [0, 2, 3]]]),
-                                          np.concatenate([t, q[:, [1, 2, 3]], q[:, [1, 3, 0]]])]
         self.refs = []
-        for rt in splits:
-            X = P[rt]
-            c = X.mean(axis=1)
-            self.refs.append((c, unit(cross3(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0])), cKDTree(c)))
-        self.k = min(k, len(splits[0]))
+        if len(q) and _planar(P, q):
+            # both splits give the same normal: one entry per polygon (a UV sphere's
+            # trapezoids; tree and queries at a quarter of the two-split size)
+            c = np.concatenate([P[t].mean(axis=1), P[q].mean(axis=1)])
+            X = P[q]
+            nrm = np.concatenate([cross3(P[t[:, 1]] - P[t[:, 0]], P[t[:, 2]] - P[t[:, 0]]),
+                                  cross3(X[:, 2] - X[:, 0], X[:, 3] - X[:, 1])])
+            self.refs.append((c, unit(nrm), cKDTree(c)))
+        else:
+            splits = [t] if len(q) == 0 else [np.concatenate([t, q[:, [0, 1, 2]], q[:, [0, 2, 3]]]),
+                                              np.concatenate([t, q[:, [1, 2, 3]], q[:, [1, 3, 0]]])]
+            for rt in splits:
+                X = P[rt]
+                c = X.mean(axis=1)
+                self.refs.append((c, unit(cross3(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0])), cKDTree(c)))
+        self.k = min(k, len(self.refs[0][0]))
 
     def best_cos(self, P, T):
         """(F,) for triangles T (F, 3) on points P: the largest cosine between their
@@ -85,7 +94,7 @@ class _Reference:
         cen = X.mean(axis=1)
         cos = np.full(len(T), np.inf)
         for _, rn, tree in self.refs:
-            _, idx = tree.query(cen, k=self.k)
+            _, idx = tree.query(cen, k=self.k, workers=-1)
             cos = np.minimum(cos, np.einsum("fi,fki->fk", nu, rn[idx.reshape(len(T), -1)]).max(axis=1))
         return np.where(ln > 0, cos, -2.0)
 
@@ -95,6 +104,16 @@ class _Reference:
         _, i = tree.query(X, k=1)
         n = rn[i]
         return X - np.einsum("mi,mi->m", X - c[i], n)[:, None] * n
+
+
+def _planar(P, q, tol=1e-3):
+    """True when every quad of q (M, 4) on points P is planar: its corner 3 within
+    ``tol`` x its diagonal of the plane of corners 0, 1, 2 (then all four corner
+    triangles have one normal)."""
+    X = P[q]
+    n = unit(cross3(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0]))
+    off = np.abs(np.einsum("ij,ij->i", X[:, 3] - X[:, 0], n))
+    return bool((off <= tol * np.linalg.norm(X[:, 2] - X[:, 0], axis=1)).all())
 
 
 def _sub_tris(quads, tris):
@@ -180,7 +199,7 @@ def _independent(cand, S, seed):
 
 
 def unfold(P, quads, tris, ref_points, ref_tris, ref_quads, movable, point_parent, *,
-           max_deg=90.0, screen_deg=45.0, rounds=12, target_faces=None, feature_edges=None):
+           max_deg=90.0, screen_deg=80.0, rounds=12, target_faces=None, feature_edges=None):
     """Repair faces that fold against the input surface (see the module docstring).
 
     Parameters
@@ -196,8 +215,10 @@ def unfold(P, quads, tris, ref_points, ref_tris, ref_quads, movable, point_paren
 
     Screen: when no corner triangle is more than ``screen_deg`` from the input
     normal at one of its corners' parents, nothing is measured (the kd-tree of the
-    input is the cost: 0.7 s of CPU for the 204,800-face UV sphere at 10 %, where
-    the screen finds none and the step takes ~0.05 s); otherwise every face is.
+    input is the cost: 0.7-0.9 s of CPU for the 204,800-face UV sphere at 10 %,
+    where the screen finds none and the step takes ~0.05 s); otherwise every face
+    is. At 45 deg the two pole triangles of Blender's UV sphere (60 deg from the
+    pole's normal) set it off, hence 80 deg.
 
     Returns
     -------
@@ -221,9 +242,17 @@ def unfold(P, quads, tris, ref_points, ref_tris, ref_quads, movable, point_paren
     par = np.asarray(point_parent, np.int64)
     VN = _vertex_normals(P0, rt, rq, par)
     X = P[S]
-    nu = unit(cross3(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0]))
-    c_min = np.einsum("fi,fki->fk", nu, VN[par[S]]).min(axis=1)
-    if not (c_min < np.cos(np.radians(screen_deg))).any():
+    nn = cross3(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0])
+    area = np.linalg.norm(nn, axis=1)
+    c_min = np.einsum("fi,fki->fk", nn / np.maximum(area, 1e-300)[:, None], VN[par[S]]).min(axis=1)
+    # a quad's corner triangle of under 1 % of its largest is a sliver whose normal is
+    # noise and which draws nothing (Blender's UV sphere at 10 %: a near-degenerate quad
+    # at a pole set the screen off in a third of the runs, +0.45 s)
+    big = np.ones(len(S), bool)
+    if len(quads):
+        aq = area[F3:].reshape(-1, 4)
+        big[F3:] = (aq >= 0.01 * aq.max(axis=1, keepdims=True)).ravel()
+    if not ((c_min < np.cos(np.radians(screen_deg))) & big).any():
         return P, quads, tris, info
     # something looks turned: measure every face against the whole input (on thin parts,
     # Suzanne's ears, the input faces nearest a face can be those of the other side
