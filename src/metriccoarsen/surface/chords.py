@@ -648,7 +648,8 @@ def chord_pass(st: QuadState, need, *, qscale, h2, shape_weight, maxn_deg, min_s
     fin = np.isfinite(perr)
     accm[rc[sel[~fin]]] = False
     keep, gone, x, sel = keep[fin], gone[fin], x[fin], sel[fin]
-    sel = sel[accm[rc[sel]]] if len(sel) else sel
+    m1 = accm[rc[sel]]  # rungs of chords that lost a rung above go with them
+    keep, gone, x, sel = keep[m1], gone[m1], x[m1], sel[m1]
     vq = np.full(F4, -1)
     vq[qid] = np.where(accm[lab], lab, -1)  # both directions: last write wins, fine (one accepted at most)
     qlab = lab.reshape(F4, 2)
