@@ -870,6 +870,17 @@ def rows_in(A, B):
     return hit[inv[:len(A)]]
 
 
+def covered_triangles(tris, quads):
+    """(F3,) bool: the triangles of ``tris`` (F3, 3) whose three points are among the
+    points of one of ``quads`` (F4, 4), i.e. the two triangles each quad was paired from."""
+    ts = np.sort(np.asarray(tris, np.int64), axis=1)
+    kq = np.sort(np.asarray(quads, np.int64), axis=1)
+    inq = np.zeros(len(ts), bool)
+    for a, b, c in ((0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3)):
+        inq |= rows_in(ts, kq[:, [a, b, c]])
+    return inq
+
+
 def _pair_triangles(st: QuadState, need):
     """Merge up to ``need`` pairs of adjacent triangles (non-feature shared edge, good
     shape) into quads (:func:`.quads.recombine`); returns the faces removed."""
@@ -882,18 +893,10 @@ def _pair_triangles(st: QuadState, need):
     if len(q) == 0:
         return 0
     q = q[:need]
-    used = np.zeros(n, bool)
-    # triangles of the chosen quads: both of their triangles are in the quad's point set
-    key_q = np.sort(q, axis=1)
-    tri = st.tris
-    inq = np.zeros(len(tri), bool)
-    ts = np.sort(tri, axis=1)
-    for a, b, c in ((0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3)):
-        inq |= rows_in(ts, np.sort(key_q[:, [a, b, c]], axis=1))
+    inq = covered_triangles(st.tris, q)
     if inq.sum() != 2 * len(q):
         return 0
-    del used
-    st.tris = tri[~inq]
+    st.tris = st.tris[~inq]
     st.quads = np.concatenate([st.quads, q])
     return len(q)
 
@@ -980,6 +983,24 @@ def coarsen_quads(points, quads, tris, *, target_faces, tol, preserve_boundary=T
     # first and the triangles when they stall, as before (sharing there cost 4-16 faces
     # over the target).
     share = len(tris) >= 0.25 * (len(tris) + len(quads))
+
+    def quad_ops(k):
+        """Chord collapses, or quad diagonals when no chord fits ``k`` faces: (removed, collapses)."""
+        rem, ng, _ = chord_pass(st, k, qscale=qscale, h2=h2, shape_weight=shape_weight, maxn_deg=maxn,
+                                pool_frac=chord_pool)
+        if rem:
+            info["chords"] += ng
+            return rem, ng
+        rem, ng = diagonal_pass(st, k, qscale=qscale, h2=h2, shape_weight=shape_weight, maxn_deg=maxn)
+        info["diagonals"] += ng
+        return rem, ng
+
+    def tri_ops(k):
+        """Collapses of edges between two triangles: (removed, collapses)."""
+        rem, ng = tri_edge_pass(st, k, qscale=qscale, h2=h2, shape_weight=shape_weight, maxn_deg=maxn)
+        info["tri_edges"] = info.get("tri_edges", 0) + ng
+        return rem, ng
+
     for it in range(max_passes):
         need = st.n_faces - target_faces
         if need <= 0:
@@ -988,29 +1009,14 @@ def coarsen_quads(points, quads, tris, *, target_faces, tol, preserve_boundary=T
         need_t = int(round(need * F3 / (F3 + F4))) if share and F4 and F3 >= 2 else 0
         rem = ng = 0
         if need - need_t > 0:
-            rem, ng, smallest = chord_pass(st, need - need_t, qscale=qscale, h2=h2, shape_weight=shape_weight,
-                                           maxn_deg=maxn, pool_frac=chord_pool)
-            if rem:
-                info["chords"] += ng
-            else:
-                rem, ng = diagonal_pass(st, need - need_t, qscale=qscale, h2=h2, shape_weight=shape_weight,
-                                        maxn_deg=maxn)
-                info["diagonals"] += ng
+            rem, ng = quad_ops(need - need_t)
         if need_t > 1:
-            rt, nt = tri_edge_pass(st, need_t, qscale=qscale, h2=h2, shape_weight=shape_weight, maxn_deg=maxn)
-            info["tri_edges"] = info.get("tri_edges", 0) + nt
+            rt, nt = tri_ops(need_t)
             rem, ng = rem + rt, ng + nt
         if rem == 0 and need_t:
-            rem, ng, smallest = chord_pass(st, need, qscale=qscale, h2=h2, shape_weight=shape_weight, maxn_deg=maxn,
-                                           pool_frac=chord_pool)
-            if rem:
-                info["chords"] += ng
-            else:
-                rem, ng = diagonal_pass(st, need, qscale=qscale, h2=h2, shape_weight=shape_weight, maxn_deg=maxn)
-                info["diagonals"] += ng
+            rem, ng = quad_ops(need)
         if rem == 0:
-            rem, ng = tri_edge_pass(st, need, qscale=qscale, h2=h2, shape_weight=shape_weight, maxn_deg=maxn)
-            info["tri_edges"] = info.get("tri_edges", 0) + ng
+            rem, ng = tri_ops(need)
         if rem == 0 and relaxed >= 2 and len(st.tris) >= 2:
             rem = _pair_triangles(st, need)
             info["paired"] = info.get("paired", 0) + rem

@@ -43,7 +43,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..geometry import cross3
-from ._topo import unit
+from ._topo import in_sorted, pack, unit
 
 _CORNER_TRIS = ((0, 1, 2), (0, 2, 3), (1, 2, 3), (1, 3, 0))  # split 0-2: rows 0, 1; split 1-3: rows 2, 3
 _STEPS = (1.0, 0.5, 0.25)
@@ -132,8 +132,14 @@ def folded_faces(P, quads, tris, ref: _Reference, max_deg=90.0):
     S = _sub_tris(quads, tris)
     bad = ref.best_cos(P, S) < np.cos(np.radians(max_deg))
     F3 = len(tris)
-    bq = bad[F3:].reshape(-1, 4)
-    return bad[:F3], np.stack([bq[:, 0] | bq[:, 1], bq[:, 2] | bq[:, 3]], axis=1)
+    return bad[:F3], np.stack(_split_folds(bad[F3:]), axis=1)
+
+
+def _split_folds(bad_corners):
+    """Per quad, from its corner triangles' folding flags (4 F4,): (F4,) split 0-2
+    folds, (F4,) split 1-3 folds."""
+    bq = bad_corners.reshape(-1, 4)
+    return bq[:, 0] | bq[:, 1], bq[:, 2] | bq[:, 3]
 
 
 def _polygon_edges(quads, tris):
@@ -145,16 +151,10 @@ def _polygon_edges(quads, tris):
 
 
 def _sin_min_angle(P, T):
-    """(F,) sine of the smallest angle of triangles T (F, 3) (0 for degenerate ones)."""
-    X = P[T]
-    e = [X[:, 1] - X[:, 0], X[:, 2] - X[:, 1], X[:, 0] - X[:, 2]]
-    l2 = [np.einsum("fi,fi->f", v, v) for v in e]
-    a2 = np.einsum("fi,fi->f", *(2 * [cross3(e[0], e[2])]))  # (2 x area)^2
-    # the smallest angle is opposite the shortest edge: sin = 2A / (product of the other two)
-    o = np.argmin(np.stack(l2, axis=1), axis=1)
-    L = np.stack(l2, axis=1)
-    prod = np.prod(L, axis=1) / np.maximum(np.take_along_axis(L, o[:, None], axis=1)[:, 0], 1e-300)
-    return np.sqrt(a2 / np.maximum(prod, 1e-300))
+    """(F,) sine of the smallest angle of triangles T (F, 3) (:func:`.coarsen._sin_min_angle`)."""
+    from .coarsen import _sin_min_angle as sin_min
+
+    return sin_min(P[T[:, 0]], P[T[:, 1]], P[T[:, 2]])[0]
 
 
 def _neighbour_centroids(P, a, b):
@@ -215,9 +215,9 @@ def unfold(P, quads, tris, ref_points, ref_tris, ref_quads, movable, point_paren
 
     Screen: when no corner triangle is more than ``screen_deg`` from the input
     normal at one of its corners' parents, nothing is measured (the kd-tree of the
-    input is the cost: 0.7-0.9 s of CPU for the 204,800-face UV sphere at 10 %,
-    where the screen finds none and the step takes ~0.05 s); otherwise every face
-    is. At 45 deg the two pole triangles of Blender's UV sphere (60 deg from the
+    input is the cost: 0.33 s for Blender's 204,800-face UV sphere at 10 %, 0.7-0.9 s
+    with one tree per input split; when the screen passes the step takes ~0.05 s);
+    otherwise every face is. At 45 deg the two pole triangles of Blender's UV sphere (60 deg from the
     pole's normal) set it off, hence 80 deg.
 
     Returns
@@ -304,18 +304,13 @@ def unfold(P, quads, tris, ref_points, ref_tris, ref_quads, movable, point_paren
         else:
             fails += 1
             step = (step + 1) % len(_STEPS)
-    bq = bad[F3:].reshape(-1, 4)
-    b02, b13 = bq[:, 0] | bq[:, 1], bq[:, 2] | bq[:, 3]
+    b02, b13 = _split_folds(bad[F3:])
     split = b02 ^ b13  # folds under exactly one split: keep the other as two triangles
     if split.any():
         # not when the good diagonal is already an edge (it would get a third face)
         diag_a = np.where(b02, quads[:, 1], quads[:, 0])
         diag_b = np.where(b02, quads[:, 3], quads[:, 2])
-        e_a, e_b = ea[ea < eb], eb[ea < eb]
-        keys = np.sort(e_a * n + e_b)
-        dk = np.minimum(diag_a, diag_b) * n + np.maximum(diag_a, diag_b)
-        pos = np.minimum(np.searchsorted(keys, dk), max(len(keys) - 1, 0))
-        split &= ~((keys[pos] == dk) if len(keys) else np.zeros(len(dk), bool))
+        split &= ~in_sorted(pack(diag_a, diag_b, n), np.sort(pack(ea[ea < eb], eb[ea < eb], n)))
     if split.any():
         q = quads[split]
         g02 = ~b02[split]
@@ -351,14 +346,9 @@ def _pair_back(P, quads, tris, ref, keep_edges, max_pairs, cmax):
     q = q[ok][:max_pairs]
     if len(q) == 0:
         return quads, tris, 0
-    # the triangles of the chosen quads (both are in the quad's point set)
-    from .chords import rows_in
+    from .chords import covered_triangles
 
-    ts = np.sort(tris, axis=1)
-    kq = np.sort(q, axis=1)
-    used = np.zeros(len(tris), bool)
-    for c in ((0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3)):
-        used |= rows_in(ts, np.sort(kq[:, list(c)], axis=1))
+    used = covered_triangles(tris, q)
     if used.sum() != 2 * len(q):
         return quads, tris, 0
     return np.concatenate([quads, q]), tris[~used], len(q)
