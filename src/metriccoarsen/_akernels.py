@@ -1040,6 +1040,19 @@ def _find(parent, i):  # pragma: no cover - compiled
     return i
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _union(parent, i, j):  # pragma: no cover - compiled
+    """Join the sets of i and j under the smaller root. (The twin of
+    ``_skernels._union``, kept per module: numba's cache of a caller does not see
+    changes to an inlined function of another file.)"""
+    ri = _find(parent, i)
+    rj = _find(parent, j)
+    if ri < rj:
+        parent[rj] = ri
+    elif rj < ri:
+        parent[ri] = rj
+
+
 @numba.njit(**_JIT)
 def union_cells(data, rid, lay, parent):  # pragma: no cover - compiled
     """Join, cell by cell, the marked nodes of the same layer.
@@ -1059,12 +1072,7 @@ def union_cells(data, rid, lay, parent):  # pragma: no cover - compiled
                 j = rid[data[c, t]]
                 if j < 0 or lay[j] != lay[i]:
                     continue
-                ri = _find(parent, i)
-                rj = _find(parent, j)
-                if ri < rj:
-                    parent[rj] = ri
-                elif rj < ri:
-                    parent[ri] = rj
+                _union(parent, i, j)
 
 
 @numba.njit(**_JIT)
