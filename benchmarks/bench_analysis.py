@@ -16,9 +16,9 @@ import numpy as np
 
 
 def stages(mesh):
-    from metriccoarsen import metric as Mt
-    from metriccoarsen import topology as T
-    from metriccoarsen.layering import aniso_classes, layer_points
+    from metriccoarsen.volume import metric as Mt
+    from metriccoarsen.model import topology as T
+    from metriccoarsen.volume.layering import aniso_classes, layer_points
 
     t = {}
     t0 = time.perf_counter()
@@ -49,8 +49,8 @@ def main():
     ap.add_argument("--cells", type=int, default=1_000_000)
     ap.add_argument("--profile", action="store_true")
     args = ap.parse_args()
-    from metriccoarsen.analysis import analyse
-    from metriccoarsen.default_mesh import naca0012, structured_hybrid
+    from metriccoarsen.volume.analysis import analyse
+    from metriccoarsen.volume.default_mesh import naca0012, structured_hybrid
 
     cases = [("structured_hybrid 2D", lambda: structured_hybrid(args.cells, dim=2)),
              ("naca0012 default", lambda: naca0012())]

@@ -33,9 +33,9 @@ import time
 
 import numpy as np
 
-from metriccoarsen import topology as T
-from metriccoarsen.collapse import Reason, collapse
-from metriccoarsen.mesh import HybridMesh
+from metriccoarsen.model import topology as T
+from metriccoarsen.volume.collapse import Reason, collapse
+from metriccoarsen.model.mesh import HybridMesh
 
 
 def build(n_cells: int, seed: int = 0) -> HybridMesh:
@@ -67,8 +67,8 @@ def level(sizes, dims, record=None, warm=0):
     ``warm`` > 0: first one untimed level on a mesh of that many cells per
     dimension (numba kernels loaded, transition tables built)."""
     import metriccoarsen as mc
-    from metriccoarsen import collapse as CM
-    from metriccoarsen.default_mesh import structured_hybrid
+    from metriccoarsen.volume import collapse as CM
+    from metriccoarsen.volume.default_mesh import structured_hybrid
 
     orig = CM.collapse
     for dim in dims if warm else ():

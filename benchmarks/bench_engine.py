@@ -23,8 +23,8 @@ import numpy as np
 import scipy
 
 import metriccoarsen as mc
-from metriccoarsen.analysis import analyse
-from metriccoarsen.default_mesh import structured_hybrid
+from metriccoarsen.volume.analysis import analyse
+from metriccoarsen.volume.default_mesh import structured_hybrid
 
 
 def run(sizes, dims, repeat=3):

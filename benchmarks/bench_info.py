@@ -32,7 +32,7 @@ TARGET_S = 10.0
 
 
 def build(dim: int, cells: int, generator: str, nz: int):
-    from metriccoarsen.default_mesh import naca0012, structured_hybrid
+    from metriccoarsen.volume.default_mesh import naca0012, structured_hybrid
 
     if generator == "structured":
         return structured_hybrid(cells, dim=dim), f"structured_hybrid(dim={dim})"
@@ -72,8 +72,8 @@ def profile_stages(path: Path) -> dict:
     """In-process split of one ``info`` run: read, then the quality summary
     (inverted cells, scaled Jacobian, aspect ratio), then the rest of mesh_info."""
     from metriccoarsen import io
-    from metriccoarsen.geometry import quality_summary
-    from metriccoarsen.report import mesh_info
+    from metriccoarsen.model.geometry import quality_summary
+    from metriccoarsen.volume.report import mesh_info
 
     t = time.perf_counter()
     mesh = io.read(path)

@@ -28,7 +28,7 @@ def main():
     warnings.simplefilter("ignore")
     import metriccoarsen as mc
     from metriccoarsen.compare.volume import compare_volume
-    from metriccoarsen.default_mesh import structured_hybrid
+    from metriccoarsen.volume.default_mesh import structured_hybrid
 
     cases = []
     for rel, name in (("su2_testcases/brick_tets__mesh_brick_tets_ffd.su2", "brick_tets"),

@@ -31,7 +31,7 @@ SHARED = HERE.parent.parent / "shared" / "meshes" / "su2_testcases"
 
 
 def meshes():
-    from metriccoarsen.default_mesh import naca0012, naca0012_3d
+    from metriccoarsen.volume.default_mesh import naca0012, naca0012_3d
 
     yield "default airfoil naca0012() (2D, tri+quad)", naca0012
     yield "RAE2822 (SU2, tri+quad)", lambda: mc.read(SHARED / "rae2822__mesh_RAE2822_turb.su2")

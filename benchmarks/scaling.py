@@ -4,7 +4,7 @@
 
 Families (generated, numpy only):
 
-* ``hybrid2d``: :func:`metriccoarsen.default_mesh.structured_hybrid` (dim=2:
+* ``hybrid2d``: :func:`metriccoarsen.volume.default_mesh.structured_hybrid` (dim=2:
   stretched quad layer + triangles), written/read as SU2;
 * ``hybrid3d``: the same extruded (dim=3: hexahedra + wedges), SU2;
 * ``surface``: a closed triangulated torus (``2 n m`` triangles), OFF.
@@ -60,8 +60,8 @@ def worker(family: str, n: int, tmp: str) -> dict:
 
     warnings.simplefilter("ignore")
     import metriccoarsen as mc
-    from metriccoarsen.analysis import analyse
-    from metriccoarsen.default_mesh import structured_hybrid
+    from metriccoarsen.volume.analysis import analyse
+    from metriccoarsen.volume.default_mesh import structured_hybrid
 
     def rss():
         return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # MiB (Linux: KiB)

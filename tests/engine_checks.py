@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from metriccoarsen import geometry as G
-from metriccoarsen import topology as T
+from metriccoarsen.model import geometry as G
+from metriccoarsen.model import topology as T
 
 
 def check_level(fine, coarse, f2c, pp, *, orientation):
@@ -63,7 +63,7 @@ def structural_layers(mesh, wall: str) -> int:
     import scipy.sparse as sp
     from scipy.sparse.csgraph import shortest_path
 
-    from metriccoarsen import topology as T
+    from metriccoarsen.model import topology as T
 
     q = mesh.block("quad")
     inq = np.zeros(mesh.n_points, bool)

@@ -7,12 +7,13 @@ cells."""
 import numpy as np
 import pytest
 
-from metriccoarsen import _akernels as K
-from metriccoarsen import cells as C
-from metriccoarsen import metric as Mt
-from metriccoarsen.analysis import analyse
-from metriccoarsen.default_mesh import structured_hybrid
-from metriccoarsen.mesh import HybridMesh
+from reference import metric_forms
+from metriccoarsen.volume import _metric_jit
+from metriccoarsen.model import cells as C
+from metriccoarsen.volume import metric as Mt
+from metriccoarsen.volume.analysis import analyse
+from metriccoarsen.volume.default_mesh import structured_hybrid
+from metriccoarsen.model.mesh import HybridMesh
 
 
 def _rel(a, b):
@@ -28,7 +29,7 @@ def test_eigh3_matches_lapack_on_random_symmetric():
     A = A + A.transpose(0, 2, 1)
     A[:10] = 0.0  # zero matrices
     A[10:20] = np.eye(3) * 2.0  # triple eigenvalue
-    w, V = K.eigh3(A)
+    w, V = _metric_jit.eigh3(A)
     assert np.all(np.diff(w, axis=1) >= 0)
     np.testing.assert_allclose(w, np.linalg.eigvalsh(A), rtol=0, atol=1e-13)
     R = np.einsum("nij,nj,nkj->nik", V, w, V)
@@ -52,7 +53,7 @@ def test_eigh3_small_eigenvalue_relative_accuracy(c):
     A[0, 0, 1] = A[0, 1, 0] = e
     big = 0.5 * (1 + c) + np.hypot(0.5 * (1 - c), e)
     small = (c - e * e) / big
-    w, V = K.eigh3(A)
+    w, V = _metric_jit.eigh3(A)
     assert abs(w[0, 0] / small - 1) < 1e-14
     assert abs(w[0, 2] / big - 1) < 1e-15 and w[0, 1] == 1e-3
 
@@ -161,7 +162,7 @@ def test_analyse_sizes_directions_without_second_eigen_solve():
 
 def _hshock_reference(mesh, M, beta):
     """The all-edges numpy form of the H-shock sweeps."""
-    from metriccoarsen import topology as T
+    from metriccoarsen.model import topology as T
 
     E = T.edges(mesh)
     pts = mesh.points[:, : M.shape[1]]
@@ -169,7 +170,7 @@ def _hshock_reference(mesh, M, beta):
     L = np.sqrt(np.einsum("ei,ei->e", x, x))
     v = x / L[:, None]
     P, Q = E[:, 0], E[:, 1]
-    qP0, qQ0 = K.edge_quadratic_forms(M, P, Q, v)
+    qP0, qQ0 = metric_forms.edge_quadratic_forms(M, P, Q, v)
     logb = np.log(beta)
     scale = np.ones(len(M))
     changed = np.zeros(len(M), bool)
@@ -218,7 +219,7 @@ def _mixed_mesh():
 
 @pytest.mark.parametrize("make", [_mixed_mesh, lambda: structured_hybrid(2000, dim=2)])
 def test_face_index_matches_unique_rows_formulation(make):
-    from metriccoarsen import topology as T
+    from metriccoarsen.model import topology as T
 
     m = make()
     fi = T.face_index(m)
@@ -246,8 +247,8 @@ def test_face_index_matches_unique_rows_formulation(make):
 def test_directed_csr_equals_sparse_sum(dim):
     import scipy.sparse as sp
 
-    from metriccoarsen import layering as Lg
-    from metriccoarsen import topology as T
+    from metriccoarsen.volume import layering as Lg
+    from metriccoarsen.model import topology as T
 
     m = structured_hybrid(5000, dim=dim)
     A, src, dst = Lg._directed(m)

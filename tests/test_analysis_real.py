@@ -12,8 +12,8 @@ import pytest
 import scipy.sparse as sp
 
 from conftest import shared_mesh
-from metriccoarsen import cells as C
-from metriccoarsen.analysis import analyse
+from metriccoarsen.model import cells as C
+from metriccoarsen.volume.analysis import analyse
 
 
 def read_su2(path):
@@ -28,7 +28,7 @@ def read_su2(path):
 
         import meshio
 
-        from metriccoarsen.mesh import HybridMesh, Zone
+        from metriccoarsen.model.mesh import HybridMesh, Zone
 
         with contextlib.redirect_stdout(io.StringIO()), warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -103,7 +103,7 @@ def test_su2_quad_boundary_layer_detected(name):
 
 
 def default_mesh():
-    dm = pytest.importorskip("metriccoarsen.default_mesh")
+    dm = pytest.importorskip("metriccoarsen.volume.default_mesh")
     return dm.naca0012()
 
 

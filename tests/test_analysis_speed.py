@@ -5,11 +5,11 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from metriccoarsen import _akernels as K
-from metriccoarsen import metric as Mt
-from metriccoarsen import topology as T
-from metriccoarsen.analysis import analyse, point_classes
-from metriccoarsen.default_mesh import structured_hybrid
+
+from metriccoarsen.volume import metric as Mt
+from metriccoarsen.model import topology as T
+from metriccoarsen.volume.analysis import analyse, point_classes
+from metriccoarsen.volume.default_mesh import structured_hybrid
 
 
 def _numpy_compose(w, V):
@@ -81,7 +81,7 @@ def test_edge_index_sorted_and_consistent():
     key = e[:, 0] * m.n_points + e[:, 1]
     assert np.all(np.diff(key) > 0)
     for b, ce in zip(m.cells, ei.cell_edges):
-        loc = b.data[:, __import__("metriccoarsen").cells.EDGES[b.type]]
+        loc = b.data[:, __import__("metriccoarsen.model.cells", fromlist=["EDGES"]).EDGES[b.type]]
         assert np.array_equal(np.sort(loc, axis=2), e[ce])
 
 

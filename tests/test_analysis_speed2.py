@@ -5,11 +5,12 @@ bit for bit: the fused 2D point means, the metric-free cell passes of
 import numpy as np
 import pytest
 
-from metriccoarsen import _akernels as K
-from metriccoarsen import metric as Mt
-from metriccoarsen.analysis import _metric_sizes, analyse, point_classes
-from metriccoarsen.default_mesh import structured_hybrid
-from metriccoarsen.mesh import HybridMesh
+from metriccoarsen.volume import _metric_jit
+from metriccoarsen.volume import _selection_jit
+from metriccoarsen.volume import metric as Mt
+from metriccoarsen.volume.analysis import _metric_sizes, analyse, point_classes
+from metriccoarsen.volume.default_mesh import structured_hybrid
+from metriccoarsen.model.mesh import HybridMesh
 
 
 def _with_orphans(m):
@@ -46,13 +47,13 @@ def test_cell_kernels_without_metric():
     rng = np.random.default_rng(1)
     G3 = rng.standard_normal((300, 3, 3))
     G3 = G3 @ G3.transpose(0, 2, 1)
-    s, half, cm = K.cell_eigen3(G3, 1e-300)
-    s2, half2, cm2 = K.cell_eigen3(G3, 1e-300, False)
+    s, half, cm = _metric_jit.cell_eigen3(G3, 1e-300)
+    s2, half2, cm2 = _metric_jit.cell_eigen3(G3, 1e-300, False)
     assert np.array_equal(s, s2) and np.array_equal(half, half2) and cm2.shape == (0, 3, 3)
     w = np.sort(rng.random((300, 2)), axis=1)
     th = rng.random(300) * 3
-    s, half, cm = K.cell_parts2(w, np.cos(th), np.sin(th), 1e-300)
-    s2, half2, cm2 = K.cell_parts2(w, np.cos(th), np.sin(th), 1e-300, False)
+    s, half, cm = _metric_jit.cell_parts2(w, np.cos(th), np.sin(th), 1e-300)
+    s2, half2, cm2 = _metric_jit.cell_parts2(w, np.cos(th), np.sin(th), 1e-300, False)
     assert np.array_equal(s, s2) and np.array_equal(half, half2) and cm2.shape == (0, 2, 2)
 
 
@@ -70,8 +71,8 @@ def test_metric_sizes_without_cells(dim):
 
 
 # ------------------------------------------------------------ selection
-from metriccoarsen import selection as S  # noqa: E402
-from metriccoarsen import topology as T  # noqa: E402
+from metriccoarsen.volume import selection as S
+from metriccoarsen.model import topology as T
 
 
 def _corner_points_2d_numpy(mesh, turning_angle=30.0):
@@ -94,7 +95,7 @@ def _corner_points_2d_numpy(mesh, turning_angle=30.0):
 
 @pytest.mark.parametrize("angle", [5.0, 30.0, 80.0])
 def test_corner_points_2d_matches_full_length_form(angle):
-    from metriccoarsen.default_mesh import naca0012
+    from metriccoarsen.volume.default_mesh import naca0012
 
     for m in (structured_hybrid(6000, dim=2), naca0012()):
         got = S.corner_points(m, turning_angle=angle)
@@ -126,14 +127,14 @@ def test_moved_cells_matches_numpy(dim):
     is_rem = np.zeros(m.n_points, bool)
     is_rem[pick[:, 0]] = True
     for b in m.cells:
-        got = K.moved_cells(b.data, is_rem, remap)
+        got = _selection_jit.moved_cells(b.data, is_rem, remap)
         ref = S._moved_cells_numpy(b.data, is_rem, remap)
         assert got.dtype == np.int64 and np.array_equal(got, ref)
         assert 0 < len(ref) < is_rem[b.data].any(axis=1).sum()  # both kinds of touched cells
 
 
 def test_prune_candidates_unchanged_on_chords():
-    from metriccoarsen.analysis import analyse
+    from metriccoarsen.volume.analysis import analyse
 
     m = structured_hybrid(3000, dim=3)
     a = analyse(m)

@@ -5,7 +5,7 @@ import stat
 
 import pytest
 
-from metriccoarsen.atomic import atomic_path, write_text
+from metriccoarsen.model.atomic import atomic_path, write_text
 
 
 def test_success_replaces_with_default_permissions(tmp_path):

@@ -10,7 +10,7 @@ import pytest
 import metriccoarsen as mc
 from clihelp import assert_cli_error, run_cli
 
-dm = pytest.importorskip("metriccoarsen.default_mesh")
+dm = pytest.importorskip("metriccoarsen.volume.default_mesh")
 
 
 @pytest.fixture(scope="module")

@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
-from metriccoarsen import collapse as CO
-from metriccoarsen import geometry as G
-from metriccoarsen import topology as T
-from metriccoarsen.collapse import Reason, collapse
-from metriccoarsen.errors import ParameterError
-from metriccoarsen.mesh import HybridMesh, Zone
+from metriccoarsen.volume import collapse as CO
+from metriccoarsen.model import geometry as G
+from metriccoarsen.model import topology as T
+from metriccoarsen.volume.collapse import Reason, collapse
+from metriccoarsen.model.errors import ParameterError
+from metriccoarsen.model.mesh import HybridMesh, Zone
 
 
 @pytest.fixture(autouse=True, params=["numpy", "kernel"])
@@ -427,7 +427,7 @@ def test_random_batch_perturbed_2d():
 
 
 def test_row_ids_hash_path_matches_unique_rows():
-    from metriccoarsen.collapse import _ids
+    from metriccoarsen.volume.collapse import _ids
 
     rng = np.random.default_rng(0)
     base = np.sort(rng.integers(0, 10**9, (50, 4)), axis=1)  # 4 x 30 bits: no packed key
@@ -445,7 +445,7 @@ def test_row_ids_hash_path_matches_unique_rows():
 def test_row_ids_hash_collisions_resolved_exactly(monkeypatch, k):
     """Equal hashes of different rows (forced: every row hashes alike, or only
     some do) still give exact, dense ids."""
-    from metriccoarsen import collapse as CM
+    from metriccoarsen.volume import collapse as CM
 
     rng = np.random.default_rng(1)
     base = np.sort(rng.integers(0, 10**9, (60, k)), axis=1)
@@ -504,7 +504,7 @@ def _luby_reference(nG, grank, pg, pc, cg, cu, cv, n_cells, n_pts, cap=64):
 def test_independent_set_matches_reference_rule(case):
     """The frontier-based independent set selects exactly the groups of the
     plain rule, including the 64-iteration cap (the 'chain' ranks need more)."""
-    from metriccoarsen.collapse import _expand_rows, _independent_groups
+    from metriccoarsen.volume.collapse import _expand_rows, _independent_groups
 
     rng = np.random.default_rng(7)
     if case == "chain":
@@ -553,8 +553,8 @@ def test_inverted_and_sj_3d_bitwise_as_geometry(cell_type):
     """The coordinate-wise 3D validity pass gives bit for bit the values of the
     (n, c, 3) definitions in geometry (corner determinants, sub-tet volumes,
     corner edge lengths), on random cells (valid, folded and inverted)."""
-    from metriccoarsen import cells as C
-    from metriccoarsen.collapse import _inverted_and_sj
+    from metriccoarsen.model import cells as C
+    from metriccoarsen.volume.collapse import _inverted_and_sj
 
     ref = {
         "tetra": [(0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1)],
@@ -591,8 +591,8 @@ def test_inverted_and_sj_3d_bitwise_as_geometry(cell_type):
 @pytest.mark.parametrize("cell_type", ["triangle", "quad"])
 def test_inverted_and_sj_2d_bitwise(cell_type):
     """The coordinate-wise planar pass equals the (n, c, 2) form bit for bit."""
-    from metriccoarsen import cells as C
-    from metriccoarsen.collapse import _inverted_and_sj
+    from metriccoarsen.model import cells as C
+    from metriccoarsen.volume.collapse import _inverted_and_sj
 
     ref = {"triangle": [(0, 0), (1, 0), (0, 1)], "quad": [(0, 0), (1, 0), (1, 1), (0, 1)]}[cell_type]
     rng = np.random.default_rng(6)

@@ -4,7 +4,7 @@ paths they replace (the engine switches to them on large inputs only)."""
 import numpy as np
 import pytest
 
-from metriccoarsen import collapse as CO
+from metriccoarsen.volume import collapse as CO
 
 
 def _pairs(rng, nG, n_cells, Q):
@@ -17,7 +17,7 @@ def _pairs(rng, nG, n_cells, Q):
 
 @pytest.mark.parametrize("seed", range(6))
 def test_greedy_groups_matches_luby_rounds(seed):
-    from metriccoarsen._ckernels import greedy_groups
+    from metriccoarsen.volume._collapse_jit import greedy_groups
 
     rng = np.random.default_rng(seed)
     for _ in range(40):
@@ -40,7 +40,7 @@ def test_greedy_groups_iteration_cap():
     group per iteration from the top and block the next, so the 64-iteration
     cap leaves the tail undecided: 64 selected, every other one of the top
     128, in the kernel as in the rounds."""
-    from metriccoarsen._ckernels import greedy_groups
+    from metriccoarsen.volume._collapse_jit import greedy_groups
 
     n = 200
     cg = np.arange(n)
@@ -65,8 +65,8 @@ def test_geometry_kernel_bitwise_equal(cell_type):
     """The compiled inverted / scaled-Jacobian kernel gives the numpy path's
     values bit for bit, on valid cells (a perturbed reference cell) and on
     random, mostly inverted ones, for both orientations."""
-    from metriccoarsen import cells as C
-    from metriccoarsen._ckernels import inverted_and_sj_3d
+    from metriccoarsen.model import cells as C
+    from metriccoarsen.volume._collapse_jit import inverted_and_sj_3d
 
     rng = np.random.default_rng(3)
     ref = {"tetra": [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]],
@@ -105,8 +105,8 @@ def test_geometry_kernel_bitwise_equal(cell_type):
 def test_apply_table_kernel_matches_numpy(monkeypatch, cell_type):
     """The compiled transition pass gives the numpy lookup's kinds, types and
     nodes, for merges along edges, across the cell and onto outside points."""
-    from metriccoarsen import cells as C
-    from metriccoarsen.transitions import TYPE_CODE
+    from metriccoarsen.model import cells as C
+    from metriccoarsen.volume.transitions import TYPE_CODE
 
     rng = np.random.default_rng(7)
     k = C.NUM_NODES[cell_type]
@@ -139,8 +139,8 @@ def test_geometry_kernel_2d_bitwise_equal(cell_type):
     """The compiled planar inverted / scaled-Jacobian kernel gives the numpy
     path's values bit for bit: valid, random, degenerate (repeated points) and
     NaN cells, both orientations."""
-    from metriccoarsen import cells as C
-    from metriccoarsen._ckernels import inverted_and_sj_2d
+    from metriccoarsen.model import cells as C
+    from metriccoarsen.volume._collapse_jit import inverted_and_sj_2d
 
     rng = np.random.default_rng(5)
     k = C.NUM_NODES[cell_type]
@@ -176,7 +176,7 @@ def test_rank_order_is_the_lexsort(seed):
 
 
 def _star_state(rng, n_cells=3000, N=2000):
-    from metriccoarsen.transitions import TYPE_CODE
+    from metriccoarsen.volume.transitions import TYPE_CODE
 
     st = CO._State.__new__(CO._State)
     conn = np.full((n_cells, 4), N, np.int64)
@@ -196,7 +196,7 @@ def _star_state(rng, n_cells=3000, N=2000):
 
 
 def test_star_pairs_and_live_pairs_kernels_match_numpy():
-    from metriccoarsen._ckernels import live_pairs, star_pairs
+    from metriccoarsen.volume._collapse_jit import live_pairs, star_pairs
 
     rng = np.random.default_rng(3)
     st, indptr, indices, N = _star_state(rng)
@@ -241,7 +241,7 @@ def test_compact_blocks_kernel_matches_numpy(monkeypatch):
 def _perturbed_grid_2d(n, seed):
     """n x n quads, 40% split into triangles, interior points jittered (so
     collapses fail for every reason), boundary lines in one zone."""
-    from metriccoarsen.mesh import HybridMesh
+    from metriccoarsen.model.mesh import HybridMesh
 
     rng = np.random.default_rng(seed)
     x, y = np.meshgrid(np.arange(n + 1.0), np.arange(n + 1.0), indexing="ij")
@@ -262,9 +262,9 @@ def test_face_check_2d_matches_generic_pass(monkeypatch):
     """The 2D face pass gives the generic pass's reasons and deferrals on the
     calls of real 2D collapses (single candidates and groups of several), and
     the whole collapse equals the numpy reference formulation."""
-    from metriccoarsen import _ckernels as K
-    from metriccoarsen import geometry as G
-    from metriccoarsen import topology as T
+    from metriccoarsen.volume import _collapse_jit as K
+    from metriccoarsen.model import geometry as G
+    from metriccoarsen.model import topology as T
 
     calls = []
     orig = K.face_check
@@ -274,7 +274,7 @@ def test_face_check_2d_matches_generic_pass(monkeypatch):
         return orig(*a)
 
     monkeypatch.setattr(K, "face_check", spy)
-    from metriccoarsen.mesh import HybridMesh
+    from metriccoarsen.model.mesh import HybridMesh
 
     # a third triangle on edge 0-1 (point 4 -> 0), a duplicate triangle (2 -> 3)
     small = [
@@ -314,7 +314,7 @@ def test_face_check_2d_matches_generic_pass(monkeypatch):
             assert x.type == y.type and np.array_equal(x.data, y.data)
         assert len(set(a.reason.tolist())) >= (4 if seed < 4 else 1)
         assert calls
-        generic = K._get("face_check")
+        generic = K._face_check_kernel
         FT = K._face_tables()
         for c in calls:
             (N, dim, oc, ot, oo, opn, newrow, nc, nt, no, rc, rt, fc, ft, fo, inP, moved, remap,
@@ -371,9 +371,9 @@ def test_star_cells_kernel_matches_numpy(monkeypatch):
 
 @pytest.mark.parametrize("dim", [2, 3])
 def test_point_cell_csr_matches_topology(dim):
-    from metriccoarsen import topology as T
-    from metriccoarsen._ckernels import point_cell_csr
-    from metriccoarsen.default_mesh import structured_hybrid
+    from metriccoarsen.model import topology as T
+    from metriccoarsen.volume._collapse_jit import point_cell_csr
+    from metriccoarsen.volume.default_mesh import structured_hybrid
 
     m = structured_hybrid(3000, dim=dim)
     st = CO._State(m)
@@ -399,7 +399,7 @@ def test_point_cell_csr_matches_topology(dim):
 def test_geometry_of_rows_in_place(cell_type):
     """_inverted_and_sj_rows (kernels reading rows of the padded connectivity
     in place) gives the values of _inverted_and_sj on the gathered rows."""
-    from metriccoarsen import cells as C
+    from metriccoarsen.model import cells as C
 
     rng = np.random.default_rng(8)
     k = C.NUM_NODES[cell_type]
@@ -418,7 +418,7 @@ def test_geometry_of_rows_in_place(cell_type):
 
 
 def test_id_counts_is_the_bincount():
-    from metriccoarsen._ckernels import id_counts
+    from metriccoarsen.volume._collapse_jit import id_counts
 
     rng = np.random.default_rng(2)
     arrs = [rng.integers(0, 500, (300, 3)), rng.integers(0, 500, (200, 4)), np.zeros((0, 4), np.int64)]

@@ -250,7 +250,7 @@ def test_mmg_vs_metriccoarsen_on_cube_cylinder():
 
 def test_mmg_keeps_quads_of_a_2d_hybrid():
     from metriccoarsen.compare.volume import compare_volume, mmg_missing
-    from metriccoarsen.default_mesh import structured_hybrid
+    from metriccoarsen.volume.default_mesh import structured_hybrid
 
     if mmg_missing():
         pytest.skip(mmg_missing())

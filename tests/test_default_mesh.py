@@ -9,10 +9,10 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, shortest_path
 
 from clihelp import run_cli
-from metriccoarsen import topology as T
-from metriccoarsen.default_mesh import extrude, naca0012, naca0012_wall, structured_hybrid
-from metriccoarsen.errors import ParameterError
-from metriccoarsen.geometry import aspect_ratio, inverted_mask, quality_summary, signed_measure
+from metriccoarsen.model import topology as T
+from metriccoarsen.volume.default_mesh import extrude, naca0012, naca0012_wall, structured_hybrid
+from metriccoarsen.model.errors import ParameterError
+from metriccoarsen.model.geometry import aspect_ratio, inverted_mask, quality_summary, signed_measure
 
 pytest.importorskip("gmsh")
 

@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 
 import metriccoarsen as mc
-from metriccoarsen import geometry as G
-from metriccoarsen.analysis import analyse
+from metriccoarsen.model import geometry as G
+from metriccoarsen.volume.analysis import analyse
 
 from conftest import shared_mesh
 from engine_checks import bl_quads, check_level, structural_layers
 
-dm = pytest.importorskip("metriccoarsen.default_mesh")
+dm = pytest.importorskip("metriccoarsen.volume.default_mesh")
 
 
 @pytest.fixture(scope="module")

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 import metriccoarsen as mc
-from metriccoarsen import geometry as G
+from metriccoarsen.model import geometry as G
 
 from conftest import shared_mesh
 from engine_checks import check_level
 
-dm = pytest.importorskip("metriccoarsen.default_mesh")
+dm = pytest.importorskip("metriccoarsen.volume.default_mesh")
 
 
 def run_levels(mesh, levels=1, min_drop=1.5):

@@ -1,5 +1,5 @@
-"""The compiled per-cell kernels of ``metriccoarsen._gkernels`` give bit for bit
-the values of the numpy formulations in ``metriccoarsen.geometry`` (corner
+"""The compiled per-cell kernels of ``metriccoarsen.model._geometry_jit`` give bit for bit
+the values of the numpy formulations in ``metriccoarsen.model.geometry`` (corner
 determinants, signed measures, mirrored cells, the quality pass of ``info``),
 for every cell type, on valid, inverted, mirrored, folded and degenerate cells,
 and the engine's reports are unchanged by the switch to them."""
@@ -7,13 +7,13 @@ and the engine's reports are unchanged by the switch to them."""
 import numpy as np
 import pytest
 
-from metriccoarsen import cells as C
-from metriccoarsen import geometry as G
-from metriccoarsen.default_mesh import structured_hybrid
+from metriccoarsen.model import cells as C
+from metriccoarsen.model import geometry as G
+from metriccoarsen.volume.default_mesh import structured_hybrid
 
-K = pytest.importorskip("metriccoarsen._gkernels")
+K = pytest.importorskip("metriccoarsen.model._geometry_jit")
 
-#: a valid reference cell per type (VTK orientation, see metriccoarsen.cells)
+#: a valid reference cell per type (VTK orientation, see metriccoarsen.model.cells)
 REF = {
     "triangle": [(0, 0), (1, 0), (0, 1)],
     "quad": [(0, 0), (1, 0), (1, 1), (0, 1)],
@@ -187,7 +187,7 @@ def _reference_sums(mesh):
 def test_quality_pass_keeps_measures(dim):
     """quality_summary of a mesh whose measures are unknown computes them in
     its compiled pass; total_measure and mesh_orientation then reuse them."""
-    from metriccoarsen.hierarchy import total_measure
+    from metriccoarsen.volume.hierarchy import total_measure
 
     mesh = structured_hybrid(30000, dim=dim)
     assert G._cached_sums(mesh) is None
@@ -206,7 +206,7 @@ def test_quality_pass_keeps_measures(dim):
 
 @pytest.mark.parametrize("dim", [2, 3])
 def test_mesh_figures_unchanged(dim):
-    from metriccoarsen.hierarchy import total_measure
+    from metriccoarsen.volume.hierarchy import total_measure
 
     mesh = structured_hybrid(30000, dim=dim)
     o = G.mesh_orientation(mesh)
@@ -219,7 +219,7 @@ def test_mesh_figures_unchanged(dim):
         tot = sum(float(G._signed_measure_np(mesh.points, b.type, b.data).sum()) for b in mesh.cells if len(b))
         assert o == (1.0 if tot >= 0 else -1.0)
     # a mirrored copy: flagged and flipped back in both paths
-    from metriccoarsen.mesh import CellBlock
+    from metriccoarsen.model.mesh import CellBlock
 
     b0 = mesh.cells[-1]
     flip = np.zeros(len(b0.data), bool)

@@ -1,6 +1,6 @@
 """The fast paths of one coarsening level equal their reference formulations:
 
-* the edge table (:func:`metriccoarsen.topology.edge_index`: one compiled
+* the edge table (:func:`metriccoarsen.model.topology.edge_index`: one compiled
   bucket pass) equals the key-column build grouped by the counting sort
   ``lex_group`` (``_edge_index_keys``);
 * the sheet sweeps' edge masks (``_akernels.thin_edge_mask``,
@@ -15,12 +15,13 @@
 import numpy as np
 import pytest
 
-from metriccoarsen import _akernels as K
-from metriccoarsen import hierarchy as H
-from metriccoarsen import topology as T
-from metriccoarsen.analysis import analyse
-from metriccoarsen.default_mesh import naca0012_3d, structured_hybrid
-from metriccoarsen.mesh import CellBlock, HybridMesh
+from metriccoarsen.volume import _hierarchy_jit
+from metriccoarsen.volume import _selection_jit
+from metriccoarsen.volume import hierarchy as H
+from metriccoarsen.model import topology as T
+from metriccoarsen.volume.analysis import analyse
+from metriccoarsen.volume.default_mesh import naca0012_3d, structured_hybrid
+from metriccoarsen.model.mesh import CellBlock, HybridMesh
 
 
 def _same_edges(mesh):
@@ -86,7 +87,7 @@ def test_sweep_masks_match_numpy(dim):
         # a sub-mesh's worth of points: the current points through pp
         pp = np.sort(rng.choice(m0.n_points, m0.n_points - 7 * trial, replace=False)).astype(np.int64)
         pts = m0.points[pp]
-        from metriccoarsen.mesh import HybridMesh as HM
+        from metriccoarsen.model.mesh import HybridMesh as HM
         cur = HM(pts, [CellBlock(b.type, np.searchsorted(pp, b.data[np.isin(b.data, pp).all(axis=1)]))
                        for b in m0.cells])
         e = T.edges(cur)
@@ -96,31 +97,31 @@ def test_sweep_masks_match_numpy(dim):
         # random directions too: |cos| across the whole range of the bounds
         hd0 = hdir if trial == 0 else rng.standard_normal(hdir.shape)
         hd0 = np.ascontiguousarray(hd0 / np.linalg.norm(hd0, axis=1, keepdims=True))
-        got = K.thin_edge_mask(e, cur.points, pp, hd0, done0, 0.7)
+        got = _hierarchy_jit.thin_edge_mask(e, cur.points, pp, hd0, done0, 0.7)
         assert np.array_equal(got, H._thin_edge_mask_numpy(cur, e, hd0[pp], done0[pp]))
         an = (rng.random(cur.n_points) < 0.7) | (trial == 2)
-        got = K.aligned_edge_mask(e, cur.points, pp, hd0, an, Mc, H.SHEET_MAX_LENGTH, 0.8)
+        got = _hierarchy_jit.aligned_edge_mask(e, cur.points, pp, hd0, an, Mc, H.SHEET_MAX_LENGTH, 0.8)
         ref = H._aligned_edge_mask_numpy(cur, e, hd0[pp], an, Mc[pp])
         assert np.array_equal(got, ref)
         # the edge vectors themselves as direction: every edge is aligned
         v = (cur.points[e[:, 1]] - cur.points[e[:, 0]])[:, : hd0.shape[1]]
         hd1 = hd0.copy()
         hd1[pp[e[:, 0]]] = v / np.linalg.norm(v, axis=1, keepdims=True)
-        got = K.aligned_edge_mask(e, cur.points, pp, hd1, an, Mc * 40.0, H.SHEET_MAX_LENGTH, 0.8)
+        got = _hierarchy_jit.aligned_edge_mask(e, cur.points, pp, hd1, an, Mc * 40.0, H.SHEET_MAX_LENGTH, 0.8)
         assert np.array_equal(got, H._aligned_edge_mask_numpy(cur, e, hd1[pp], an, (Mc * 40.0)[pp]))
-        assert np.array_equal(K.thin_edge_mask(e, cur.points, pp, hd1, done0, 0.7),
+        assert np.array_equal(_hierarchy_jit.thin_edge_mask(e, cur.points, pp, hd1, done0, 0.7),
                               H._thin_edge_mask_numpy(cur, e, hd1[pp], done0[pp]))
 
 
 def test_chord_pairs_match_numpy():
-    from metriccoarsen import selection as S
+    from metriccoarsen.volume import selection as S
 
     m = structured_hybrid(3000, dim=2)
     e = T.edges(m)
     rng = np.random.default_rng(5)
     for layer in (rng.integers(-1, 7, m.n_points), np.asarray(analyse(m).layer)):
         layer = np.ascontiguousarray(layer, dtype=np.int64)
-        a, b = K.chord_pairs(e, layer)
+        a, b = _selection_jit.chord_pairs(e, layer)
         ra, rb = S._chord_pairs_numpy(e, layer)
         assert len(ra) > 0
         assert np.array_equal(a, ra) and np.array_equal(b, rb)
@@ -133,5 +134,5 @@ def test_add_rows_at_matches_numpy():
     vals = rng.standard_normal((1000, 3)) * 10.0 ** rng.integers(-8, 8, (1000, 1))
     ref = acc.copy()
     np.add.at(ref, idx, vals)
-    K.add_rows_at(acc, idx, vals)
+    _hierarchy_jit.add_rows_at(acc, idx, vals)
     assert np.array_equal(acc, ref)

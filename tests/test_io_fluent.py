@@ -12,10 +12,10 @@ from clihelp import assert_cli_error, run_cli
 from conftest import shared_mesh
 
 from metriccoarsen import io as mio
-from metriccoarsen.errors import MeshFormatError
-from metriccoarsen.geometry import quality_summary, signed_measure
+from metriccoarsen.model.errors import MeshFormatError
+from metriccoarsen.model.geometry import quality_summary, signed_measure
 from metriccoarsen.io import fluent
-from metriccoarsen.mesh import HybridMesh, Zone
+from metriccoarsen.model.mesh import HybridMesh, Zone
 
 ELBOW = "openfoam13/elbow.msh"
 SPHERE = "foamextend4/rotateSphere.msh"

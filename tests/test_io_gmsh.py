@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 import metriccoarsen as mc
-from metriccoarsen.geometry import inverted_mask
+from metriccoarsen.model.geometry import inverted_mask
 from metriccoarsen.io import gmsh as G
-from metriccoarsen.mesh import HybridMesh, Zone
+from metriccoarsen.model.mesh import HybridMesh, Zone
 
 from clihelp import assert_cli_error, run_cli
 from conftest import shared_mesh
@@ -317,7 +317,7 @@ _GOOD = ("$MeshFormat\n2.2 0 8\n$EndMeshFormat\n$Nodes\n3\n1 0 0 0\n2 1 0 0\n3 0
 def test_broken_files(tmp_path, text, contains):
     f = tmp_path / "bad.msh"
     f.write_text(text)
-    with pytest.raises(mc.errors.MeshFormatError, match=re.escape(contains)) as e:
+    with pytest.raises(mc.MeshFormatError, match=re.escape(contains)) as e:
         mc.read(f)
     assert str(f) in str(e.value)
     msg = assert_cli_error("info", f, contains=contains)
@@ -327,7 +327,7 @@ def test_broken_files(tmp_path, text, contains):
 def test_error_names_line(tmp_path):
     f = tmp_path / "bad.msh"
     f.write_text(_GOOD.replace("1 2 2 1 1 1 2 3", "1 9 2 1 1 1 2 3 4 5 6"))
-    with pytest.raises(mc.errors.MeshFormatError) as e:
+    with pytest.raises(mc.MeshFormatError) as e:
         mc.read(f)
     assert e.value.line == 12
 

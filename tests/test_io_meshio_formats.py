@@ -10,7 +10,7 @@ import pytest
 
 import metriccoarsen as mc
 from metriccoarsen.io.medit import read_sol
-from metriccoarsen.mesh import HybridMesh, Zone
+from metriccoarsen.model.mesh import HybridMesh, Zone
 
 from clihelp import assert_cli_error
 from conftest import shared_mesh
@@ -170,7 +170,7 @@ def test_broken_vtu_and_medit(tmp_path):
     f = tmp_path / "garbage.vtu"
     f.write_bytes(b"\x00\x01\xffgarbage" * 50)
     assert_cli_error("info", f, contains=str(f))
-    with pytest.raises(mc.errors.MeshFormatError):
+    with pytest.raises(mc.MeshFormatError):
         mc.read(f)
     g = tmp_path / "trunc.vtk"
     mc.write(_hybrid2d(), g)

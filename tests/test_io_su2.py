@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 
 import metriccoarsen.io as mio
-from metriccoarsen import cells as C
-from metriccoarsen.geometry import inverted_mask, mesh_orientation, signed_measure
+from metriccoarsen.model import cells as C
+from metriccoarsen.model.geometry import inverted_mask, mesh_orientation, signed_measure
 from metriccoarsen.io import su2
-from metriccoarsen.mesh import HybridMesh, Zone
+from metriccoarsen.model.mesh import HybridMesh, Zone
 
 from clihelp import run_cli
 from conftest import shared_mesh

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import metriccoarsen as mc
-from metriccoarsen.mesh import HybridMesh
+from metriccoarsen.model.mesh import HybridMesh
 
 from clihelp import assert_cli_error, run_cli
 from conftest import shared_mesh
@@ -147,7 +147,7 @@ def test_unused_vertices_kept(tmp_path):
 def test_broken_surfaces(tmp_path, name, text, contains):
     f = tmp_path / name
     f.write_text(text)
-    with pytest.raises(mc.errors.MeshFormatError) as e:
+    with pytest.raises(mc.MeshFormatError) as e:
         mc.read(f)
     assert str(f) in str(e.value)
     assert_cli_error("info", f, contains=contains)
@@ -164,6 +164,6 @@ def test_truncated_real_off(tmp_path):
 
 def test_write_volume_mesh_as_surface_is_an_error(tmp_path):
     m = HybridMesh(points=np.eye(4)[:, :3], cells=[("tetra", [[0, 1, 2, 3]])])
-    with pytest.raises(mc.errors.MeshFormatError, match="2D cells only"):
+    with pytest.raises(mc.MeshFormatError, match="2D cells only"):
         mc.write(m, tmp_path / "x.obj")
     assert not (tmp_path / "x.obj").exists()

@@ -4,10 +4,10 @@ quads, stretched triangles, hexahedra, wedges, two walls, closed rings."""
 import numpy as np
 import pytest
 
-from metriccoarsen.analysis import analyse
-from metriccoarsen.errors import ParameterError
-from metriccoarsen.layering import aniso_classes
-from metriccoarsen.mesh import HybridMesh, Zone
+from metriccoarsen.volume.analysis import analyse
+from metriccoarsen.model.errors import ParameterError
+from metriccoarsen.volume.layering import aniso_classes
+from metriccoarsen.model.mesh import HybridMesh, Zone
 
 NX, DX, H1, G, NL = 20, 0.1, 1e-3, 1.2, 12
 
@@ -199,7 +199,7 @@ def test_analyse_parameters_validated_and_classes_counted():
     assert sum(a.class_counts().values()) == m.n_points
     assert (a.aniso_class[~a.anisotropic] == 1).all() and (a.aniso_class[a.anisotropic] >= 2).all()
     # coarse metric: isotropic points grow by cf in every direction; BL points only across
-    from metriccoarsen.metric import sizes_directions
+    from metriccoarsen.volume.metric import sizes_directions
 
     hc, _ = sizes_directions(a.coarse_metric)
     np.testing.assert_allclose(hc[:, 0], 2 * a.h_min, rtol=1e-8)

@@ -5,7 +5,7 @@ same answers as the plain numpy paths they replace."""
 import numpy as np
 import pytest
 
-from metriccoarsen import topology as T
+from metriccoarsen.model import topology as T
 
 
 def _same_partition(ids, ref):
@@ -15,7 +15,7 @@ def _same_partition(ids, ref):
 
 @pytest.mark.parametrize("k", [1, 2, 3, 4])
 def test_row_ids_kernel_matches_unique_rows(k):
-    from metriccoarsen._ckernels import row_ids
+    from metriccoarsen.volume._collapse_jit import row_ids
 
     rng = np.random.default_rng(k)
     base = np.sort(rng.integers(0, 10**12, (700, k)), axis=1)
@@ -31,7 +31,7 @@ def test_row_ids_kernel_matches_unique_rows(k):
 
 
 def test_row_ids_kernel_edge_cases():
-    from metriccoarsen._ckernels import row_ids
+    from metriccoarsen.volume._collapse_jit import row_ids
 
     ids, nu = row_ids(np.zeros((0, 3), np.int64))
     assert nu == 0 and len(ids) == 0
@@ -45,7 +45,7 @@ def test_row_ids_kernel_edge_cases():
 
 @pytest.mark.parametrize("k", [3, 4])
 def test_ids_kernel_path_matches_numpy_path(monkeypatch, k):
-    from metriccoarsen import collapse as CM
+    from metriccoarsen.volume import collapse as CM
 
     rng = np.random.default_rng(10 + k)
     base = np.sort(rng.integers(0, 10**9, (400, k)), axis=1)  # no packed key
@@ -63,8 +63,8 @@ def test_ids_kernel_path_matches_numpy_path(monkeypatch, k):
 def test_collapse_same_result_with_kernel_ids(monkeypatch):
     """A 3D sheet collapse gives the same mesh with either _ids path."""
     import metriccoarsen as mc
-    from metriccoarsen import collapse as CM
-    from metriccoarsen.default_mesh import structured_hybrid
+    from metriccoarsen.volume import collapse as CM
+    from metriccoarsen.volume.default_mesh import structured_hybrid
 
     mesh = structured_hybrid(3000, dim=3)
     out = []
@@ -82,8 +82,8 @@ def test_collapse_same_result_with_kernel_ids(monkeypatch):
 
 
 def test_sheet_rules_cached_and_protect_added():
-    from metriccoarsen import sheets as SH
-    from metriccoarsen.default_mesh import structured_hybrid
+    from metriccoarsen.volume import sheets as SH
+    from metriccoarsen.volume.default_mesh import structured_hybrid
 
     mesh = structured_hybrid(2000, dim=3)
     R0 = SH._rules(mesh, protect=None, feature_angle=45.0, turning_angle=30.0)
@@ -102,9 +102,9 @@ def test_sheet_rules_cached_and_protect_added():
 def test_prune_candidates_matches_geometry_reference():
     """prune_candidates drops exactly the candidates whose moved cells fold or
     fall below the floor, computed here with geometry.inverted_mask / scaled_jacobian."""
-    from metriccoarsen import geometry as G
-    from metriccoarsen import selection as S
-    from metriccoarsen.default_mesh import naca0012
+    from metriccoarsen.model import geometry as G
+    from metriccoarsen.volume import selection as S
+    from metriccoarsen.volume.default_mesh import naca0012
 
     mesh = naca0012()
     e = T.edges(mesh)

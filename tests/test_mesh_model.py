@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 import metriccoarsen as mc
-from metriccoarsen import geometry as G
-from metriccoarsen.mesh import HybridMesh
+from metriccoarsen.model import geometry as G
+from metriccoarsen.model.mesh import HybridMesh
 
 
 def unit_cells():
@@ -54,8 +54,8 @@ def test_invalid_meshes_raise(kwargs, match):
 
 @pytest.mark.parametrize("k", [3, 4, 5, 6, 8])
 def test_repeated_node_kernel_matches_pairwise_columns(k):
-    from metriccoarsen import mesh as M
-    from metriccoarsen._mkernels import repeated_node_rows
+    from metriccoarsen.model import mesh as M
+    from metriccoarsen.model._mesh_jit import repeated_node_rows
 
     rng = np.random.default_rng(k)
     data = rng.integers(0, 3 * k, size=(5000, k)).astype(np.int64)
@@ -70,8 +70,8 @@ def test_repeated_node_kernel_matches_pairwise_columns(k):
 
 
 def test_repeated_node_error_on_a_large_block():
-    from metriccoarsen.errors import InvalidMeshError
-    from metriccoarsen.mesh import HybridMesh, _KERNEL_MIN_ROWS
+    from metriccoarsen.model.errors import InvalidMeshError
+    from metriccoarsen.model.mesh import HybridMesh, _KERNEL_MIN_ROWS
 
     m = _KERNEL_MIN_ROWS + 10
     tri = np.arange(3 * m, dtype=np.int64).reshape(m, 3)

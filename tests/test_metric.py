@@ -6,10 +6,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from metriccoarsen import metric as Mt
-from metriccoarsen.errors import ParameterError
-from metriccoarsen.mesh import HybridMesh
-from metriccoarsen.topology import boundary_points
+from metriccoarsen.volume import metric as Mt
+from metriccoarsen.model.errors import ParameterError
+from metriccoarsen.model.mesh import HybridMesh
+from metriccoarsen.model.topology import boundary_points
 
 
 def rot2(a):
@@ -150,7 +150,7 @@ def test_hshock_bounds_the_shock_and_counts():
     M2, changed = Mt.hshock(m, M, beta=1.5)
     assert changed.any() and changed.sum() < n * 2
     # the shock along every edge is now <= beta
-    from metriccoarsen.topology import edges
+    from metriccoarsen.model.topology import edges
 
     E = edges(m)
     v = m.points[E[:, 1]] - m.points[E[:, 0]]

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import scipy.sparse.linalg as spla
 
-from metriccoarsen import topology
+from metriccoarsen.model import topology
 from metriccoarsen.multigrid import cycle as Cy
 from metriccoarsen.multigrid import grids as G
 from metriccoarsen.multigrid import operators as O
@@ -343,8 +343,8 @@ def _engine():
     import metriccoarsen as mc
 
     try:
-        from metriccoarsen.hierarchy import coarsen  # noqa: F401
-        from metriccoarsen import collapse  # noqa: F401
+        from metriccoarsen.volume.hierarchy import coarsen  # noqa: F401
+        from metriccoarsen.volume import collapse
     except ImportError as e:
         pytest.skip(f"coarsening engine not available: {e}")
     return mc
@@ -377,7 +377,7 @@ def _assert_isotropic_worse(ours, iso, *, factor_margin=None, line_ratio=None):
 
 def test_vcycle_default_airfoil_hierarchy_factor_below_0_5():
     mc = _engine()
-    from metriccoarsen.default_mesh import naca0012
+    from metriccoarsen.volume.default_mesh import naca0012
 
     mesh = naca0012()
     res = mc.coarsen(mesh, levels=3)
@@ -504,7 +504,7 @@ def test_bench_engine_missing_is_a_clear_error(monkeypatch):
     from metriccoarsen.multigrid import bench
 
     def broken(mesh, **kw):
-        raise ImportError("No module named 'metriccoarsen.collapse'")
+        raise ImportError("No module named 'metriccoarsen.volume.collapse'")
 
     monkeypatch.setattr(mc, "coarsen", broken)
     with pytest.raises(bench.EngineUnavailableError, match="needs the coarsening engine"):

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import metriccoarsen as mc
-from metriccoarsen import geometry as G
-from metriccoarsen import topology as T
+from metriccoarsen.model import geometry as G
+from metriccoarsen.model import topology as T
 
 
 def test_numpy_version_is_reported():
@@ -28,7 +28,7 @@ def test_topology_and_geometry_on_this_numpy():
 
 
 def test_coarsen_default_mesh_on_this_numpy():
-    dm = pytest.importorskip("metriccoarsen.default_mesh")
+    dm = pytest.importorskip("metriccoarsen.volume.default_mesh")
     pytest.importorskip("gmsh")
     mesh = dm.naca0012(n_cells=3000, layers=10)
     try:

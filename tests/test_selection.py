@@ -1,8 +1,8 @@
 import numpy as np
 
-from metriccoarsen import selection as S
-from metriccoarsen import topology as T
-from metriccoarsen.mesh import HybridMesh
+from metriccoarsen.volume import selection as S
+from metriccoarsen.model import topology as T
+from metriccoarsen.model.mesh import HybridMesh
 
 
 def grid(nx, ny, hy=1.0):
@@ -16,7 +16,7 @@ def grid(nx, ny, hy=1.0):
     right = np.c_[idx[-1, :-1], idx[-1, 1:]]
     lines = np.r_[bottom, right, top, left]
     zf = np.r_[np.full(len(bottom), 1), np.full(len(right) + len(top) + len(left), 2)]
-    from metriccoarsen.mesh import Zone
+    from metriccoarsen.model.mesh import Zone
 
     zones = (Zone("fluid", "cell", 0), Zone("wall", "boundary", 1), Zone("outer", "boundary", 2))
     m = HybridMesh(points=pts, cells=[("quad", q)], facets=[("line", lines)], cell_zone=(np.zeros(len(q), int),),

@@ -8,10 +8,10 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from scipy.sparse.csgraph import connected_components
 
-from metriccoarsen import selection as S
-from metriccoarsen import topology as T
-from metriccoarsen.analysis import analyse
-from metriccoarsen.default_mesh import structured_hybrid
+from metriccoarsen.volume import selection as S
+from metriccoarsen.model import topology as T
+from metriccoarsen.volume.analysis import analyse
+from metriccoarsen.volume.default_mesh import structured_hybrid
 
 
 # ------------------------------------------------------------ reference forms
@@ -174,7 +174,7 @@ def test_chord_groups_match_connected_components(case):
 def _ref_structured_layers(mesh, layer, wake):
     from scipy.sparse.csgraph import shortest_path
 
-    from metriccoarsen import cells as C
+    from metriccoarsen.model import cells as C
 
     layer = np.asarray(layer).copy()
     n = mesh.n_points
@@ -216,8 +216,8 @@ def test_structured_layers_match_shortest_path(case):
 
 # ------------------------------------------------------------ analysis inputs of the selection
 def _ref_point_metric_2d(mesh):
-    from metriccoarsen import cells as C
-    from metriccoarsen import metric as Mt
+    from metriccoarsen.model import cells as C
+    from metriccoarsen.volume import metric as Mt
 
     pts = Mt._coords(mesh)
     G = []
@@ -242,7 +242,7 @@ def _ref_point_metric_2d(mesh):
 
 
 def test_point_metric_2d_bit_identical():
-    from metriccoarsen import metric as Mt
+    from metriccoarsen.volume import metric as Mt
 
     m = structured_hybrid(6000, dim=2)
     got = Mt._point_metric_parts(m)
@@ -251,7 +251,7 @@ def test_point_metric_2d_bit_identical():
 
 
 def _ref_hshock_prelude(mesh, M):
-    from metriccoarsen import metric as Mt
+    from metriccoarsen.volume import metric as Mt
 
     E = T.edges(mesh)
     pts = Mt._coords(mesh)
@@ -271,19 +271,19 @@ def _ref_hshock_prelude(mesh, M):
 
 @pytest.mark.parametrize("dim", [2, 3])
 def test_hshock_edge_parts_bit_identical(dim):
-    from metriccoarsen import _akernels as K
-    from metriccoarsen import metric as Mt
+    from metriccoarsen.volume import _metric_jit
+    from metriccoarsen.volume import metric as Mt
 
     m = structured_hybrid(6000, dim=dim)
     M = Mt.point_metric(m)
-    got = K.edge_length_forms(Mt._coords(m), np.ascontiguousarray(M), T.edges(m))
+    got = _metric_jit.edge_length_forms(Mt._coords(m), np.ascontiguousarray(M), T.edges(m))
     for g, r in zip(got, _ref_hshock_prelude(m, M)):
         assert np.array_equal(g, r)
 
 
 # ------------------------------------------------------------ smoothing weights
 def test_smoothing_weight_matrix_is_the_coo_matrix():
-    from metriccoarsen import smoothing as SM
+    from metriccoarsen.volume import smoothing as SM
 
     m = structured_hybrid(6000, dim=2)
     e = T.edges(m)

@@ -5,13 +5,13 @@ import numpy as np
 import pytest
 
 import metriccoarsen as mc
-from metriccoarsen import geometry as G
-from metriccoarsen import sheets as SH
-from metriccoarsen import topology as T
-from metriccoarsen.collapse import collapse
-from metriccoarsen.default_mesh import extrude
-from metriccoarsen.errors import ParameterError
-from metriccoarsen.mesh import HybridMesh, Zone
+from metriccoarsen.model import geometry as G
+from metriccoarsen.volume import sheets as SH
+from metriccoarsen.model import topology as T
+from metriccoarsen.volume.collapse import collapse
+from metriccoarsen.volume.default_mesh import extrude
+from metriccoarsen.model.errors import ParameterError
+from metriccoarsen.model.mesh import HybridMesh, Zone
 
 from conftest import shared_mesh
 

@@ -1,8 +1,8 @@
-"""The compiled paths of the sheet policy (metriccoarsen._skernels) give the
+"""The compiled paths of the sheet policy (metriccoarsen.volume._sheets_jit) give the
 same answers as the numpy / scipy formulations they replace.
 
 The reference functions below are the former implementation of
-metriccoarsen.sheets (packed-key ``searchsorted`` edge lookups, scipy
+metriccoarsen.volume.sheets (packed-key ``searchsorted`` edge lookups, scipy
 ``connected_components`` over the end links, ``np.unique`` class and piece
 numbering, sort-based duplicate detection, sparse piece-point products),
 kept here to pin the fast path: every kernel is compared on random inputs,
@@ -16,13 +16,13 @@ import pytest
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, dijkstra
 
-from metriccoarsen import _skernels as K
-from metriccoarsen import selection as S
-from metriccoarsen import sheets as SH
-from metriccoarsen import topology as T
-from metriccoarsen.default_mesh import naca0012, structured_hybrid
-from metriccoarsen.mesh import HybridMesh, Zone
-from metriccoarsen.selection import Candidates, hash_priority, luby_mis, metric_edge_length
+from metriccoarsen.volume import _sheets_jit as K
+from metriccoarsen.volume import selection as S
+from metriccoarsen.volume import sheets as SH
+from metriccoarsen.model import topology as T
+from metriccoarsen.volume.default_mesh import naca0012, structured_hybrid
+from metriccoarsen.model.mesh import HybridMesh, Zone
+from metriccoarsen.volume.selection import Candidates, hash_priority, luby_mis, metric_edge_length
 
 from conftest import shared_mesh
 

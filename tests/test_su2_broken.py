@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from metriccoarsen.errors import InvalidMeshError, MeshFormatError
+from metriccoarsen.model.errors import InvalidMeshError, MeshFormatError
 from metriccoarsen.io import su2
 
 from clihelp import assert_cli_error

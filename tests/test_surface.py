@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from conftest import shared_mesh
-from metriccoarsen.errors import InvalidMeshError, ParameterError
+from metriccoarsen.model.errors import InvalidMeshError, ParameterError
 from metriccoarsen.surface import coarsen_surface, normalize_faces
 from metriccoarsen.surface._topo import dihedral_feature_edges, edge_table
 from metriccoarsen.surface.quality import flipped_faces, nonmanifold_edges, polygon_edges, triangulate
@@ -370,7 +370,7 @@ def test_two_region_sweep_on_a_large_mesh():
 def test_merge_queue_keeps_live_entries_in_bin_order():
     """The sequential sweep after the two region sweeps starts from their merged
     queues: every live entry of both, none of the stale ones, cheapest bin first."""
-    from metriccoarsen.surface import _greedy as G
+    from metriccoarsen.surface import _coarsen_jit as G
     from metriccoarsen.surface.coarsen import _new_queue, _new_state
 
     n = 64

@@ -1,4 +1,4 @@
-"""Edge-flip pass on triangle surfaces (metriccoarsen.surface._flips.improve_by_flips)."""
+"""Edge-flip pass on triangle surfaces (metriccoarsen.surface._coarsen_flips_jit.improve_by_flips)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from conftest import shared_mesh
 
-from metriccoarsen.surface._flips import improve_by_flips
+from metriccoarsen.surface._coarsen_flips_jit import improve_by_flips
 
 
 # --------------------------------------------------------------------------- helpers
@@ -270,7 +270,7 @@ def test_sphere_closed_surface():
 
 def test_bad_input():
     P, T = rhombus()
-    from metriccoarsen.errors import InvalidMeshError, ParameterError
+    from metriccoarsen.model.errors import InvalidMeshError, ParameterError
 
     with pytest.raises(InvalidMeshError, match="triangle 1"):
         improve_by_flips(P, np.array([[0, 1, 2], [1, 0, 7]]), [])

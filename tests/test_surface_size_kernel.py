@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from metriccoarsen import HybridMesh
-from metriccoarsen import _akernels as K
-from metriccoarsen import cells as C
-from metriccoarsen import metric as Mt
-from metriccoarsen.analysis import analyse
+from metriccoarsen.volume import _metric_jit
+from metriccoarsen.model import cells as C
+from metriccoarsen.volume import metric as Mt
+from metriccoarsen.volume.analysis import analyse
 
 
 def _reference(mesh):
@@ -19,7 +19,7 @@ def _reference(mesh):
     out = []
     for b in mesh.cells:
         e = np.ascontiguousarray(C.EDGES[b.type], dtype=np.int64)
-        x = K.edge_vectors(pts, np.ascontiguousarray(b.data, dtype=np.int64), e)  # (n, ne, 3)
+        x = _metric_jit.edge_vectors(pts, np.ascontiguousarray(b.data, dtype=np.int64), e)  # (n, ne, 3)
         out.append(Mt._surface_size_tensor_numpy(b, pts, x))
     return np.concatenate(out)
 

@@ -1,7 +1,7 @@
 import numpy as np
 
-from metriccoarsen import topology as T
-from metriccoarsen.mesh import HybridMesh
+from metriccoarsen.model import topology as T
+from metriccoarsen.model.mesh import HybridMesh
 
 
 def grid_quads(nx, ny):

@@ -5,10 +5,10 @@ every oriented row and groups the sorted rows with np.unique."""
 import numpy as np
 import pytest
 
-from metriccoarsen import cells as C
-from metriccoarsen import topology as T
-from metriccoarsen.default_mesh import structured_hybrid
-from metriccoarsen.mesh import CellBlock, HybridMesh
+from metriccoarsen.model import cells as C
+from metriccoarsen.model import topology as T
+from metriccoarsen.volume.default_mesh import structured_hybrid
+from metriccoarsen.model.mesh import CellBlock, HybridMesh
 
 
 def _ref_face_index(mesh):

@@ -5,9 +5,9 @@ import itertools
 import numpy as np
 import pytest
 
-from metriccoarsen import cells as C
-from metriccoarsen import geometry as G
-from metriccoarsen.transitions import (
+from metriccoarsen.model import cells as C
+from metriccoarsen.model import geometry as G
+from metriccoarsen.volume.transitions import (
     ILLEGAL,
     STANDARD,
     VANISH,
@@ -236,7 +236,7 @@ def test_type_codes_match_cells():
 
 
 # --------------------------------------------------------------------------- disk cache, fast matching
-import metriccoarsen.transitions as TR  # noqa: E402
+import metriccoarsen.volume.transitions as TR  # noqa: E402
 
 
 def _same_table(a, b):

@@ -98,7 +98,7 @@ def meshing_decimation_metric_coarsening(ms, targetfacenum: int = 0, targetperc:
     """
     import pymeshlab
 
-    from metriccoarsen.errors import InputError
+    from metriccoarsen.model.errors import InputError
     from metriccoarsen.surface import coarsen_surface
 
     if not isinstance(ms, pymeshlab.MeshSet):

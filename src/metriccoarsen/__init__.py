@@ -8,7 +8,7 @@
 
 from __future__ import annotations
 
-from .errors import (
+from .model.errors import (
     CoarseningError,
     InputError,
     InvalidMeshError,
@@ -18,7 +18,7 @@ from .errors import (
     UnsupportedFormatError,
 )
 from .io import read, write
-from .mesh import CellBlock, HybridMesh, Zone
+from .model.mesh import CellBlock, HybridMesh, Zone
 
 __version__ = "0.1.0"
 
@@ -42,13 +42,13 @@ __all__ = [
 
 def info(mesh, *, format: str | None = None) -> dict:
     """The ``info --json`` dictionary of a mesh (see CONTRACT.md)."""
-    from .report import mesh_info
+    from .volume.report import mesh_info
 
     return mesh_info(mesh, format=format)
 
 
 def coarsen(mesh, **options):
-    """Coarsen ``mesh``; see :func:`metriccoarsen.hierarchy.coarsen`."""
-    from .hierarchy import coarsen as _coarsen
+    """Coarsen ``mesh``; see :func:`metriccoarsen.volume.hierarchy.coarsen`."""
+    from .volume.hierarchy import coarsen as _coarsen
 
     return _coarsen(mesh, **options)

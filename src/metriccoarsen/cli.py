@@ -90,7 +90,7 @@ def _die(msg: str, code: int = 2) -> int:
 
 def cmd_info(args) -> int:
     from . import io
-    from .report import mesh_info
+    from .volume.report import mesh_info
 
     mesh = io.read(args.mesh)
     d = mesh_info(mesh, format=io.format_of(args.mesh))
@@ -119,7 +119,7 @@ def _dispatch(args) -> int:
 
 
 def main(argv=None) -> int:
-    from .errors import InputError, MetricCoarsenError
+    from .model.errors import InputError, MetricCoarsenError
 
     ap = build_parser()
     try:

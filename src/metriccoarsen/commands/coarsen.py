@@ -17,7 +17,7 @@ def level_paths(output: str, levels: int) -> list[str]:
 
 
 def write_json_atomic(obj, path):
-    from metriccoarsen.atomic import write_text
+    from metriccoarsen.model.atomic import write_text
 
     write_text(path, json.dumps(obj, indent=2))
 
@@ -34,7 +34,7 @@ def progress_bar(total_levels: int, quiet: bool):
 def run(args) -> int:
     import metriccoarsen as mc
     from metriccoarsen import io
-    from metriccoarsen.errors import ParameterError, UnsupportedFormatError
+    from metriccoarsen.model.errors import ParameterError, UnsupportedFormatError
 
     io.format_of(args.output, for_writing=True)  # unknown output format: fail before any work
     for name in ("report", "plot"):
@@ -74,7 +74,7 @@ def run(args) -> int:
     if args.report:
         write_json_atomic(rep, args.report)
     if args.plot:
-        from metriccoarsen.plotting import plot_overlay
+        from metriccoarsen.volume.plotting import plot_overlay
 
         plot_overlay(mesh, result.meshes[-1], args.plot)
     if not args.quiet:

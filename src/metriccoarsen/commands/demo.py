@@ -1,7 +1,7 @@
 """``metriccoarsen demo [OUTDIR]``: the main job on the built-in default mesh.
 
 Builds the default 2D NACA0012 hybrid mesh
-(:func:`metriccoarsen.default_mesh.naca0012`: a 30-layer quad boundary layer,
+(:func:`metriccoarsen.volume.default_mesh.naca0012`: a 30-layer quad boundary layer,
 a stretched wake, triangles elsewhere), coarsens it in 3 levels and writes
 into OUTDIR:
 
@@ -42,8 +42,8 @@ LEVELS = 3
 def run(args) -> int:
     import metriccoarsen as mc
 
-    from ..default_mesh import naca0012
-    from ..plotting import plot_overlay
+    from ..volume.default_mesh import naca0012
+    from ..volume.plotting import plot_overlay
     from .coarsen import level_paths, progress_bar, write_json_atomic
 
     outdir = args.outdir

@@ -12,12 +12,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..atomic import atomic_path
-from ..errors import ParameterError
+from ..model.atomic import atomic_path
+from ..model.errors import ParameterError
 
 
 def point_data(a) -> dict:
-    """The VTU point-data arrays of an :class:`~metriccoarsen.analysis.Analysis`."""
+    """The VTU point-data arrays of an :class:`~metriccoarsen.volume.analysis.Analysis`."""
     M = a.metric
     n, d = M.shape[0], M.shape[1]
     full = np.zeros((n, 3, 3))
@@ -58,7 +58,7 @@ def plot(mesh, a, path: str, *, max_ellipses: int = 30000) -> None:
     import matplotlib.pyplot as plt
     from matplotlib.collections import EllipseCollection, LineCollection
 
-    from ..topology import edges
+    from ..model.topology import edges
 
     pts = mesh.points[:, :2]
     E = edges(mesh)
@@ -90,7 +90,7 @@ def plot(mesh, a, path: str, *, max_ellipses: int = 30000) -> None:
 
 def run(args) -> int:
     from .. import io
-    from ..analysis import analyse
+    from ..volume.analysis import analyse
 
     if not str(args.output).lower().endswith(".vtu"):
         raise ParameterError(f"OUTPUT must be a .vtu file, got {args.output!r}")

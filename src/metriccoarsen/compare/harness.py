@@ -24,7 +24,7 @@ import warnings
 
 import numpy as np
 
-from ..errors import InputError, ParameterError
+from ..model.errors import InputError, ParameterError
 from . import measures as Ms
 from .tools import get_tools
 

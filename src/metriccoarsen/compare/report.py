@@ -8,7 +8,7 @@ import platform
 
 import numpy as np
 
-from ..atomic import write_text as _atomic_write
+from ..model.atomic import write_text as _atomic_write
 from .harness import REQUIRED_KEYS
 
 __all__ = ["write_json", "write_markdown"]

@@ -271,7 +271,7 @@ DEFAULT_TOOLS = ("metriccoarsen", "fast-simplification", "trimesh", "pymeshlab-q
 def get_tools(spec: str | None):
     """Parse ``--tools`` (comma string, None = all default tools) into a list of
     Tool. Raises ParameterError naming an unknown tool and the valid names."""
-    from ..errors import ParameterError
+    from ..model.errors import ParameterError
 
     if spec is None or not str(spec).strip():
         return [TOOLS[n] for n in DEFAULT_TOOLS]

@@ -8,7 +8,7 @@ the per-vertex anisotropic tensor (MMG's "tensor" solution: 3 components
 ``m11 m12 m22`` in 2D, 6 components ``m11 m12 m13 m22 m23 m33`` in 3D).
 
 Measured with the same code for both outputs: cells by type, time (median of
-``repeats``), minimum scaled Jacobian (:func:`metriccoarsen.geometry.scaled_jacobian`),
+``repeats``), minimum scaled Jacobian (:func:`metriccoarsen.model.geometry.scaled_jacobian`),
 inverted cells, and the metric edge-length distribution: each output edge's
 length in the coarse metric, ``L = (|e|_{M(a)} + |e|_{M(b)}) / 2`` with ``M``
 at an output point taken from the nearest input point, and the fraction of
@@ -27,8 +27,8 @@ import warnings
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .. import cells as C
-from .. import geometry as G
+from ..model import cells as C
+from ..model import geometry as G
 
 __all__ = ["mmg_missing", "run_mmg", "metric_edge_lengths", "mesh_edges", "volume_measures", "compare_volume"]
 
@@ -158,11 +158,11 @@ def compare_volume(mesh, *, cf: float = 2.0, repeats: int = 3, name: str = "mesh
     (one dict per tool: ``tool``, ``mesh``, ``time_s``, the measures, and for
     MMG ``dropped``), ``notes`` (list of str).
     """
-    from ..analysis import analyse
-    from ..hierarchy import coarsen
+    from ..volume.analysis import analyse
+    from ..volume.hierarchy import coarsen
 
     if mesh.dim == 2 and mesh.gdim == 3:
-        from ..errors import InputError
+        from ..model.errors import InputError
 
         raise InputError(f"{name}: compare_volume needs a volume or planar 2D mesh, not a surface")
     a = analyse(mesh, cf=cf)

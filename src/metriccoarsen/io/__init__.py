@@ -12,8 +12,8 @@ import importlib
 import os
 from pathlib import Path
 
-from ..atomic import atomic_path
-from ..errors import MeshFormatError, UnsupportedFormatError
+from ..model.atomic import atomic_path
+from ..model.errors import MeshFormatError, UnsupportedFormatError
 
 #: extension -> module name in this package
 _EXT = {
@@ -54,7 +54,7 @@ def _module(name: str):
 
 
 def read(path, *, format: str | None = None):
-    """Read a mesh file into a :class:`~metriccoarsen.mesh.HybridMesh`.
+    """Read a mesh file into a :class:`~metriccoarsen.model.mesh.HybridMesh`.
 
     Raises MeshFormatError (with file and line) for malformed files,
     FileNotFoundError for missing ones, UnsupportedFormatError for unknown

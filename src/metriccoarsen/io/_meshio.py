@@ -17,9 +17,9 @@ import warnings
 
 import numpy as np
 
-from .. import cells as C
-from ..errors import MeshFormatError
-from ..mesh import CellBlock
+from ..model import cells as C
+from ..model.errors import MeshFormatError
+from ..model.mesh import CellBlock
 
 #: meshio cell types we keep (vertex cells are ignored)
 KNOWN = set(C.TYPE_ORDER)
@@ -168,7 +168,7 @@ def zones_from_tags(cell_tags, facet_tags, *, meta_key: str, cell_name=None):
     next free id. Names ``zone_<tag>`` (``cell_name(tag)`` may override for
     cells); ``meta = {meta_key: tag}``. Returns ``(zones, cell_zone, facet_zone)``.
     """
-    from ..mesh import Zone
+    from ..model.mesh import Zone
 
     ct = sorted(set(np.unique(np.concatenate(cell_tags)).tolist())) if cell_tags else []
     ft = sorted(set(np.unique(np.concatenate(facet_tags)).tolist())) if facet_tags else []

@@ -43,7 +43,7 @@ boundary faces.
 Cells are rebuilt from the faces, vectorised per cell type: the incidences
 (face, cell) are sorted by cell (triangle faces before quads), each face is
 oriented outward for its cell, a base face gives the first nodes and the side
-faces' directed edges give the rest (VTK local order of :mod:`metriccoarsen.cells`).
+faces' directed edges give the rest (VTK local order of :mod:`metriccoarsen.model.cells`).
 
 Zones
 -----
@@ -71,9 +71,9 @@ import warnings
 
 import numpy as np
 
-from .. import cells as C
-from ..errors import InvalidMeshError, MeshFormatError
-from ..mesh import CellBlock, HybridMesh, Zone, merge_blocks
+from ..model import cells as C
+from ..model.errors import InvalidMeshError, MeshFormatError
+from ..model.mesh import CellBlock, HybridMesh, Zone, merge_blocks
 
 # --------------------------------------------------------------------- tables
 #: Fluent element type code -> meshio name
@@ -108,7 +108,7 @@ BC_NAME: dict[int, str] = {}
 for _n, _c in BC_CODE.items():
     BC_NAME.setdefault(_c, _n)
 
-from ..geometry import MIRROR as _MIRROR  # node permutation reversing a cell's orientation
+from ..model.geometry import MIRROR as _MIRROR  # node permutation reversing a cell's orientation
 
 #: face counts (line, triangle, quad) of each cell type
 _SIGNATURE = {
@@ -791,7 +791,7 @@ def write(mesh: HybridMesh, path) -> None:
             if mesh.is_surface:
                 raise InvalidMeshError(f"{path}: Fluent files cannot hold a surface mesh (2D cells in 3D)")
             pts = pts[:, :2]
-    from ..geometry import signed_measure
+    from ..model.geometry import signed_measure
 
     # Fluent's face orientation cannot express a mirrored cell: write cells with a
     # negative signed area/volume in their mirrored node order (2D: clockwise ->
@@ -844,7 +844,7 @@ def write(mesh: HybridMesh, path) -> None:
     for b, z in zip(mesh.facets, mesh.facet_zone):
         fac_k.setdefault(b.data.shape[1], []).append(b.data)
         fz_k.setdefault(b.data.shape[1], []).append(np.asarray(z))
-    from ..topology import unique_rows
+    from ..model.topology import unique_rows
 
     interior_zone = next((z for z in mesh.zones if z.kind == "boundary" and z.meta.get("fluent_type") == "interior"), None)
     INT, DEF = -1, -2  # pseudo zone ids for interior / default boundary

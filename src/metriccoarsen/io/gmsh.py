@@ -14,7 +14,7 @@ records; 4.1: one Python step per entity *block*, never per element).
 * Elements of the top dimension are the volume cells; elements of dimension
   top-1 are the tagged boundary facets; lower-dimensional elements are ignored.
 * Node order is VTK's, except the prism: Gmsh's base 0,1,2 is counter-clockwise
-  seen from the top face, VTK's (ours, :mod:`metriccoarsen.cells`) clockwise, so
+  seen from the top face, VTK's (ours, :mod:`metriccoarsen.model.cells`) clockwise, so
   local nodes 1<->2 and 4<->5 are swapped on reading and on writing.
 * Zones are physical groups ``(dim, tag)``: top-dim groups become cell zones,
   (top-1)-dim groups boundary zones, named from ``$PhysicalNames`` or
@@ -53,8 +53,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import MeshFormatError
-from ..mesh import CellBlock, HybridMesh, Zone
+from ..model.errors import MeshFormatError
+from ..model.mesh import CellBlock, HybridMesh, Zone
 
 #: Gmsh element type id -> (meshio name, nodes)
 GMSH_TYPES = {

@@ -21,8 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import MeshFormatError
-from ..mesh import HybridMesh
+from ..model.errors import MeshFormatError
+from ..model.mesh import HybridMesh
 from . import _meshio as H
 
 REF = "medit:ref"

@@ -22,7 +22,7 @@ A multi-zone file starts with ``NZONE= k`` and has ``k`` blocks, each opened by
 zone. Sections this module does not use (``FFD_*``, ``NPERIODIC``,
 ``PERIODIC_INDEX``, ...) are skipped.
 
-Mapping to :class:`~metriccoarsen.mesh.HybridMesh`:
+Mapping to :class:`~metriccoarsen.model.mesh.HybridMesh`:
 
 * one CellBlock per element type, in ``cells.TYPE_ORDER``, rows in file order;
   ``cell_data["su2:index"]`` (int64) holds each cell's position in the file's
@@ -37,7 +37,7 @@ Mapping to :class:`~metriccoarsen.mesh.HybridMesh`:
   by marker then by file order.
 
 Node order: SU2 uses VTK's type ids *and* VTK's local node order, which is
-ours (:mod:`metriccoarsen.cells`), so connectivity is taken as is. In
+ours (:mod:`metriccoarsen.model.cells`), so connectivity is taken as is. In
 particular SU2's prism face table (``CPrismConnectivity::Faces`` in SU2's
 ``CPrism.hpp``: ``{3,4,1,0}, {5,2,1,4}, {2,5,3,0}, {0,1,2}, {5,4,3}``) lists the
 same faces with the same rotational sense as ``cells.FACES["wedge"]`` (each a
@@ -70,9 +70,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import cells as C
-from ..errors import InvalidMeshError, MeshFormatError
-from ..mesh import CellBlock, HybridMesh, Zone
+from ..model import cells as C
+from ..model.errors import InvalidMeshError, MeshFormatError
+from ..model.mesh import CellBlock, HybridMesh, Zone
 
 __all__ = ["read", "write", "reorient"]
 
@@ -331,7 +331,7 @@ def _scan(t: _Text):
     return zones, nzone, gdime
 
 
-from ..geometry import MIRROR as _MIRROR  # noqa: E402  node permutation reversing a cell's orientation
+from ..model.geometry import MIRROR as _MIRROR  # noqa: E402  node permutation reversing a cell's orientation
 
 
 def reorient(mesh: HybridMesh) -> HybridMesh:
@@ -344,7 +344,7 @@ def reorient(mesh: HybridMesh) -> HybridMesh:
     Returns a new mesh (the same object if nothing is flipped); rows, zones
     and cell data keep their positions.
     """
-    from ..geometry import corner_dets
+    from ..model.geometry import corner_dets
 
     if mesh.dim == 2 and mesh.gdim == 3:
         return mesh

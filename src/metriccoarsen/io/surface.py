@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import MeshFormatError
-from ..mesh import CellBlock, HybridMesh, Zone
+from ..model.errors import MeshFormatError
+from ..model.mesh import CellBlock, HybridMesh, Zone
 from . import _meshio as H
 from .gmsh import _format_rows, _line_token_counts
 

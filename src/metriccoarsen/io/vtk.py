@@ -30,8 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import MeshFormatError
-from ..mesh import HybridMesh, Zone
+from ..model.errors import MeshFormatError
+from ..model.mesh import HybridMesh, Zone
 from . import _meshio as H
 
 ZONE_KEY = "zone"

@@ -25,7 +25,7 @@ import time
 
 import numpy as np
 
-from ..errors import MetricCoarsenError, ParameterError
+from ..model.errors import MetricCoarsenError, ParameterError
 from .cycle import convergence_factor, hierarchy_prolongations, multigrid_solver
 from .operators import diffusion_problem
 

@@ -34,7 +34,7 @@ import scipy.sparse.linalg as spla
 
 from scipy.sparse import csgraph
 
-from ..errors import ParameterError
+from ..model.errors import ParameterError
 
 SMOOTHERS = ("gauss_seidel", "jacobi", "line_gauss_seidel")
 

@@ -1,7 +1,7 @@
 """Small structured and hybrid meshes for multigrid tests and benchmarks.
 
-All builders return a :class:`~metriccoarsen.mesh.HybridMesh` whose cells are
-positively oriented (VTK conventions of :mod:`metriccoarsen.cells`) and whose
+All builders return a :class:`~metriccoarsen.model.mesh.HybridMesh` whose cells are
+positively oriented (VTK conventions of :mod:`metriccoarsen.model.cells`) and whose
 boundary facets are tagged in one zone ``wall``.
 """
 
@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import geometry, topology
-from ..mesh import HybridMesh, Zone
+from ..model import geometry
+from ..model import topology
+from ..model.mesh import HybridMesh, Zone
 
 
 def _axis(n, length, stretch):
@@ -119,7 +120,7 @@ def hybrid_3d(n, *, lengths=(1.0, 1.0, 1.0)) -> HybridMesh:
     centres = pts[hc].mean(axis=1)
     cid = len(pts) + np.arange(len(hc))
     pts = np.concatenate([pts, centres])
-    from ..cells import FACES
+    from ..model.cells import FACES
 
     pyr, tets = [], []
     xface_min = 2 / 3 * lengths[0]

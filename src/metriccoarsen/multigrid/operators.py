@@ -23,8 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from .. import topology
-from ..errors import ParameterError
+from ..model import topology
+from ..model.errors import ParameterError
 from . import shape as S
 from .prolongation import cell_table, mesh_coords
 

@@ -32,8 +32,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
-from .. import topology
-from ..errors import InputError
+from ..model import topology
+from ..model.errors import InputError
 from . import shape as S
 
 _SUPPORTED = ("triangle", "quad", "tetra", "pyramid", "wedge", "hexahedron")

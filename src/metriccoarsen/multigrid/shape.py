@@ -1,7 +1,7 @@
 """Reference elements, shape functions and quadrature for P1/Q1 cells.
 
 Each cell type has a reference domain and nodal shape functions in the VTK
-local node order of :mod:`metriccoarsen.cells`::
+local node order of :mod:`metriccoarsen.model.cells`::
 
     triangle  (r, s):    nodes (0,0) (1,0) (0,1)                N = 1-r-s, r, s
     quad      (r, s):    nodes (0,0) (1,0) (1,1) (0,1)          bilinear on [0,1]^2

@@ -4,7 +4,7 @@
 >>> res = coarsen_surface(points, faces, target_ratio=0.5)      # doctest: +SKIP
 >>> res.points, res.faces['triangle'], res.faces['quad']         # doctest: +SKIP
 
-Method (see :mod:`.coarsen` for the engine, :mod:`._greedy` for the metric and the kernels):
+Method (see :mod:`.coarsen` for the engine, :mod:`._coarsen_jit` for the metric and the kernels):
 
 * target metric = tangent-plane mesh metric (scaled by the coarsening factor)
   intersected with the curvature metric ``h_i <= sqrt(8 tol / |kappa_i|)``,
@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import InvalidMeshError, ParameterError
+from ..model.errors import InvalidMeshError, ParameterError
 from .attributes import transfer_point_data
 from .coarsen import TriOptions, _diagonal, coarsen_triangles
 from .chords import coarsen_quads
@@ -360,7 +360,7 @@ _SURFACE_OPTIONS = {"target_ratio", "target_faces", "geom_tol", "preserve_bounda
 
 
 def coarsen_surface_mesh(mesh, **options):
-    """Coarsen a surface :class:`~metriccoarsen.mesh.HybridMesh` (triangles/quads in 3D).
+    """Coarsen a surface :class:`~metriccoarsen.model.mesh.HybridMesh` (triangles/quads in 3D).
 
     Options are those of :func:`coarsen_surface` (others are ignored, so the
     hierarchy can pass its own). Point data is carried (mean over merged points).
@@ -369,8 +369,8 @@ def coarsen_surface_mesh(mesh, **options):
     -------
     (HybridMesh, report dict, fine_to_coarse (N,) int64, point_parent (n,) int64)
     """
-    from ..mesh import HybridMesh
-    from ..report import mesh_info
+    from ..model.mesh import HybridMesh
+    from ..volume.report import mesh_info
 
     if mesh.dim != 2 or mesh.gdim != 3:
         raise InvalidMeshError(f"coarsen_surface_mesh needs 2D cells in 3D, got dim={mesh.dim}, gdim={mesh.gdim}")

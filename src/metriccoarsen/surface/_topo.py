@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import cross3  # component-wise, ~4x faster than np.cross here
+from ..model.geometry import cross3  # component-wise, ~4x faster than np.cross here
 
 
 def edge_table(faces: np.ndarray, n: int):

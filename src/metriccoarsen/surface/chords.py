@@ -50,7 +50,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import cross3  # component-wise, ~4x faster than np.cross here
+from ..model.geometry import cross3  # component-wise, ~4x faster than np.cross here
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 

@@ -2,7 +2,7 @@
 
 Pipeline of one call:
 
-1. *Analysis* (:func:`._greedy.surface_fields`, compiled): curvature metric
+1. *Analysis* (:func:`._coarsen_jit.surface_fields`, compiled): curvature metric
    (size along each principal direction at most ``sqrt(8 tol / |kappa|)``)
    intersected with the tangent-plane mesh metric scaled by the coarsening
    factor -> target metric ``M``; quadric ``Q_v`` per vertex (Garland-Heckbert:
@@ -14,12 +14,12 @@ Pipeline of one call:
    edges onto the other end (curve points move only along the curve and the
    curve keeps its points); a *corner* (1 or >= 3 feature edges, non-manifold,
    user-locked) never moves.
-3. *Collapses* (:func:`._greedy.collapse_greedy`, compiled): every edge with its
+3. *Collapses* (:func:`._coarsen_jit.collapse_greedy`, compiled): every edge with its
    best allowed placement among {endpoint a, endpoint b, midpoint, QEM optimum}
    and cost = quadric error (normalised by tol^2 x mean face area) +
    ``shape_weight`` x squared length of the edge in the target metric (so that
    in flat parts the shortest edges go first and faces stay well shaped), in a
-   bucket priority queue (:mod:`._greedy`); the cheapest is checked and applied, the edges of the new star
+   bucket priority queue (:mod:`._coarsen_jit`); the cheapest is checked and applied, the edges of the new star
    are pushed again. Checks: link condition, curve rules, no normal of a
    surviving star face turning by more than ``max_normal_deg`` (default
    60 deg), no degenerate face, no face whose smallest angle falls below
@@ -34,10 +34,10 @@ Pipeline of one call:
    2 % of the target's faces; scanned needles next to a locked point).
 5. *Compaction*, then ``smooth_iter`` steps of tangential relaxation around the
    faces still below the angle floor, then edge flips of the pairs holding such
-   a face (:mod:`._flips`: bend <= 30 deg, the two diagonals within half the
+   a face (:mod:`._coarsen_flips_jit`: bend <= 30 deg, the two diagonals within half the
    tolerance x the coarsening length factor; feature edges never flipped).
 
-Why a compiled sequential kernel: see :mod:`._greedy`.
+Why a compiled sequential kernel: see :mod:`._coarsen_jit`.
 """
 
 from __future__ import annotations
@@ -119,15 +119,15 @@ _TWO_REGION_MIN_FACES = 200_000  # below, one thread is as fast (thread start, s
 
 
 def _new_state(refs_end, refs_cap, faces):
-    """State vector of :func:`._greedy.collapse_greedy` (13,) int64."""
+    """State vector of :func:`._coarsen_jit.collapse_greedy` (13,) int64."""
     st = np.zeros(13, np.int64)
     st[1], st[2], st[12] = refs_end, faces, refs_cap
     return st
 
 
 def _new_queue(n_edges):
-    """Bucket queue arrays sized for twice ``n_edges`` entries (see :mod:`._greedy`)."""
-    from . import _greedy as G
+    """Bucket queue arrays sized for twice ``n_edges`` entries (see :mod:`._coarsen_jit`)."""
+    from . import _coarsen_jit as G
 
     cap = 2 * n_edges + 1024
     nblk = cap // G.BLOCK + G.NBINS + G.RESERVE + 16  # after compaction >= RESERVE free
@@ -167,7 +167,7 @@ def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges
     info : dict (passes, collapses, rejected, feature_edges_in, feature_edges_out,
     corners, stalled, feature_edges (K, 2), locked (n,) bool)
     """
-    from . import _greedy as G
+    from . import _coarsen_jit as G
 
     o = options
     P0 = np.ascontiguousarray(points, np.float64)
@@ -415,7 +415,7 @@ def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges
         # faces bend by at most FLIP_DIHEDRAL and the two diagonals are within the
         # geometric tolerance of each other (points never move; feature edges and
         # borders are never flipped)
-        from ._flips import improve_by_flips
+        from ._coarsen_flips_jit import improve_by_flips
 
         T, nflip = improve_by_flips(P, T, fk, max_dihedral_deg=_FLIP_DIHEDRAL, below_deg=o.angle_floor_deg,
                                     max_distance=_FLIP_TOL * float(o.tol) * np.sqrt(c2))

@@ -42,7 +42,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import cross3
+from ..model.geometry import cross3
 from ._topo import in_sorted, pack, unit
 
 _CORNER_TRIS = ((0, 1, 2), (0, 2, 3), (1, 2, 3), (1, 3, 0))  # split 0-2: rows 0, 1; split 1-3: rows 2, 3

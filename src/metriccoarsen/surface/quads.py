@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import cross3  # component-wise, ~4x faster than np.cross here
+from ..model.geometry import cross3  # component-wise, ~4x faster than np.cross here
 
 from ._topo import edge_table, face_normals, in_sorted, unit
 

@@ -1,6 +1,6 @@
 """Signed volumes and quality measures, vectorised per cell block.
 
-Conventions are those of :mod:`metriccoarsen.cells`. For a 2D mesh, "signed
+Conventions are those of :mod:`metriccoarsen.model.cells`. For a 2D mesh, "signed
 area" is the z component of the corner cross products, and "inverted" means a
 sign opposite to the mesh's orientation (the sign of the total area of the
 input, or the ``orientation`` given), as the contract says ("oriented as the
@@ -18,13 +18,13 @@ import numpy as np
 from . import cells as C
 
 #: blocks from this many cells on go through the compiled per-cell kernels of
-#: :mod:`._gkernels` (bit for bit the same values; smaller blocks stay in numpy
+#: :mod:`._geometry_jit` (bit for bit the same values; smaller blocks stay in numpy
 #: and never import numba)
 KERNEL_MIN_CELLS = 4096
 
 
 def _kernels(points: np.ndarray, cell_type: str, conn: np.ndarray):
-    """The :mod:`._gkernels` module if this block takes the compiled path, else None:
+    """The :mod:`._geometry_jit` module if this block takes the compiled path, else None:
     a large float64 block of planar 2D cells (points (N, 2)) or 3D cells
     (points (N, 3)). The kernels check the node indices as they go and return
     None on one out of range, and the caller then takes the numpy path, so
@@ -35,13 +35,13 @@ def _kernels(points: np.ndarray, cell_type: str, conn: np.ndarray):
         return None
     if points.shape[1] != (2 if C.CELL_DIM[cell_type] == 2 else 3) or C.CELL_DIM[cell_type] not in (2, 3):
         return None
-    from . import _gkernels
+    from . import _geometry_jit
 
-    return _gkernels
+    return _geometry_jit
 
 
 def _compiled(name: str, points, cell_type, conn, *args):
-    """The result of ``_gkernels.<name>(points, cell_type, conn, *args)``, or
+    """The result of ``_geometry_jit.<name>(points, cell_type, conn, *args)``, or
     None where the numpy formulation must answer (small or unusual block, or
     a node index out of range)."""
     K = _kernels(points, cell_type, conn)
@@ -336,7 +336,7 @@ def _block_quality(points, cell_type, conn, orientation, chunk=131072):
     """(inverted count, min scaled Jacobian, max aspect ratio) of one block.
 
     Large planar 2D and 3D blocks: per-cell values from one compiled pass
-    (``_gkernels.block_quality``, the operations of :func:`_block_quality_np`),
+    (``_geometry_jit.block_quality``, the operations of :func:`_block_quality_np`),
     reduced over the same chunks as there (so NaN, which a chunk's min / max
     propagates and the running Python min / max then skips, acts alike).
     """
@@ -371,7 +371,7 @@ def _block_quality_np(points, cell_type, conn, orientation, chunk=131072):
 def _cells_quality_np(points, cell_type, c, orientation):
     """Per cell of ``c`` (m, k): (inverted (m,) bool, scaled Jacobian (m,),
     aspect ratio (m,)), with per-corner / per-face loops over small (m, 3)
-    arrays (the reference formulation of ``_gkernels.block_quality``)."""
+    arrays (the reference formulation of ``_geometry_jit.block_quality``)."""
     cn = C.CORNERS[cell_type]
     dim = C.CELL_DIM[cell_type]
     E = C.EDGES[cell_type]

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .geometry import quality_summary
+from ..model.geometry import quality_summary
 
 
 def mesh_info(mesh, *, format: str | None = None, orientation: float | None = None) -> dict:

@@ -4,7 +4,7 @@
 point ``keep[i]``, which stays where it is), optionally bundled into compound
 groups (a chord or sheet of a boundary layer), and applies as many of them as
 it legally can, in independent batches. Which edges to propose is the policy's
-business (:mod:`metriccoarsen.selection`); this module only decides whether a
+business (:mod:`metriccoarsen.volume.selection`); this module only decides whether a
 collapse is legal and carries it out.
 
 One call runs up to ``max_rounds`` rounds, each:
@@ -30,7 +30,7 @@ One call runs up to ``max_rounds`` rounds, each:
    ``u -> v, v -> w`` happens in one round.
 3. **Apply**: ``remap = arange(N); remap[remove] = keep``; the cells of the
    stars get ``remap[conn]`` and the per-type transition table of
-   :mod:`metriccoarsen.transitions` gives their new type and node order, or
+   :mod:`metriccoarsen.volume.transitions` gives their new type and node order, or
    VANISH, or ILLEGAL. Boundary facets touching a removed point are remapped
    with their own tables (keeping their zone); facets that become duplicates
    merge.
@@ -68,7 +68,7 @@ can change the outcome of a group not yet failed. On large inputs the
 point -> cell incidence, the star pairs and the live pairs, the independent
 set, the changed cells, the transitions, the neighbourhood, the
 duplicate-cell and face checks (2D: a pass for edges), the cell geometry and
-the compaction are compiled passes of :mod:`metriccoarsen._ckernels` (the
+the compaction are compiled passes of :mod:`metriccoarsen.volume._collapse_jit` (the
 numpy formulations stay as the reference for small inputs and tests; both
 give the same output). benchmarks/README.md, section "collapse", has the
 figures; ``benchmarks/bench_collapse.py --record / --replay`` compares the
@@ -87,11 +87,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import cells as C
-from . import geometry as G
-from . import topology as T
-from .errors import ParameterError
-from .mesh import CellBlock, HybridMesh
+from ..model import cells as C
+from ..model import geometry as G
+from ..model import topology as T
+from ..model.errors import ParameterError
+from ..model.mesh import CellBlock, HybridMesh
 from .transitions import ILLEGAL, STANDARD, TYPE_CODE, VANISH, transition_table
 
 __all__ = ["collapse", "CollapseResult", "Reason"]
@@ -269,19 +269,19 @@ def _dedup_sorted(s: np.ndarray):
 
 
 #: from this many rows on, :func:`_ids` rows without a packed 63-bit key go to
-#: the compiled hash table of :mod:`metriccoarsen._ckernels` (below it, the
+#: the compiled hash table of :mod:`metriccoarsen.volume._collapse_jit` (below it, the
 #: numpy hash-and-sort path: no numba import for small meshes)
 _KERNEL_MIN_ROWS = 1 << 16
 
 
 #: from this many changed and neighbouring cells on, the duplicate-cell and
 #: face checks of :func:`_check` run as compiled passes
-#: (``_ckernels.dup_check`` / ``face_check``; below it :func:`_check_faces_np`)
+#: (``_collapse_jit.dup_check`` / ``face_check``; below it :func:`_check_faces_np`)
 _CHECK_KERNEL_MIN_CELLS = 4096
 
 
 #: from this many cells of one type on, :func:`_apply_table` runs the
-#: compiled pass ``_ckernels.apply_table`` (the same rows, nodes and kinds)
+#: compiled pass ``_collapse_jit.apply_table`` (the same rows, nodes and kinds)
 _TABLE_KERNEL_MIN_ROWS = 4096
 
 
@@ -329,7 +329,7 @@ def _ids(parts: list[np.ndarray]):
         # no packed key: one pass of a compiled hash table (exact; the ids
         # number the rows by first occurrence, which no caller depends on:
         # they only compare and count ids)
-        from ._ckernels import row_ids
+        from ._collapse_jit import row_ids
 
         inv, nu = row_ids(allr)
     else:
@@ -499,7 +499,7 @@ def _apply_table(conn, ctype, rows_idx, remap, kind_out, nk_out):
         tab = transition_table(t)
         if len(loc) >= _TABLE_KERNEL_MIN_ROWS and conn.dtype == np.int64 and ctype.dtype == np.int8:
             # one compiled pass: remap, partition code, binary search, new nodes
-            from ._ckernels import apply_table
+            from ._collapse_jit import apply_table
 
             apply_table(conn, ctype, rows_idx, remap, tab, _NN, k, kind_out, loc, nk_out)
             continue
@@ -563,11 +563,11 @@ def _independent_groups(nG, grank, pq, pc, cg, n_cells):
     re-examines the lower neighbours of the groups blocked in the previous one
     (the work is about linear in the pairs however many iterations it takes).
     From ``_KERNEL_MIN_ROWS`` pairs on, the same set comes from one sequential
-    pass in rank order (``_ckernels.greedy_groups``: a group's iteration
+    pass in rank order (``_collapse_jit.greedy_groups``: a group's iteration
     follows from its higher-ranked neighbours').
     """
     if len(pq) >= _KERNEL_MIN_ROWS:
-        from ._ckernels import greedy_groups
+        from ._collapse_jit import greedy_groups
 
         return greedy_groups(nG, grank, pq, pc, cg, n_cells, 64)
     ag, Cg = _local_ids(cg, nG)
@@ -908,10 +908,10 @@ def _point_cells(mesh, st):
     """(indptr (N + 1,), indices) int32 or int64 of the input's point -> cell
     CSR (``topology.point_cells``): the cached matrix when the mesh has one,
     else from ``_KERNEL_MIN_ROWS`` cells on one compiled counting sort of the
-    packed connectivity (``_ckernels.point_cell_csr``: the same arrays, in
+    packed connectivity (``_collapse_jit.point_cell_csr``: the same arrays, in
     about a fifth of the time; not stored in the mesh's cache)."""
     if "point_cells" not in mesh.cache and len(st.conn) >= _KERNEL_MIN_ROWS and st.conn.dtype == np.int64:
-        from ._ckernels import point_cell_csr
+        from ._collapse_jit import point_cell_csr
 
         return point_cell_csr(st.conn, st.ctype, _NN, st.N)
     A = T.point_cells(mesh)
@@ -923,10 +923,10 @@ def _star_pairs(indptr, indices, st, u, v, need_edge=True):
     the alive cells around each removed point u (CSR order), the candidate of
     each, whether (u, v) is an edge of the cell and (q,) whether it is an
     edge of one of them. From ``_CHECK_KERNEL_MIN_CELLS`` candidates on, one
-    compiled pass (``_ckernels.star_pairs``), where ``need_edge`` False
+    compiled pass (``_collapse_jit.star_pairs``), where ``need_edge`` False
     leaves edge empty (only has_edge is read then)."""
     if len(u) >= _CHECK_KERNEL_MIN_CELLS:
-        from ._ckernels import star_pairs
+        from ._collapse_jit import star_pairs
 
         return star_pairs(indptr, indices, st.alive, st.conn, st.ctype, _ADJ, u, v, need_edge)
     pc, which, edge = _star_pairs_np(indptr, indices, st, u, v)
@@ -952,9 +952,9 @@ def _live_pairs(pc, which, live_c, gci):
     pg), their cells, the position of their candidate among the live ones
     and its group. pc, which : (P,) pairs of the round; live_c : (q,) bool;
     gci : (q,) int64 group of each candidate. From ``_KERNEL_MIN_ROWS`` pairs
-    on, one compiled pass (``_ckernels.live_pairs``)."""
+    on, one compiled pass (``_collapse_jit.live_pairs``)."""
     if len(pc) >= _KERNEL_MIN_ROWS:
-        from ._ckernels import live_pairs
+        from ._collapse_jit import live_pairs
 
         return live_pairs(pc, which, live_c, gci)
     keepc = live_c[which]
@@ -972,7 +972,7 @@ def _boundary_faces(mesh, st, dim):
     if dim == 2 and "edge_index" in mesh.cache:
         ei = T.edge_index(mesh)
         if len(st.conn) >= _KERNEL_MIN_ROWS:
-            from ._ckernels import id_counts
+            from ._collapse_jit import id_counts
 
             cnt = id_counts(ei.cell_edges, len(ei.edges))  # the bincount, no concatenation
             return {2: np.take(ei.edges, np.flatnonzero(cnt == 1), axis=0)}
@@ -1044,10 +1044,10 @@ def _star_cells(sel, pg, pc_l, st):
     """The cells changed by the groups ``sel`` (nG,) bool, from the live
     pairs (pg, pc_l): (cown (n_cells,) owner group or -1, Acells sorted,
     Aown, old_conn, old_type copies). From ``_KERNEL_MIN_ROWS`` pairs on, one
-    compiled pass (``_ckernels.star_cells``)."""
+    compiled pass (``_collapse_jit.star_cells``)."""
     nc = len(st.alive)
     if len(pg) >= _KERNEL_MIN_ROWS and st.conn.dtype == np.int64 and st.ctype.dtype == np.int8:
-        from ._ckernels import star_cells
+        from ._collapse_jit import star_cells
 
         return star_cells(sel, pg, pc_l, nc, st.conn, st.ctype)
     pm = sel[pg]
@@ -1083,7 +1083,7 @@ def _region(st, old_conn, indptr, indices):
     """Current cells containing a point of the given old cells (sorted global ids)."""
     N = st.N
     if len(old_conn) >= _CHECK_KERNEL_MIN_CELLS:
-        from ._ckernels import region
+        from ._collapse_jit import region
 
         return region(old_conn, N, indptr, indices, st.cur, st.removed_ids, len(st.alive))
     P = _uniq_idx(old_conn.ravel(), N + 1)
@@ -1099,9 +1099,9 @@ def _rest(st, old_conn, Acells, indptr, indices):
     """The alive cells of the neighbourhood (:func:`_region` of ``old_conn``)
     other than the changed cells ``Acells``: sorted (r,) int64. From
     ``_CHECK_KERNEL_MIN_CELLS`` old cells on, one compiled pass
-    (``_ckernels.region`` with the exclusions)."""
+    (``_collapse_jit.region`` with the exclusions)."""
     if len(old_conn) >= _CHECK_KERNEL_MIN_CELLS:
-        from ._ckernels import region
+        from ._collapse_jit import region
 
         return region(old_conn, st.N, indptr, indices, st.cur, st.removed_ids, len(st.alive),
                       exclude=Acells, alive=st.alive)
@@ -1214,10 +1214,10 @@ def _check(st, mesh, points, rec, sub, remap, indptr, indices, dim, surface, ori
         inP[st.fconn[fa[final[fown] < 0]].ravel()] = True
     inP[N] = True  # the padding sentinel
     if len(Acells) + len(rest) >= _CHECK_KERNEL_MIN_CELLS:
-        # the same checks in two compiled passes (_ckernels.dup_check /
+        # the same checks in two compiled passes (_collapse_jit.dup_check /
         # face_check: rows identified through a table chained by their first
         # node, every face size at once, the same reasons and deferrals)
-        from ._ckernels import dup_check, face_check
+        from ._collapse_jit import dup_check, face_check
 
         dup_check(N, conn_new, Aown_new, conn_rest, inP, final, defer, Reason.DUPLICATE_CELL)
         moved_pt = np.zeros(N + 1, bool)
@@ -1280,7 +1280,7 @@ def _check(st, mesh, points, rec, sub, remap, indptr, indices, dim, surface, ori
 def _check_faces_np(st, rec, remap, dim, N, inP, old_conn, old_type, Aown, Acells, newA_ok,
                     Aown_new, conn_new, conn_rest, rest, open_, fa, fkind, fown, final, fail_ids):
     """Steps 3a / 3b of :func:`_check` (duplicate cells, faces) in numpy; the
-    reference formulation of _ckernels.dup_check / face_check (small inputs)."""
+    reference formulation of _collapse_jit.dup_check / face_check (small inputs)."""
     isn = np.ones(N + 1, bool)
     isn[N] = False
     nn_new = _count_in(isn, conn_new)
@@ -1420,14 +1420,14 @@ def _inverted_and_sj(points, cell_type, conn, orient):
     the same definitions as geometry.inverted_mask / geometry.scaled_jacobian."""
     if C.CELL_DIM[cell_type] == 3 and points.shape[1] == 3:
         if len(conn) >= _GEOM_KERNEL_MIN_CELLS:
-            from ._ckernels import inverted_and_sj_3d
+            from ._collapse_jit import inverted_and_sj_3d
 
             faces = () if cell_type == "tetra" else C.FACES[cell_type]
             return inverted_and_sj_3d(points, conn, C.CORNERS[cell_type], faces, orient)
         return _inverted_and_sj_3d(points, cell_type, conn, orient)
     if C.CELL_DIM[cell_type] == 2 and points.shape[1] == 2:
         if len(conn) >= _GEOM_KERNEL_MIN_CELLS:
-            from ._ckernels import inverted_and_sj_2d
+            from ._collapse_jit import inverted_and_sj_2d
 
             return inverted_and_sj_2d(points, conn, C.CORNERS[cell_type], cell_type == "triangle", orient)
         return _inverted_and_sj_2d(points, cell_type, conn, orient)
@@ -1459,12 +1459,12 @@ def _inverted_and_sj_rows(points, cell_type, conn, rows, orient):
     k = C.NUM_NODES[cell_type]
     if len(rows) >= _GEOM_KERNEL_MIN_CELLS and conn.dtype == np.int64 and conn.flags.c_contiguous:
         if C.CELL_DIM[cell_type] == 3 and points.shape[1] == 3:
-            from ._ckernels import inverted_and_sj_3d
+            from ._collapse_jit import inverted_and_sj_3d
 
             faces = () if cell_type == "tetra" else C.FACES[cell_type]
             return inverted_and_sj_3d(points, conn, C.CORNERS[cell_type], faces, orient, rows=rows, k=k)
         if C.CELL_DIM[cell_type] == 2 and points.shape[1] == 2:
-            from ._ckernels import inverted_and_sj_2d
+            from ._collapse_jit import inverted_and_sj_2d
 
             return inverted_and_sj_2d(points, conn, C.CORNERS[cell_type], cell_type == "triangle", orient,
                                       rows=rows)
@@ -1546,10 +1546,10 @@ def _compact_blocks(conn, ctype, alive, zone, coarse_ext):
     type-code order, nodes renumbered through ``coarse_ext`` (N + 1,):
     (list of CellBlock, list of (n_b,) zone ids, list of (n_b,) int64 rows).
     From ``_TABLE_KERNEL_MIN_ROWS`` rows on, one compiled pass
-    (``_ckernels.compact_blocks``)."""
+    (``_collapse_jit.compact_blocks``)."""
     blocks, zones, rows = [], [], []
     if len(conn) >= _TABLE_KERNEL_MIN_ROWS and conn.dtype == np.int64:
-        from ._ckernels import compact_blocks
+        from ._collapse_jit import compact_blocks
 
         for tc, idx, data in compact_blocks(conn, ctype, alive, _NN, coarse_ext):
             blocks.append(CellBlock(_TYPES[tc], _readonly(data)))

@@ -14,9 +14,9 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from . import _akernels as K
-from . import geometry as G
-from . import topology as T
+from . import _smoothing_jit
+from ..model import geometry as G
+from ..model import topology as T
 
 
 def smooth(mesh, *, free: np.ndarray, passes: int = 1, relax: float = 0.5, metric: np.ndarray | None = None,
@@ -65,13 +65,13 @@ def smooth(mesh, *, free: np.ndarray, passes: int = 1, relax: float = 0.5, metri
 def _weight_matrix(e: np.ndarray, w: np.ndarray, n: int) -> sp.csr_matrix:
     """(n, n) symmetric CSR with w[k] at both (e[k, 0], e[k, 1]) and its
     transpose: the canonical matrix of the COO triplets, built in one compiled
-    pass from e (E, 2), the unique edges of :func:`metriccoarsen.topology.edges`
+    pass from e (E, 2), the unique edges of :func:`metriccoarsen.model.topology.edges`
     (rows sorted, e[:, 0] <= e[:, 1]) (its sums, bit for bit). A degenerate
     edge (a node repeated in a cell) takes the COO build (summed diagonal)."""
     e = np.ascontiguousarray(e, dtype=np.int64)
     if len(e) and not (e[:, 0] < e[:, 1]).all():
         return sp.csr_matrix((np.r_[w, w], (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])), shape=(n, n))
-    indptr, indices, data = K.symmetric_csr(e, np.ascontiguousarray(w, dtype=np.float64), int(n))
+    indptr, indices, data = _smoothing_jit.symmetric_csr(e, np.ascontiguousarray(w, dtype=np.float64), int(n))
     W = sp.csr_matrix((data, indices, indptr), shape=(n, n))
     W.has_canonical_format = True
     return W

@@ -34,20 +34,22 @@ metrics (n, 6) rows m00 m01 m02 m11 m12 m22.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
-from numba import njit
+
+from ..model._shared_jit import INLINE, JIT
 
 # --------------------------------------------------------------------------- small math
 
 
-@njit(cache=True, inline="always")
+@numba.njit(**INLINE)
 def _qerr(C, x0, x1, x2):
     e = (C[0] * x0 * x0 + C[4] * x1 * x1 + C[7] * x2 * x2
          + 2.0 * (C[1] * x0 * x1 + C[2] * x0 * x2 + C[5] * x1 * x2 + C[3] * x0 + C[6] * x1 + C[8] * x2) + C[9])
     return e if e > 0.0 else 0.0
 
 
-@njit(cache=True, inline="always")
+@numba.njit(**INLINE)
 def _tri2(px, py, pz, qx, qy, qz, rx, ry, rz):
     """Squared measures of triangle (p, q, r), no square roots: (sin^2 of the
     smallest angle, |n|^2, n0, n1, n2, sum of squared edges), n = (q-p) x (r-p)."""
@@ -67,7 +69,7 @@ def _tri2(px, py, pz, qx, qy, qz, rx, ry, rz):
     return s2, nn, n0, n1, n2, l0 + l1 + l2
 
 
-@njit(cache=True)
+@numba.njit(**JIT)
 def _sym2_eig(a, b, c):
     """Eigen of [[a, b], [b, c]]: (l1, l2, v1x, v1y) with l1 >= l2, v1 unit for l1."""
     m = 0.5 * (a + c)
@@ -87,7 +89,7 @@ def _sym2_eig(a, b, c):
 # --------------------------------------------------------------------------- preparation
 
 
-@njit(cache=True)
+@numba.njit(**JIT)
 def zorder(P):
     """Permutation (n,) sorting points along a Z-order (Morton) curve, 21 bits per
     axis, so that points near in space are near in memory (the sweep is bound by
@@ -118,7 +120,7 @@ def zorder(P):
     return np.argsort(code, kind="mergesort")
 
 
-@njit(cache=True)
+@numba.njit(**JIT)
 def renumber_faces(T0, inv, n):
     """Faces (F, 3) with points renumbered by ``inv`` (n,), ordered by their
     smallest new point (a stable counting sort)."""
@@ -140,7 +142,7 @@ def renumber_faces(T0, inv, n):
     return T
 
 
-@njit(cache=True)
+@numba.njit(**JIT)
 def doubled_faces(T, start, cnt, refs):
     """(F,) bool: faces with the same three points as an earlier face (point ->
     faces lists in ascending face order, :func:`build_refs`)."""
@@ -167,7 +169,7 @@ def doubled_faces(T, start, cnt, refs):
 # --------------------------------------------------------------------------- fields
 
 
-@njit(cache=True)
+@numba.njit(**JIT)
 def surface_fields(P, T, ea, eb, tol, h_max, c2):
     """Per-vertex quadrics and target metrics of a triangle surface.
 
@@ -375,7 +377,7 @@ def surface_fields(P, T, ea, eb, tol, h_max, c2):
     return Q, M, fn, smin, nrm, kappa, mean_area
 
 
-@njit(cache=True)
+@numba.njit(**JIT)
 def feature_planes(Q, P, fn, fa, fb, fface, mean_area):
     """Add to the quadrics Q (n, >= 10) the constraint planes through the feature
     edges (fa, fb) (K,), each perpendicular to the adjacent face fface (K,) (unit
@@ -408,7 +410,7 @@ def feature_planes(Q, P, fn, fa, fb, fface, mean_area):
                 Q[b, t] += w * q[t]
 
 
-@njit(cache=True)
+@numba.njit(**JIT)
 def dihedral_cos(fn, ef0, ef1, count, smin, sliver):
     """(E,) cosine of the angle between the unit normals fn (F, 3) of the two faces
     of each manifold interior edge (count == 2); 1.0 elsewhere, and 1.0 where either
@@ -429,7 +431,7 @@ def dihedral_cos(fn, ef0, ef1, count, smin, sliver):
 # --------------------------------------------------------------------------- costs
 
 
-@njit(cache=True, inline="always")
+@numba.njit(**INLINE)
 def _edge_cost(a, b, P, QM, cls, fnb, qscale, sw, X):
     """Best allowed collapse of edge (a, b): returns (cost, u removed, v kept) and
     writes the new position of v into X (3,); cost = inf when not allowed.
@@ -536,7 +538,7 @@ RESERVE = 256  # free blocks kept for one collapse's pushes (each push needs at 
 REFS_RESERVE = 4096  # free refs slots kept for one collapse
 
 
-@njit(cache=True, inline="always")
+@numba.njit(**INLINE)
 def _bin(c):
     if not c > 2.0 ** LOG2_CMIN:
         return 0
@@ -544,12 +546,12 @@ def _bin(c):
     return k if k < NBINS else NBINS - 1
 
 
-@njit(cache=True, inline="always")
+@numba.njit(**INLINE)
 def _stamp(ver, a, b):
     return (ver[a] << 32) | ver[b]
 
 
-@njit(cache=True, nogil=True)
+@numba.njit(**JIT)
 def init_queue(head, gocc, blocks, bnext, bcount, st):
     """Empty queue: every block free."""
     head[:] = -1
@@ -565,7 +567,7 @@ def init_queue(head, gocc, blocks, bnext, bcount, st):
     st[11] = m
 
 
-@njit(cache=True)
+@numba.njit(**JIT)
 def compact_queue(head, gocc, blocks, bnext, bcount, st, ver, n):
     """Drop the stale entries: every bin is rewritten into as few blocks as it
     needs, in the same order."""
@@ -612,7 +614,7 @@ def compact_queue(head, gocc, blocks, bnext, bcount, st, ver, n):
     st[0] = total
 
 
-@njit(cache=True, inline="always")
+@numba.njit(**INLINE)
 def _append(head, gocc, blocks, bnext, bcount, st, k, key, stamp):
     b = head[k]
     if b < 0 or bcount[b] == BLOCK:
@@ -634,7 +636,7 @@ def _append(head, gocc, blocks, bnext, bcount, st, k, key, stamp):
     return True
 
 
-@njit(cache=True, inline="always")
+@numba.njit(**INLINE)
 def _push(head, gocc, blocks, bnext, bcount, st, cost, a, b, ver, n):
     k = _bin(cost)
     if not _append(head, gocc, blocks, bnext, bcount, st, k, (a << 32) | b, _stamp(ver, a, b)):
@@ -646,7 +648,7 @@ def _push(head, gocc, blocks, bnext, bcount, st, cost, a, b, ver, n):
     st[7] += 1
 
 
-@njit(cache=True, inline="always")
+@numba.njit(**INLINE)
 def _pop(head, gocc, blocks, bnext, bcount, st):
     """(key, stamp) of the newest entry of the cheapest bin; (-1, 0) when empty."""
     k = st[8]
@@ -679,7 +681,7 @@ def _pop(head, gocc, blocks, bnext, bcount, st):
 # --------------------------------------------------------------------------- state
 
 
-@njit(cache=True)
+@numba.njit(**JIT)
 def build_refs(T, n, cap):
     """Point -> faces lists: (start (n,), count (n,), refs (cap,), end)."""
     F = T.shape[0]
@@ -702,7 +704,7 @@ def build_refs(T, n, cap):
     return start, cnt, refs, s
 
 
-@njit(cache=True)
+@numba.njit(**JIT)
 def edges_from_refs(T, start, cnt, refs, n):
     """Unique edges of a triangle mesh from its point -> faces lists.
 
@@ -740,7 +742,7 @@ def edges_from_refs(T, start, cnt, refs, n):
     return ea[:E].copy(), eb[:E].copy(), ec[:E].copy(), f0[:E].copy(), f1[:E].copy()
 
 
-@njit(cache=True)
+@numba.njit(**JIT)
 def compact_refs(start, cnt, refs, fdead, vdead):
     """Move every live point's live face list to the front of ``refs``; returns end."""
     n = start.shape[0]
@@ -764,7 +766,7 @@ def compact_refs(start, cnt, refs, fdead, vdead):
     return s
 
 
-@njit(cache=True, _nrt=False, nogil=True)
+@numba.njit(**JIT, _nrt=False)
 def fill_queue(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, qscale, sw, mark, work,
                region, r, head, gocc, blocks, bnext, bcount, st):
     """Empty the queue, then push every live edge (a < b) with a finite cost whose
@@ -795,7 +797,7 @@ def fill_queue(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, qscale, 
     mark[:] = 0
 
 
-@njit(cache=True)
+@numba.njit(**JIT)
 def merge_queue(head, gocc, blocks, bnext, bcount, st, shead, sblocks, sbnext, sbcount, ver, n):
     """Append the live entries of a second queue (its own arrays: shead,
     sblocks, sbnext, sbcount) to this one, bin by bin in their pop order's
@@ -827,7 +829,7 @@ def merge_queue(head, gocc, blocks, bnext, bcount, st, shead, sblocks, sbnext, s
                 st[0] += 1
 
 
-@njit(cache=True, _nrt=False, nogil=True)
+@numba.njit(**JIT, _nrt=False)
 def push_point_edges(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, qscale, sw, mark, work,
                      sel, head, gocc, blocks, bnext, bcount, st):
     """Push every live edge with a finite cost that has an end point with
@@ -859,7 +861,7 @@ def push_point_edges(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, qs
     mark[:] = 0
 
 
-@njit(cache=True, _nrt=False, nogil=True)
+@numba.njit(**JIT, _nrt=False)
 def fill_repair(P, T, fdead, ver, sfloor2, head, gocc, blocks, bnext, bcount, st):
     """Empty the queue, then push the edges of every live face whose smallest
     angle is below the floor (sin^2 < sfloor2), worst faces first (cost = the
@@ -882,7 +884,7 @@ def fill_repair(P, T, fdead, ver, sfloor2, head, gocc, blocks, bnext, bcount, st
             _push(head, gocc, blocks, bnext, bcount, st, s, lo, hi, ver, n)
 
 
-@njit(cache=True, _nrt=False, nogil=True)
+@numba.njit(**JIT, _nrt=False)
 def collapse_greedy(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, parent, mark, nbuf, work,
                     head, gocc, blocks, bnext, bcount, st, target, qscale, sw, maxn, floor, fst, repair):
     """Cheapest-first collapses until ``st[2]`` (live faces) <= ``target`` or the queue
@@ -1126,7 +1128,7 @@ def collapse_greedy(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, par
     return done
 
 
-@njit(cache=True)
+@numba.njit(**JIT)
 def roots(parent):
     """Final point of each point (n,) after the merges ``parent`` (-1 = alive)."""
     n = parent.shape[0]

@@ -18,7 +18,7 @@ triangles and quads in 3D) and named zones with their original ids.
   per-block arrays.
 
 Arrays are made read-only on construction; derived topology lives in
-:mod:`metriccoarsen.topology` and is cached on the instance (``mesh.cache``), so
+:mod:`metriccoarsen.model.topology` and is cached on the instance (``mesh.cache``), so
 treat a mesh as immutable and build a new one to change it
 (:meth:`HybridMesh.replace`).
 """
@@ -42,9 +42,9 @@ def _repeated_node_rows(data: np.ndarray):
     """Mask (m,) of the rows of ``data`` (m, k) with a repeated node, or None when
     there is none: every pair of columns compared (k <= 8, so at most 28 (m,)
     comparisons, several times faster than sorting the rows); large blocks in one
-    compiled pass over the rows (:mod:`._mkernels`, the same mask)."""
+    compiled pass over the rows (:mod:`._mesh_jit`, the same mask)."""
     if len(data) >= _KERNEL_MIN_ROWS and data.dtype == np.int64:
-        from ._mkernels import repeated_node_rows
+        from ._mesh_jit import repeated_node_rows
 
         rep, count = repeated_node_rows(np.ascontiguousarray(data))
         return rep if count else None

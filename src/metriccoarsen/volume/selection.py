@@ -38,9 +38,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import _akernels as K
-from . import geometry as G
-from . import topology as T
+from . import _selection_jit
+from ..model import geometry as G
+from ..model import topology as T
 
 
 @dataclass(frozen=True)
@@ -102,10 +102,10 @@ def metric_edge_length(points: np.ndarray, M: np.ndarray, e: np.ndarray) -> np.n
 
     points (N, g); M (N, d, d); e (E, 2). Surfaces (g = 3, d = 3) and planar
     meshes (g = d) alike. One compiled pass over the edges
-    (:func:`metriccoarsen._akernels.metric_edge_length`), bit for bit the
+    (:func:`metriccoarsen.volume._akernels.metric_edge_length`), bit for bit the
     numpy form ``0.5 * (sqrt(einsum("ei,eij,ej->e", v, M[a], v)) + ...)``.
     """
-    return K.metric_edge_length(np.ascontiguousarray(points, dtype=np.float64),
+    return _selection_jit.metric_edge_length(np.ascontiguousarray(points, dtype=np.float64),
                                 np.ascontiguousarray(M, dtype=np.float64),
                                 np.ascontiguousarray(e, dtype=np.int64).reshape(-1, 2))
 
@@ -127,7 +127,7 @@ def luby_mis(n: int, edges: np.ndarray, priority: np.ndarray, *, active: np.ndar
     pr = priority + 1e-12 * np.arange(n) / max(n, 1)  # strict ties broken by index
     # the rounds in one compiled pass over the undecided points (the same
     # rounds, winners and losers as the vectorised form, 200 rounds at most)
-    K.luby_rounds(np.ascontiguousarray(edges, dtype=np.int64).reshape(-1, 2), np.ascontiguousarray(pr, dtype=np.float64),
+    _selection_jit.luby_rounds(np.ascontiguousarray(edges, dtype=np.int64).reshape(-1, 2), np.ascontiguousarray(pr, dtype=np.float64),
                   state, np.ascontiguousarray(forced, dtype=np.bool_), 200)
     return state == 1
 
@@ -140,7 +140,7 @@ def nearest_target(remove_mask: np.ndarray, keep_mask: np.ndarray, edges: np.nda
     """
     # one compiled pass: the (remove, keep) directed edges by removed point,
     # each row sorted by (length, neighbour) as ``np.lexsort((b, L, a))``
-    return K.nearest_target(np.ascontiguousarray(remove_mask, dtype=np.bool_), np.ascontiguousarray(keep_mask, dtype=np.bool_),
+    return _selection_jit.nearest_target(np.ascontiguousarray(remove_mask, dtype=np.bool_), np.ascontiguousarray(keep_mask, dtype=np.bool_),
                             np.ascontiguousarray(edges, dtype=np.int64).reshape(-1, 2),
                             np.ascontiguousarray(length, dtype=np.float64), int(rank))
 
@@ -266,7 +266,7 @@ def chord_candidates(mesh, layer: np.ndarray, h_dir: np.ndarray, *, aligned: flo
     e = T.edges(mesh)
     # directed edges (a -> b) from an even layer to the layer below, forward
     # pairs then backward ones (compiled; the numpy form in _chord_pairs_numpy)
-    a, b = K.chord_pairs(np.ascontiguousarray(e, dtype=np.int64), np.ascontiguousarray(layer, dtype=np.int64))
+    a, b = _selection_jit.chord_pairs(np.ascontiguousarray(e, dtype=np.int64), np.ascontiguousarray(layer, dtype=np.int64))
     if len(a) == 0:
         return Candidates.empty()
     d = h_dir.shape[1]
@@ -297,7 +297,7 @@ def chord_candidates(mesh, layer: np.ndarray, h_dir: np.ndarray, *, aligned: flo
 
 
 def _chord_pairs_numpy(e: np.ndarray, layer: np.ndarray):
-    """Reference form of :func:`metriccoarsen._akernels.chord_pairs`."""
+    """Reference form of :func:`metriccoarsen.volume._akernels.chord_pairs`."""
     la, lb = layer[e[:, 0]], layer[e[:, 1]]
     a = np.r_[e[:, 0], e[:, 1]]
     b = np.r_[e[:, 1], e[:, 0]]
@@ -318,8 +318,8 @@ def chord_groups(mesh, rem: np.ndarray, layer: np.ndarray) -> np.ndarray:
     parent = np.arange(len(rem), dtype=np.int64)
     for b in mesh.cells:
         if len(b):
-            K.union_cells(np.ascontiguousarray(b.data), rid, lay, parent)
-    return K.forest_labels(parent)
+            _selection_jit.union_cells(np.ascontiguousarray(b.data), rid, lay, parent)
+    return _selection_jit.forest_labels(parent)
 
 
 def spacing_conflicts(mesh, M: np.ndarray, *, beta: float, e: np.ndarray | None = None):
@@ -333,7 +333,7 @@ def spacing_conflicts(mesh, M: np.ndarray, *, beta: float, e: np.ndarray | None 
         e = T.edges(mesh)
     L = metric_edge_length(mesh.points, M, e)
     # nearest-neighbour distances and the test in one compiled pass each
-    return K.spacing_mask(np.ascontiguousarray(e, dtype=np.int64), L, int(mesh.n_points), float(beta)), L
+    return _selection_jit.spacing_mask(np.ascontiguousarray(e, dtype=np.int64), L, int(mesh.n_points), float(beta)), L
 
 
 def mis_candidates(mesh, *, conflict: np.ndarray, length: np.ndarray, active: np.ndarray,
@@ -394,7 +394,7 @@ def structured_layers(mesh, layer: np.ndarray, *, wake: np.ndarray | None = None
     """Renumber the boundary-layer points from the structure, and carry the
     numbering outward through the structured rows above the stretched ones.
 
-    The metric layering (:mod:`metriccoarsen.layering`) finds the stretched
+    The metric layering (:mod:`metriccoarsen.volume.layering`) finds the stretched
     rows; its graph-distance numbering can slip by one or two near a trailing
     edge where triangles shortcut the rows, which splits a ring into pieces
     that cannot be collapsed as chords. Inside structured cells (quads in 2D,
@@ -442,7 +442,7 @@ def structured_layers(mesh, layer: np.ndarray, *, wake: np.ndarray | None = None
     use = (in_struct & r0 & r1) | (layered[ae[:, 0]] & layered[ae[:, 1]])
     # multi-source breadth-first levels (compiled): 1 at the seeds, the
     # distance from a virtual node joined to every seed
-    d = K.bfs_levels(ae, use, np.ascontiguousarray(seeds, dtype=np.int64), n)
+    d = _selection_jit.bfs_levels(ae, use, np.ascontiguousarray(seeds, dtype=np.int64), n)
     reached = (d > 0) & region
     layer[reached] = d[reached]  # distance 1 from the virtual node = the wall row
     return layer
@@ -477,7 +477,7 @@ def prune_candidates(mesh, cands: Candidates, *, orientation: float = 1.0, min_q
                 continue
             # the cells with a removed node whose nodes stay distinct (only
             # moved), one compiled pass (the numpy form: _moved_cells_numpy)
-            idx = K.moved_cells(np.ascontiguousarray(b.data, dtype=np.int64), is_rem, remap)
+            idx = _selection_jit.moved_cells(np.ascontiguousarray(b.data, dtype=np.int64), is_rem, remap)
             if not len(idx):
                 continue
             old = b.data[idx]
@@ -505,7 +505,7 @@ def prune_candidates(mesh, cands: Candidates, *, orientation: float = 1.0, min_q
 
 
 def _moved_cells_numpy(data, is_rem, remap):
-    """Reference form of :func:`metriccoarsen._akernels.moved_cells` (tests)."""
+    """Reference form of :func:`metriccoarsen.volume._akernels.moved_cells` (tests)."""
     touched = np.flatnonzero(is_rem[data].any(axis=1))
     s = np.sort(remap[data[touched]], axis=1)
     full = (s[:, 1:] != s[:, :-1]).all(axis=1)

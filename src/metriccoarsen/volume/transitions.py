@@ -3,7 +3,7 @@
 When points merge (``remap[u] = v``) every cell containing ``u`` sees some of
 its local nodes coincide. Which local nodes coincide is a *set partition* of
 the cell's local nodes; the table, built once per cell type from
-:mod:`metriccoarsen.cells`, maps every partition to one of
+:mod:`metriccoarsen.model.cells`, maps every partition to one of
 
 * a standard cell type and a local node order (VTK order, positive
   orientation): ``new_conn = remapped_conn[:, order]``;
@@ -35,7 +35,7 @@ gone. Then
    (outward faces stay outward, so the orientation is positive)
 4. anything else                                   -> ILLEGAL
 
-Rows worth knowing (local numbering of :mod:`metriccoarsen.cells`)::
+Rows worth knowing (local numbering of :mod:`metriccoarsen.model.cells`)::
 
     triangle, any edge            -> VANISH (a line)
     quad, edge 0-1                -> triangle (0=1, 2, 3)
@@ -98,7 +98,7 @@ from itertools import permutations
 
 import numpy as np
 
-from . import cells as C
+from ..model import cells as C
 
 #: ``kind`` codes of a table row
 STANDARD = 0

@@ -47,7 +47,7 @@ Policy (:func:`plan_sheets`):
    must move along a boundary edge if it is a boundary point, along a feature
    edge if it lies on a feature curve, along an edge lying in every boundary
    zone and every cell zone it touches (the rules of
-   :func:`metriccoarsen.collapse.collapse`), and must belong to a single edge
+   :func:`metriccoarsen.volume.collapse.collapse`), and must belong to a single edge
    of the piece. The removed side is the one with fewer boundary points (ties:
    the side with the larger smallest point id); when only one side can go, that
    one;
@@ -63,7 +63,7 @@ Policy (:func:`plan_sheets`):
    directions (about 8x fewer hexahedra in a block, 4x fewer quads).
 
 Everything is array operations over edges, faces and cells, or one of the
-compiled linear passes of :mod:`metriccoarsen._skernels` (edge lookups, the
+compiled linear passes of :mod:`metriccoarsen.volume._sheets_jit` (edge lookups, the
 end components by union-find, piece numbering, sides, removal rules, the
 piece graph); the only Python loops are over cell types, zones and Luby
 rounds.
@@ -77,9 +77,9 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, dijkstra
 
-from . import _skernels as K
-from . import topology as T
-from .errors import ParameterError
+from . import _sheets_jit
+from ..model import topology as T
+from ..model.errors import ParameterError
 from .selection import Candidates, corner_points, hash_priority, luby_mis, metric_edge_length
 
 __all__ = [
@@ -123,7 +123,7 @@ def _edge_lookup(mesh, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     ptr, hi = _edge_table(mesh)
     a = np.ascontiguousarray(a, dtype=np.int64).ravel()
     b = np.ascontiguousarray(b, dtype=np.int64).ravel()
-    return K.lookup_edges(ptr, hi, a, b)
+    return _sheets_jit.lookup_edges(ptr, hi, a, b)
 
 
 def _quad_faces(mesh, *, types=None) -> np.ndarray:
@@ -154,7 +154,7 @@ def _quad_faces(mesh, *, types=None) -> np.ndarray:
 def _face_edge_ids(mesh, Q: np.ndarray) -> np.ndarray:
     """(F, 4) edge ids of the quad faces' edges f0-f1, f1-f2, f2-f3, f3-f0 (-1: none)."""
     ptr, hi = _edge_table(mesh)
-    return K.cyclic_edge_ids(ptr, hi, np.ascontiguousarray(Q, dtype=np.int64))
+    return _sheets_jit.cyclic_edge_ids(ptr, hi, np.ascontiguousarray(Q, dtype=np.int64))
 
 
 def _quad_topology(mesh):
@@ -180,7 +180,7 @@ def _quad_all(mesh):
         nE = len(T.edges(mesh))
         ptr, hi = _edge_table(mesh)
         proto = np.zeros(0, np.int32 if 2 * nE < 2**31 - 1 else np.int64)
-        qe, lab, has_q, cross = K.quad_topology(ptr, hi, Q, nE, proto)
+        qe, lab, has_q, cross = _sheets_jit.quad_topology(ptr, hi, Q, nE, proto)
         for a in (qe, lab, has_q, cross):
             a.flags.writeable = False
         mesh.cache[key] = (Q, qe, lab, has_q, cross)
@@ -197,13 +197,13 @@ def _end_components(nE: int, Q: np.ndarray, qe: np.ndarray, eligible: np.ndarray
     scipy's ``connected_components``)."""
     el = np.zeros(0, bool) if eligible is None else np.ascontiguousarray(eligible, dtype=bool)
     proto = np.zeros(0, np.int32 if 2 * nE < 2**31 - 1 else np.int64)
-    return K.end_components(int(nE), Q, qe, el, proto)
+    return _sheets_jit.end_components(int(nE), Q, qe, el, proto)
 
 
 def _classes_from_ends(lab: np.ndarray):
     """Class id per edge from its two end components: (ids (E,), n_classes, moebius (E,) bool).
     Ids rank the unordered pairs of end components lexicographically."""
-    ids, k = K.rank_ends(lab, np.arange(len(lab) // 2, dtype=np.int64))
+    ids, k = _sheets_jit.rank_ends(lab, np.arange(len(lab) // 2, dtype=np.int64))
     return ids, int(k), lab[0::2] == lab[1::2]
 
 
@@ -325,7 +325,7 @@ def _sets_per_item(n: int, sets) -> np.ndarray:
         return np.zeros(n, np.int64)
     vals = np.concatenate([np.asarray(x, np.int64).ravel() for x in sets])
     sid = np.repeat(np.arange(len(sets), dtype=np.int64), [np.asarray(x).size for x in sets])
-    return K.sets_per_item(n, vals, sid)
+    return _sheets_jit.sets_per_item(n, vals, sid)
 
 
 def _build_rules(mesh, *, feature_angle: float, turning_angle: float) -> _Rules:
@@ -442,14 +442,14 @@ def _removable(R: _Rules, e: np.ndarray, p: np.ndarray) -> np.ndarray:
     zone of the point."""
     e = np.ascontiguousarray(e, dtype=np.int64).ravel()
     p = np.ascontiguousarray(p, dtype=np.int64).ravel()
-    return K.removable(R.hard, R.bnd, R.bedge, R.curve, R.fedge, R.pz, R.ez, R.pcz, R.ecz, e, p)
+    return _sheets_jit.removable(R.hard, R.bnd, R.bedge, R.curve, R.fedge, R.pz, R.ez, R.pcz, R.ecz, e, p)
 
 
 def sheet_protect(mesh, *, feature_angle: float = 45.0, turning_angle: float = 30.0) -> np.ndarray:
     """(N,) bool: the points a sheet must never remove (to pass as ``protect``
-    to :func:`metriccoarsen.collapse.collapse` with sheet candidates).
+    to :func:`metriccoarsen.volume.collapse.collapse` with sheet candidates).
 
-    2D: :func:`metriccoarsen.selection.corner_points`. 3D: the ends and
+    2D: :func:`metriccoarsen.volume.selection.corner_points`. 3D: the ends and
     branch points of feature curves (boundary edges with a dihedral above
     ``feature_angle``, zone-junction edges, non-manifold boundary edges),
     kinks of those curves (turning above ``turning_angle``) and points of
@@ -549,7 +549,7 @@ def _split_classes(mesh, has_q, elig, pe, piece, P):
     ``pe`` (m,) (a piece lies in one class)."""
     cls = edge_classes(mesh)
     _, _, lab_all = _quad_topology(mesh)
-    n_classes = int(K.rank_ends(lab_all, np.flatnonzero(has_q))[1])
+    n_classes = int(_sheets_jit.rank_ends(lab_all, np.flatnonzero(has_q))[1])
     cls_e = cls[pe]
     ncls = int(cls.max()) + 1
     cls_of_piece = np.zeros(P, np.int64)
@@ -617,7 +617,7 @@ def plan_sheets(mesh, *, active=None, max_fraction: float = 0.5, metric=None, se
     lab = lab_all if whole else _end_components(nE, Qall, qe_all, elig)
     # pieces of the eligible edges, numbered 0..P-1 by their (sorted) pair of end components
     pe = np.flatnonzero(elig)  # edge of each eligible entry
-    piece, P = K.rank_ends(lab, pe)
+    piece, P = _sheets_jit.rank_ends(lab, pe)
     P = int(P)
     if whole:
         # nothing dropped: the pieces are the classes of the quad faces' edges
@@ -630,11 +630,11 @@ def plan_sheets(mesh, *, active=None, max_fraction: float = 0.5, metric=None, se
     # 2. sides: A = the end component of end 0 of the piece's first edge; bad:
     # Moebius pieces and points on both sides; multiA/B: a point used by two
     # edges of one side (that side cannot be removed)
-    a_pt, b_pt, bad, multiA, multiB = K.piece_sides(piece, pe, lab, E, P, n)
+    a_pt, b_pt, bad, multiA, multiB = _sheets_jit.piece_sides(piece, pe, lab, E, P, n)
     n_moebius = int(bad.sum())
     # inactive pieces and the removal rules of each side
     R = _rules(mesh, protect=protect, feature_angle=feature_angle, turning_angle=turning_angle)
-    inact, canA, canB, nbA, nbB, minA, minB = K.side_rules(
+    inact, canA, canB, nbA, nbB, minA, minB = _sheets_jit.side_rules(
         piece, pe, a_pt, b_pt, multiA, multiB, np.ascontiguousarray(active), P, n,
         R.hard, R.bnd, R.bedge, R.curve, R.fedge, R.pz, R.ez, R.pcz, R.ecz)
     inact &= ~bad
@@ -668,11 +668,11 @@ def plan_sheets(mesh, *, active=None, max_fraction: float = 0.5, metric=None, se
     ent = ok[piece]
     pl = loc[piece[ent]]
     # touching pairs (ti < tj) and, per pair, whether each one's A / B side touches the other
-    ti, tj, uA, uB, vA, vB = K.piece_graph(pl, a_pt[ent], b_pt[ent], n_el, n)
+    ti, tj, uA, uB, vA, vB = _sheets_jit.piece_graph(pl, a_pt[ent], b_pt[ent], n_el, n)
     # crossings: the two opposite-edge pairs of one quad face in two eligible pieces
     pe_loc = np.full(nE, -1, np.int64)
     pe_loc[pe] = loc[piece]
-    is_cross = K.crossing_flags(cross, pe_loc, n_el, ti, tj)
+    is_cross = _sheets_jit.crossing_flags(cross, pe_loc, n_el, ti, tj)
     # parity of the breadth-first level in the parallel graph, rooted at a family's end
     par = ~is_cross
     pi, pj = ti[par], tj[par]
@@ -794,7 +794,7 @@ def collapse_sheets(mesh, *, passes: int = 3, active=None, metric=None, protect=
     accepts nothing. The collapses use ``protect | sheet_protect(mesh)``.
     """
     from .collapse import collapse
-    from . import geometry as G
+    from ..model import geometry as G
 
     if int(passes) < 1:
         raise ParameterError(f"passes must be >= 1, got {passes!r}")

@@ -1,16 +1,20 @@
-"""Compiled sequential kernels of the volume coarsening mechanism (numba,
-``cache=True``), used where a numpy formulation needs a full sort.
+"""Compiled kernels of :mod:`metriccoarsen.volume.collapse` (numba), used where
+a numpy formulation needs a full sort: row ids, collapse groups, the
+duplicate / face-conformity checks, transition tables applied to the
+connectivity, inverted / scaled-Jacobian passes, stars and compaction.
 
 Each kernel takes plain int64 arrays and returns plain arrays; they run the
-same on numpy 1.26 and 2.x. numba is imported on first use (the import costs
-about 0.3 s), so small meshes that never reach a kernel do not pay it.
+same on numpy 1.26 and 2.x. :mod:`.collapse` imports this module (and so
+numba) on first use, so small meshes that never reach a kernel do not pay
+the import.
 """
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
-_compiled = {}
+from ..model._shared_jit import INLINE, JIT, sort_small
 
 
 def _ix(a):
@@ -22,26 +26,8 @@ def _ix(a):
     return np.ascontiguousarray(a, dtype=np.int64)
 
 
-#: small helpers of the kernels, compiled with inline="always" on first use
-#: (replaced in the module namespace, where the kernels look them up)
-_INLINE = ("_sort_small", "_find_or_add", "_find", "_apply_reason", "_face_verdicts", "_edge_id", "_edge_find")
-
-
-def _get(name):
-    f = _compiled.get(name)
-    if f is None:
-        from numba import njit
-
-        g = globals()
-        for h in _INLINE:
-            if not hasattr(g[h], "py_func"):
-                g[h] = njit(inline="always", cache=True)(g[h])
-        f = njit(cache=True, nogil=True)(_PY[name])
-        _compiled[name] = f
-    return f
-
-
-def _row_ids_py(rows):  # pragma: no cover - compiled
+@numba.njit(**JIT)
+def _row_ids_kernel(rows):  # pragma: no cover - compiled
     """Dense ids of equal rows, by an open-addressing hash table.
 
     rows : (n, k) int64, C-contiguous, k >= 1. Returns ((n,) int64 ids in
@@ -84,7 +70,6 @@ def _row_ids_py(rows):  # pragma: no cover - compiled
     return out, nu
 
 
-_PY = {"row_ids": _row_ids_py}
 
 
 def row_ids(rows: np.ndarray):
@@ -98,11 +83,12 @@ def row_ids(rows: np.ndarray):
         return np.zeros(0, np.int64), 0
     if rows.shape[1] == 0:
         return np.zeros(len(rows), np.int64), 1
-    ids, nu = _get("row_ids")(rows)
+    ids, nu = _row_ids_kernel(rows)
     return ids, int(nu)
 
 
-def _greedy_groups_py(nG, grank, pq, pc, cg, n_cells, max_iter):  # pragma: no cover - compiled
+@numba.njit(**JIT)
+def _greedy_groups_kernel(nG, grank, pq, pc, cg, n_cells, max_iter):  # pragma: no cover - compiled
     """Selected groups of the deterministic Luby rounds of ``collapse._independent_groups``,
     computed sequentially in descending rank order.
 
@@ -183,17 +169,17 @@ def _greedy_groups_py(nG, grank, pq, pc, cg, n_cells, max_iter):  # pragma: no c
     return out
 
 
-_PY["greedy_groups"] = _greedy_groups_py
 
 
 def greedy_groups(nG, grank, pq, pc, cg, n_cells, max_iter=64):
     """(nG,) bool selected groups of ``collapse._independent_groups`` (the same
-    set), one sequential pass in rank order; see ``_greedy_groups_py``."""
+    set), one sequential pass in rank order; see ``_greedy_groups_kernel``."""
     c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
-    return _get("greedy_groups")(int(nG), c64(grank), c64(pq), c64(pc), c64(cg), int(n_cells), int(max_iter))
+    return _greedy_groups_kernel(int(nG), c64(grank), c64(pq), c64(pc), c64(cg), int(n_cells), int(max_iter))
 
 
-def _inv_sj_3d_py(points, conn, rows, k, corners, faces, fsize, is_tet, orient, inv, sj):  # pragma: no cover - compiled
+@numba.njit(**JIT)
+def _inv_sj_3d_kernel(points, conn, rows, k, corners, faces, fsize, is_tet, orient, inv, sj):  # pragma: no cover - compiled
     """Inverted flag and scaled Jacobian of 3D cells of one type, written into
     ``inv`` (n,) bool and ``sj`` (n,) float64.
 
@@ -270,12 +256,11 @@ def _inv_sj_3d_py(points, conn, rows, k, corners, faces, fsize, is_tet, orient, 
         sj[ii] = best
 
 
-_PY["inv_sj_3d"] = _inv_sj_3d_py
 
 
 def inverted_and_sj_3d(points, conn, corners, faces, orient, rows=None, k=None):
     """(inverted (n,) bool, scaled Jacobian (n,) float64) of 3D cells of one type;
-    see ``_inv_sj_3d_py``. faces : list of tuples of local nodes (``cells.FACES``),
+    see ``_inv_sj_3d_kernel``. faces : list of tuples of local nodes (``cells.FACES``),
     empty for tetrahedra (whose sub-tets are not checked). With ``rows``
     (n,) int64, the cells ``conn[rows, :k]`` (no gathered copy)."""
     conn = np.ascontiguousarray(conn, dtype=np.int64)
@@ -291,7 +276,7 @@ def inverted_and_sj_3d(points, conn, corners, faces, orient, rows=None, k=None):
         fa[j, : len(f)] = f
         fs[j] = len(f)
     if n:
-        _get("inv_sj_3d")(np.ascontiguousarray(points, dtype=np.float64), conn, rows, int(k),
+        _inv_sj_3d_kernel(np.ascontiguousarray(points, dtype=np.float64), conn, rows, int(k),
                           np.ascontiguousarray(corners, dtype=np.int64), fa, fs, len(faces) == 0,
                           float(orient), inv, sj)
     return inv, sj
@@ -307,17 +292,7 @@ def inverted_and_sj_3d(points, conn, corners, faces, orient, rows=None, k=None):
 # padded with the sentinel point N, which sorts last.
 
 
-def _sort_small(a, m):  # pragma: no cover - compiled, inlined
-    """Insertion sort of a[:m] in place (m <= 8)."""
-    for i in range(1, m):
-        x = a[i]
-        j = i - 1
-        while j >= 0 and a[j] > x:
-            a[j + 1] = a[j]
-            j -= 1
-        a[j + 1] = x
-
-
+@numba.njit(**INLINE)
 def _find_or_add(key, w, head, nxt, rows, nid):  # pragma: no cover - compiled, inlined
     """Id of the row key[:w]; a new row gets id ``nid`` (the caller counts
     it: the returned id equals nid; room for it is the caller's business)."""
@@ -339,6 +314,7 @@ def _find_or_add(key, w, head, nxt, rows, nid):  # pragma: no cover - compiled, 
     return nid
 
 
+@numba.njit(**INLINE)
 def _find(key, w, head, nxt, rows):  # pragma: no cover - compiled, inlined
     """Id of the row key[:w], -1 when absent."""
     i = head[key[0]]
@@ -354,6 +330,7 @@ def _find(key, w, head, nxt, rows):  # pragma: no cover - compiled, inlined
     return -1
 
 
+@numba.njit(**INLINE)
 def _apply_reason(i, r, gmin, gmax, flag, final):  # pragma: no cover - compiled, inlined
     """A bad row id: one group involved -> its final reason (unless it has one),
     several -> deferred (flag bit 4; the owners are marked afterwards)."""
@@ -366,7 +343,8 @@ def _apply_reason(i, r, gmin, gmax, flag, final):  # pragma: no cover - compiled
             flag[i] |= 4
 
 
-def _dup_check_py(N, nc, no, rc, inP, final, defer, reason):  # pragma: no cover - compiled
+@numba.njit(**JIT)
+def _dup_check_kernel(N, nc, no, rc, inP, final, defer, reason):  # pragma: no cover - compiled
     """Duplicate cells of ``collapse._check`` (step 3a).
 
     nc : (a, W) int64 new cells (alive, not illegal), padded with N; no : (a,)
@@ -395,7 +373,7 @@ def _dup_check_py(N, nc, no, rc, inP, final, defer, reason):  # pragma: no cover
                 break
         if not ok:
             continue
-        _sort_small(key, W)
+        sort_small(key, W)
         a_id[i] = _find_or_add(key, W, head, nxt, rows, nid)
         if a_id[i] == nid:
             nid += 1
@@ -408,7 +386,7 @@ def _dup_check_py(N, nc, no, rc, inP, final, defer, reason):  # pragma: no cover
                 break
         if not ok:
             continue
-        _sort_small(key, W)
+        sort_small(key, W)
         # a rest cell only matters when it equals a new cell: look up, never add
         h = key[0]
         k = head[h]
@@ -460,7 +438,8 @@ def _dup_check_py(N, nc, no, rc, inP, final, defer, reason):  # pragma: no cover
             defer[no[i]] = True
 
 
-def _face_check_py(N, dim, FT, FS, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, rc, rt, fc, ft, fo,
+@numba.njit(**JIT)
+def _face_check_kernel(N, dim, FT, FS, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, rc, rt, fc, ft, fo,
                    inP, moved, remap, final, defer, r_nm, r_bnd):  # pragma: no cover - compiled
     """Face checks of ``collapse._check`` (step 3b), every face size at once.
 
@@ -534,7 +513,7 @@ def _face_check_py(N, dim, FT, FS, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, 
                     key[j] = N
             if not ok:
                 continue
-            _sort_small(key, m)
+            sort_small(key, m)
             fid = _find_or_add(key, W4, head, nxt, rows, nid)
             if fid == nid:
                 nid += 1
@@ -549,7 +528,7 @@ def _face_check_py(N, dim, FT, FS, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, 
             else:
                 for j in range(m):
                     img[j] = remap[key[j]]
-                _sort_small(img, m)
+                sort_small(img, m)
                 d = 1
                 for j in range(1, m):
                     if img[j] != img[d - 1]:
@@ -599,7 +578,7 @@ def _face_check_py(N, dim, FT, FS, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, 
                     key[j] = N
             if not ok:
                 continue
-            _sort_small(key, m)
+            sort_small(key, m)
             n_id[e] = _find_or_add(key, W4, head, nxt, rows, nid)
             if n_id[e] == nid:
                 nid += 1
@@ -622,7 +601,7 @@ def _face_check_py(N, dim, FT, FS, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, 
                 key[j] = N
         if not ok:
             continue
-        _sort_small(key, m)
+        sort_small(key, m)
         f_id[e] = _find_or_add(key, W4, head, nxt, rows, nid)
         if f_id[e] == nid:
             nid += 1
@@ -650,7 +629,7 @@ def _face_check_py(N, dim, FT, FS, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, 
                     key[j] = N
             if not ok:
                 continue
-            _sort_small(key, m)
+            sort_small(key, m)
             x = _find(key, W4, head, nxt, rows)
             if x >= 0:
                 r_id[e] = x
@@ -660,10 +639,11 @@ def _face_check_py(N, dim, FT, FS, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, 
                    final, defer, r_nm, r_bnd)
 
 
+@numba.njit(**INLINE)
 def _face_verdicts(nid, rows, W4, N, o_id, o_img, o_own, mo, r_id, mr, n_id, n_own, mn, f_id, f_own, mf,
                    final, defer, r_nm, r_bnd):  # pragma: no cover - compiled, inlined
-    """Counts, owners and reasons of the face rows of ``_face_check_py`` (and
-    ``_face_check_2d_py``). nid rows; rows : (>= nid, W4) their nodes padded
+    """Counts, owners and reasons of the face rows of ``_face_check_kernel`` (and
+    ``_face_check_2d_kernel``). nid rows; rows : (>= nid, W4) their nodes padded
     with N (only the size of the bad rows is read); the entries: old faces
     o_id / o_img / o_own [:mo], rest faces r_id [:mr], new faces n_id / n_own
     [:mn], facets f_id / f_own [:mf]. Updates final and defer in place.
@@ -781,6 +761,7 @@ def _face_verdicts(nid, rows, W4, N, o_id, o_img, o_own, mo, r_id, mr, n_id, n_o
             defer[f_own[e]] = True
 
 
+@numba.njit(**INLINE)
 def _edge_id(a, b, head, tab, nid):  # pragma: no cover - compiled, inlined
     """Id of the edge (a, b) (a <= b) in the table chained by its first node:
     ``head[a]`` the last id of the edges of first node a, ``tab[id]`` = (second
@@ -797,6 +778,7 @@ def _edge_id(a, b, head, tab, nid):  # pragma: no cover - compiled, inlined
     return nid
 
 
+@numba.njit(**INLINE)
 def _edge_find(a, b, head, tab):  # pragma: no cover - compiled, inlined
     """Id of the edge (a, b) (a <= b), -1 when absent."""
     i = head[a]
@@ -807,9 +789,10 @@ def _edge_find(a, b, head, tab):  # pragma: no cover - compiled, inlined
     return -1
 
 
-def _face_check_2d_py(N, FT, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, rc, rt, fc, ft, fo,
+@numba.njit(**JIT)
+def _face_check_2d_kernel(N, FT, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, rc, rt, fc, ft, fo,
                       inP, moved, remap, final, defer, r_nm, r_bnd):  # pragma: no cover - compiled
-    """``_face_check_py`` for dim == 2, where every face row is an edge: the
+    """``_face_check_kernel`` for dim == 2, where every face row is an edge: the
     same rows with the same ids in the same order, the same entries, counts
     and reasons, with the two nodes of a row held as scalars (no key arrays,
     no sorts) and only the second node stored (the chain of a row is that of
@@ -948,24 +931,21 @@ def _face_check_2d_py(N, FT, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, rc, rt
                    final, defer, r_nm, r_bnd)
 
 
-_PY["dup_check"] = _dup_check_py
-_PY["face_check"] = _face_check_py
-_PY["face_check_2d"] = _face_check_2d_py
 
 
 def dup_check(N, nc, no, rc, inP, final, defer, reason):
-    """Duplicate-cell check of ``collapse._check``; see ``_dup_check_py``.
+    """Duplicate-cell check of ``collapse._check``; see ``_dup_check_kernel``.
     Updates final (nG,) int16 and defer (nG,) bool in place."""
     c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
     W = nc.shape[1]
     rc = rc.reshape(-1, W) if len(rc) else np.zeros((0, W), np.int64)
-    _get("dup_check")(int(N), c64(nc), c64(no), c64(rc), inP, final, defer, int(reason))
+    _dup_check_kernel(int(N), c64(nc), c64(no), c64(rc), inP, final, defer, int(reason))
 
 
 def _face_tables():
     """(FT (n_types, 6, 4), FS (n_types, 6), NF (n_types,), NN (n_types,)) int64
     face tables of cells.TYPE_ORDER (``line`` has no faces)."""
-    from . import cells as C
+    from ..model import cells as C
 
     nt = len(C.TYPE_ORDER)
     FT = np.zeros((nt, 6, 4), np.int64)
@@ -987,7 +967,7 @@ _FT = None
 
 def face_check(N, dim, oc, ot, oo, opn, newrow, nc, nt, no, rc, rt, fc, ft, fo, inP, moved, remap, final, defer,
                r_nm, r_bnd):
-    """Face checks of ``collapse._check``; see ``_face_check_py``.
+    """Face checks of ``collapse._check``; see ``_face_check_kernel``.
     Updates final (nG,) int16 and defer (nG,) bool in place."""
     global _FT
     if _FT is None:
@@ -996,11 +976,11 @@ def face_check(N, dim, oc, ot, oo, opn, newrow, nc, nt, no, rc, rt, fc, ft, fo, 
     if dim == 2 and fc.shape[1] >= 2 and (not len(ft) or (_FT[3][np.asarray(ft)] == 2).all()):
         # edges only (facets are lines): the specialised pass, the same verdicts
         FT, FS, NF, NN = _FT
-        _get("face_check_2d")(int(N), FT, NF, NN, c64(oc), c64(ot), c64(oo), np.ascontiguousarray(opn, np.bool_),
+        _face_check_2d_kernel(int(N), FT, NF, NN, c64(oc), c64(ot), c64(oo), np.ascontiguousarray(opn, np.bool_),
                               c64(newrow), c64(nc), c64(nt), c64(no), c64(rc), c64(rt), c64(fc), c64(ft), c64(fo),
                               inP, moved, c64(remap), final, defer, int(r_nm), int(r_bnd))
         return
-    _get("face_check")(int(N), int(dim), *_FT, c64(oc), c64(ot), c64(oo), np.ascontiguousarray(opn, np.bool_),
+    _face_check_kernel(int(N), int(dim), *_FT, c64(oc), c64(ot), c64(oo), np.ascontiguousarray(opn, np.bool_),
                        c64(newrow), c64(nc), c64(nt), c64(no),
                        c64(rc), c64(rt), c64(fc), c64(ft), c64(fo), inP, moved, c64(remap),
                        final, defer, int(r_nm), int(r_bnd))
@@ -1009,7 +989,8 @@ def face_check(N, dim, oc, ot, oo, opn, newrow, nc, nt, no, rc, rt, fc, ft, fo, 
 # --------------------------------------------------------------------------- _apply_table, 2D geometry
 
 
-def _apply_table_py(conn, ctype, cells, remap, codes, kind, new_type, order, NN, k, kind_out, loc, pad):  # pragma: no cover - compiled
+@numba.njit(**JIT)
+def _apply_table_kernel(conn, ctype, cells, remap, codes, kind, new_type, order, NN, k, kind_out, loc, pad):  # pragma: no cover - compiled
     """Transition of the cells ``cells[loc]`` (all of one type with k nodes) in place.
 
     conn : (n, W) int64, ctype : (n,) int8 (updated); cells : (a,) int64 rows;
@@ -1055,7 +1036,8 @@ def _apply_table_py(conn, ctype, cells, remap, codes, kind, new_type, order, NN,
             ctype[c] = t2
 
 
-def _inv_sj_2d_py(P, conn, rows, corners, is_tri, orient, inv, sj):  # pragma: no cover - compiled
+@numba.njit(**JIT)
+def _inv_sj_2d_kernel(P, conn, rows, corners, is_tri, orient, inv, sj):  # pragma: no cover - compiled
     """Inverted flag and scaled Jacobian of planar 2D cells of one type, into
     ``inv`` (n,) bool and ``sj`` (n,) float64: the floating-point operations of
     ``collapse._inverted_and_sj_2d`` in the same order (bit for bit the same
@@ -1091,20 +1073,18 @@ def _inv_sj_2d_py(P, conn, rows, corners, is_tri, orient, inv, sj):  # pragma: n
         sj[ii] = best
 
 
-_PY["apply_table"] = _apply_table_py
-_PY["inv_sj_2d"] = _inv_sj_2d_py
 
 
 def apply_table(conn, ctype, cells, remap, tab, NN, k, kind_out, loc, pad):
     """Transition of the cells ``cells[loc]`` of one type through its
-    ``TransitionTable`` ``tab``, in place; see ``_apply_table_py``."""
-    _get("apply_table")(conn, ctype, cells, remap, tab.codes, tab.kind, tab.new_type, tab.order, NN,
+    ``TransitionTable`` ``tab``, in place; see ``_apply_table_kernel``."""
+    _apply_table_kernel(conn, ctype, cells, remap, tab.codes, tab.kind, tab.new_type, tab.order, NN,
                         int(k), kind_out, np.ascontiguousarray(loc, dtype=np.int64), int(pad))
 
 
 def inverted_and_sj_2d(points, conn, corners, is_tri, orient, rows=None):
     """(inverted (n,) bool, scaled Jacobian (n,) float64) of planar 2D cells of
-    one type; see ``_inv_sj_2d_py``. With ``rows`` (n,) int64, the cells
+    one type; see ``_inv_sj_2d_kernel``. With ``rows`` (n,) int64, the cells
     ``conn[rows]`` (no gathered copy)."""
     conn = np.ascontiguousarray(conn, dtype=np.int64)
     if rows is None:
@@ -1115,12 +1095,13 @@ def inverted_and_sj_2d(points, conn, corners, is_tri, orient, rows=None):
     sj = np.empty(n, np.float64)
     if n:
         P = np.ascontiguousarray(points, dtype=np.float64)  # (N, 2): no copy of a mesh's points
-        _get("inv_sj_2d")(P, conn, rows, np.ascontiguousarray(corners, dtype=np.int64), bool(is_tri),
+        _inv_sj_2d_kernel(P, conn, rows, np.ascontiguousarray(corners, dtype=np.int64), bool(is_tri),
                           float(orient), inv, sj)
     return inv, sj
 
 
-def _region_py(old_conn, N, indptr, indices, cur, removed_ids, n_cells, exclude, alive):  # pragma: no cover - compiled
+@numba.njit(**JIT)
+def _region_kernel(old_conn, N, indptr, indices, cur, removed_ids, n_cells, exclude, alive):  # pragma: no cover - compiled
     """The cells (of the input point -> cell CSR) around the points of
     ``old_conn`` (< N) and around the removed points whose current
     representative is one of them (``collapse._region``), without the cells
@@ -1156,20 +1137,20 @@ def _region_py(old_conn, N, indptr, indices, cur, removed_ids, n_cells, exclude,
     return out
 
 
-_PY["region"] = _region_py
 
 
 def region(old_conn, N, indptr, indices, cur, removed_ids, n_cells, exclude=None, alive=None):
     """Sorted cells around the points of old_conn, without the cells
-    ``exclude`` and, with ``alive`` (n_cells,) bool, the dead ones; see ``_region_py``."""
+    ``exclude`` and, with ``alive`` (n_cells,) bool, the dead ones; see ``_region_kernel``."""
     c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
     ex = np.zeros(0, np.int64) if exclude is None else c64(exclude)
     al = np.zeros(0, np.bool_) if alive is None else np.ascontiguousarray(alive, np.bool_)
-    return _get("region")(c64(old_conn).reshape(len(old_conn), -1), int(N), _ix(indptr), _ix(indices), c64(cur),
+    return _region_kernel(c64(old_conn).reshape(len(old_conn), -1), int(N), _ix(indptr), _ix(indices), c64(cur),
                           c64(removed_ids), int(n_cells), ex, al)
 
 
-def _star_pairs_py(indptr, indices, alive, conn, ctype, adj, u, v, need_edge):  # pragma: no cover - compiled
+@numba.njit(**JIT)
+def _star_pairs_kernel(indptr, indices, alive, conn, ctype, adj, u, v, need_edge):  # pragma: no cover - compiled
     """(candidate, star cell) pairs of one collapse round and their edge flags.
 
     indptr, indices : the input point -> cell CSR; alive : (n_cells,) bool;
@@ -1217,19 +1198,19 @@ def _star_pairs_py(indptr, indices, alive, conn, ctype, adj, u, v, need_edge):  
     return pc[:e], which[:e], edge[:e], has_edge
 
 
-_PY["star_pairs"] = _star_pairs_py
 
 
 def star_pairs(indptr, indices, alive, conn, ctype, adj, u, v, need_edge=True):
-    """(pc, which, edge, has_edge) of one collapse round; see ``_star_pairs_py``."""
+    """(pc, which, edge, has_edge) of one collapse round; see ``_star_pairs_kernel``."""
     c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
-    return _get("star_pairs")(_ix(indptr), _ix(indices), alive, conn, ctype, adj, c64(u), c64(v), bool(need_edge))
+    return _star_pairs_kernel(_ix(indptr), _ix(indices), alive, conn, ctype, adj, c64(u), c64(v), bool(need_edge))
 
 
 # --------------------------------------------------------------------------- _compact
 
 
-def _compact_blocks_py(conn, ctype, alive, NN, coarse_ext):  # pragma: no cover - compiled
+@numba.njit(**JIT)
+def _compact_blocks_kernel(conn, ctype, alive, NN, coarse_ext):  # pragma: no cover - compiled
     """Alive rows of a padded connectivity grouped by type, renumbered.
 
     conn : (n, W) int64; ctype : (n,) int8 type codes; alive : (n,) bool;
@@ -1269,14 +1250,13 @@ def _compact_blocks_py(conn, ctype, alive, NN, coarse_ext):  # pragma: no cover 
     return idx, cnt, data
 
 
-_PY["compact_blocks"] = _compact_blocks_py
 
 
 def compact_blocks(conn, ctype, alive, NN, coarse_ext):
     """Per type code t with alive rows: (t, rows (n_t,) int64, renumbered nodes
-    (n_t, NN[t]) int64), in type-code order; see ``_compact_blocks_py``."""
+    (n_t, NN[t]) int64), in type-code order; see ``_compact_blocks_kernel``."""
     c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
-    idx, cnt, data = _get("compact_blocks")(c64(conn), np.ascontiguousarray(ctype, np.int8),
+    idx, cnt, data = _compact_blocks_kernel(c64(conn), np.ascontiguousarray(ctype, np.int8),
                                             np.ascontiguousarray(alive, np.bool_), c64(NN), c64(coarse_ext))
     out = []
     a = d = 0
@@ -1290,7 +1270,8 @@ def compact_blocks(conn, ctype, alive, NN, coarse_ext):
     return out
 
 
-def _live_pairs_py(pc, which, live_c, gci):  # pragma: no cover - compiled
+@numba.njit(**JIT)
+def _live_pairs_kernel(pc, which, live_c, gci):  # pragma: no cover - compiled
     """The pairs of the live candidates (``collapse._live_pairs``).
 
     pc, which : (P,) int64 cell and candidate of each pair; live_c : (q,)
@@ -1320,16 +1301,16 @@ def _live_pairs_py(pc, which, live_c, gci):  # pragma: no cover - compiled
     return pc_l[:e], pq[:e], pg[:e]
 
 
-_PY["live_pairs"] = _live_pairs_py
 
 
 def live_pairs(pc, which, live_c, gci):
-    """(pc_l, pq, pg) of ``collapse._live_pairs``; see ``_live_pairs_py``."""
+    """(pc_l, pq, pg) of ``collapse._live_pairs``; see ``_live_pairs_kernel``."""
     c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
-    return _get("live_pairs")(c64(pc), c64(which), np.ascontiguousarray(live_c, np.bool_), c64(gci))
+    return _live_pairs_kernel(c64(pc), c64(which), np.ascontiguousarray(live_c, np.bool_), c64(gci))
 
 
-def _star_cells_py(sel, pg, pc, n_cells, conn, ctype):  # pragma: no cover - compiled
+@numba.njit(**JIT)
+def _star_cells_kernel(sel, pg, pc, n_cells, conn, ctype):  # pragma: no cover - compiled
     """The changed cells of a batch (``collapse._apply``).
 
     sel : (nG,) bool selected groups; pg, pc : (P,) int64 group and cell of
@@ -1368,16 +1349,16 @@ def _star_cells_py(sel, pg, pc, n_cells, conn, ctype):  # pragma: no cover - com
     return cown, Acells, Aown, old_conn, old_type
 
 
-_PY["star_cells"] = _star_cells_py
 
 
 def star_cells(sel, pg, pc, n_cells, conn, ctype):
-    """(cown, Acells, Aown, old_conn, old_type) of ``collapse._apply``; see ``_star_cells_py``."""
+    """(cown, Acells, Aown, old_conn, old_type) of ``collapse._apply``; see ``_star_cells_kernel``."""
     c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
-    return _get("star_cells")(np.ascontiguousarray(sel, np.bool_), c64(pg), c64(pc), int(n_cells), conn, ctype)
+    return _star_cells_kernel(np.ascontiguousarray(sel, np.bool_), c64(pg), c64(pc), int(n_cells), conn, ctype)
 
 
-def _point_cell_csr_py(conn, ctype, NN, N, indptr, indices):  # pragma: no cover - compiled
+@numba.njit(**JIT)
+def _point_cell_csr_kernel(conn, ctype, NN, N, indptr, indices):  # pragma: no cover - compiled
     """Point -> cell incidence of a padded connectivity as CSR, written into
     indptr (N + 1,) int64 and indices (nnz,) (nnz: the rows' distinct nodes,
     counted by the caller or by a first call with an empty ``indices``).
@@ -1420,14 +1401,13 @@ def _point_cell_csr_py(conn, ctype, NN, N, indptr, indices):  # pragma: no cover
     return nnz
 
 
-_PY["point_cell_csr"] = _point_cell_csr_py
 
 
 def point_cell_csr(conn, ctype, NN, N):
     """(indptr (N + 1,) int64, indices (nnz,) int32, or int64 from 2**31 - 1
-    cells on) of the point -> cell incidence; see ``_point_cell_csr_py``."""
+    cells on) of the point -> cell incidence; see ``_point_cell_csr_kernel``."""
     c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
-    f = _get("point_cell_csr")
+    f = _point_cell_csr_kernel
     conn, NN = c64(conn), c64(NN)
     ctype = np.ascontiguousarray(ctype, np.int8)
     indptr = np.empty(N + 1, np.int64)
@@ -1439,21 +1419,21 @@ def point_cell_csr(conn, ctype, NN, N):
     return indptr, indices[:nnz]
 
 
-def _add_counts_py(cnt, ids):  # pragma: no cover - compiled
+@numba.njit(**JIT)
+def _add_counts_kernel(cnt, ids):  # pragma: no cover - compiled
     """cnt[ids[i, j]] += 1 for every entry of ids (m, k) (ids in range)."""
     for i in range(ids.shape[0]):
         for j in range(ids.shape[1]):
             cnt[ids[i, j]] += 1
 
 
-_PY["add_counts"] = _add_counts_py
 
 
 def id_counts(id_arrays, n):
     """(n,) int64 occurrences of every id in a list of (m_b, k_b) integer
     arrays (np.bincount of their concatenation, without concatenating)."""
     cnt = np.zeros(n, np.int64)
-    f = _get("add_counts")
+    f = _add_counts_kernel
     for a in id_arrays:
         a = np.asarray(a)
         if a.size:

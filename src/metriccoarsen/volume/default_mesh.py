@@ -45,8 +45,8 @@ import math
 
 import numpy as np
 
-from .errors import ParameterError
-from .mesh import CellBlock, HybridMesh, Zone
+from ..model.errors import ParameterError
+from ..model.mesh import CellBlock, HybridMesh, Zone
 
 __all__ = ["naca0012", "naca0012_3d", "extrude", "structured_hybrid", "naca0012_wall"]
 
@@ -470,7 +470,7 @@ def extrude(mesh: HybridMesh, *, length: float = 1.0, nz: int = 8, z: np.ndarray
         fzone.append(np.full(len(b), zmin, np.int64))
         facets.append(CellBlock(b.type, b.data + nz * N))
         fzone.append(np.full(len(b), zmax, np.int64))
-    from .mesh import merge_blocks
+    from ..model.mesh import merge_blocks
 
     fb, fz = merge_blocks(facets, fzone)
     cb, cz = merge_blocks(cells, czone)

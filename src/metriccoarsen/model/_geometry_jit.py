@@ -1,9 +1,9 @@
-"""Compiled per-cell kernels of :mod:`metriccoarsen.geometry` (numba, ``cache=True``).
+"""Compiled per-cell kernels of :mod:`metriccoarsen.model.geometry` (numba, ``cache=True``).
 
 Each kernel walks the cells of one block once, gathers the cell's nodes into a
 small scratch array and computes its measures there, so no ``(n, c, 3)``
 temporaries are built. The floating-point operations, and their order, are
-those of the numpy formulations in :mod:`metriccoarsen.geometry`, so the
+those of the numpy formulations in :mod:`metriccoarsen.model.geometry`, so the
 per-cell values are bit for bit the same, signed zeros and NaN included: numpy
 sums a last axis shorter than 8, and a middle axis, left to right starting
 from +0.0 (``((0.0 + x0) + x1) + x2``: a sum of -0.0 is +0.0), while the
@@ -22,15 +22,16 @@ blocks large enough to pay for it.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
-from numba import njit
 
 from . import cells as C
+from ._shared_jit import INLINE, JIT
 
 _tables = {}
 
-_inline = njit(inline="always", cache=True)
-_kernel = njit(cache=True, nogil=True)
+_inline = numba.njit(**INLINE)
+_kernel = numba.njit(**JIT)
 
 
 def tables(cell_type: str):

@@ -54,10 +54,10 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
-from . import _akernels as K
-from . import cells as C
-from . import topology as T
-from .errors import ParameterError
+from . import _layering_jit
+from ..model import cells as C
+from ..model import topology as T
+from ..model.errors import ParameterError
 
 DEFAULT_ANISO_THRESHOLD = 4.0
 
@@ -78,7 +78,7 @@ def aniso_classes(ratio: np.ndarray, *, threshold: float = DEFAULT_ANISO_THRESHO
     Parameters
     ----------
     ratio : (N,) float64 >= 1.
-    threshold, n_classes : as in :func:`metriccoarsen.analysis.analyse`.
+    threshold, n_classes : as in :func:`metriccoarsen.volume.analysis.analyse`.
     edges : (n_classes + 1,) optional bin edges.
 
     Returns
@@ -140,7 +140,7 @@ def _directed(mesh):
         indptr = np.empty(n + 1, it)
         indices = np.empty(2 * m, it)
         data = np.empty(2 * m, np.int64)
-        K.directed_csr(np.ascontiguousarray(E, dtype=np.int64), n, indptr, indices, data)
+        _layering_jit.directed_csr(np.ascontiguousarray(E, dtype=np.int64), n, indptr, indices, data)
         A = sp.csr_matrix((data, indices, indptr), shape=(n, n))
         A.has_sorted_indices = True
         return A, src, dst

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from . import _akernels as K
+from . import _topology_jit
 from . import cells as C
 
 
@@ -41,7 +41,7 @@ def _group_rows(a: np.ndarray):
     occurrence of every distinct row.
 
     Non-negative entries below ``2 m + 1024`` (node ids) go through a numba
-    counting sort (:func:`metriccoarsen._akernels.lex_group`, O(m)); other
+    counting sort (:func:`metriccoarsen.volume._akernels.lex_group`, O(m)); other
     inputs use packed int64 keys or a lexsort.
     """
     a = np.asarray(a, dtype=np.int64)
@@ -65,7 +65,7 @@ def _group_rows(a: np.ndarray):
             if small and hi * hi < 2**31 - 1:
                 k1 = k1.astype(np.int32)
         k2 = a[:, 3].astype(it) if k == 4 else np.zeros(0, it)
-        order, inv, starts = K.lex_group(c0, k1, k2, hi)
+        order, inv, starts = _topology_jit.lex_group(c0, k1, k2, hi)
         first = order[starts[:-1]].astype(np.int64)
         return a[first], inv, np.diff(starts), first
     if k == 1:
@@ -129,7 +129,7 @@ def edge_index(mesh) -> EdgeIndex:
             ro = np.concatenate([[0], np.cumsum([n * ne for n, ne in sizes])]).astype(np.int64)
             offs = np.array([ro[bi] for bi, _ in sel], np.int64)
             it = np.int32 if max(m, hi) < 2**31 - 1 else np.int64
-            uniq, inv = K.edge_table(datas, locs, offs, hi, np.empty(m, it), np.empty(m, it))
+            uniq, inv = _topology_jit.edge_table(datas, locs, offs, hi, np.empty(m, it), np.empty(m, it))
         ce, o = [], 0
         for n, ne in sizes:
             ce.append(inv[o : o + n * ne].reshape(n, ne))
@@ -141,7 +141,7 @@ def edge_index(mesh) -> EdgeIndex:
 
 def _edge_index_keys(mesh) -> EdgeIndex:
     """The reference build of :func:`edge_index` (not cached): key columns
-    grouped by the counting sort :func:`metriccoarsen._akernels.lex_group`."""
+    grouped by the counting sort :func:`metriccoarsen.volume._akernels.lex_group`."""
     hi = int(mesh.n_points)
     sizes = [(len(b), len(C.EDGES[b.type])) for b in mesh.cells]
     m = int(sum(n * ne for n, ne in sizes))
@@ -150,10 +150,10 @@ def _edge_index_keys(mesh) -> EdgeIndex:
     k1 = np.empty(m, it)
     o = 0
     for b, (n, ne) in zip(mesh.cells, sizes):
-        K.edge_keys(np.ascontiguousarray(b.data), np.ascontiguousarray(C.EDGES[b.type], dtype=np.int64),
+        _topology_jit.edge_keys(np.ascontiguousarray(b.data), np.ascontiguousarray(C.EDGES[b.type], dtype=np.int64),
                     c0, k1, o)
         o += n * ne
-    order, inv, starts = K.lex_group(c0, k1, np.zeros(0, it), max(hi, 1))
+    order, inv, starts = _topology_jit.lex_group(c0, k1, np.zeros(0, it), max(hi, 1))
     first = order[starts[:-1]]
     uniq = np.empty((len(first), 2), np.int64)
     uniq[:, 0] = c0[first]
@@ -258,7 +258,7 @@ def _face_index_from_edges(mesh) -> FaceIndex:
         if not len(b):
             continue
         ce = np.ascontiguousarray(ce, dtype=np.int64)
-        K.face_firsts(ce, np.ascontiguousarray(b.data), np.ascontiguousarray(C.EDGES[b.type], dtype=np.int64),
+        _topology_jit.face_firsts(ce, np.ascontiguousarray(b.data), np.ascontiguousarray(C.EDGES[b.type], dtype=np.int64),
                       int(off[bi]), seen, faces, owner)
         cnt += np.bincount(ce.ravel(), minlength=E)
     return FaceIndex({2: faces}, {2: ei.edges.copy()}, {2: cnt}, {2: owner})
@@ -294,11 +294,11 @@ def face_index(mesh) -> FaceIndex:
             k2 = np.empty(m if k == 4 else 0, it)
             o = 0
             for b, F, g0 in plan[k]:
-                K.face_key_cols(np.ascontiguousarray(b.data), F, o, hi, c0, k1, k2)
+                _topology_jit.face_key_cols(np.ascontiguousarray(b.data), F, o, hi, c0, k1, k2)
                 o += len(b) * len(F)
-            order, inv, starts = K.lex_group(c0, k1, k2, hi)
+            order, inv, starts = _topology_jit.lex_group(c0, k1, k2, hi)
             first = order[starts[:-1]].astype(np.int64)
-            u = K.face_sorted_rows(first, c0, k1, k2, hi, k)
+            u = _topology_jit.face_sorted_rows(first, c0, k1, k2, hi, k)
             # oriented nodes and owner of every first occurrence: row r of a
             # block's range is face (r - o) // n of cell (r - o) % n
             fk = np.empty((len(first), k), np.int64)
@@ -306,7 +306,7 @@ def face_index(mesh) -> FaceIndex:
             o = 0
             for b, F, g0 in plan[k]:
                 if len(b):
-                    K.face_rows(first, np.ascontiguousarray(b.data), F, o, g0, fk, ow)
+                    _topology_jit.face_rows(first, np.ascontiguousarray(b.data), F, o, g0, fk, ow)
                 o += len(b) * len(F)
             faces[k] = fk
             sfaces[k] = u

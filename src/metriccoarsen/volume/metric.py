@@ -30,7 +30,7 @@ embedded in 3D).
 4. Metric coarsening with the factor ``C_cf``, see :func:`coarsen_sizes`.
 
 Means over cells use the sparse point/cell incidence
-(:func:`metriccoarsen.topology.point_cells`); eigen-decompositions are batched
+(:func:`metriccoarsen.model.topology.point_cells`); eigen-decompositions are batched
 (closed form for 2x2, ``np.linalg.eigh`` for 3x3).
 """
 
@@ -39,10 +39,10 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from . import _akernels as K
-from . import cells as C
-from . import topology as T
-from .errors import ParameterError
+from . import _metric_jit
+from ..model import cells as C
+from ..model import topology as T
+from ..model.errors import ParameterError
 
 #: relative floor of a squared size (guards degenerate, zero-area cells)
 _TINY = 1e-300
@@ -66,19 +66,19 @@ def sym_eigh(M: np.ndarray):
     V : (n, d, d) float64, ``V[:, :, k]`` the unit eigenvector of ``w[:, k]``.
 
     2x2 uses a closed form (3x faster than ``np.linalg.eigh`` here), 3x3 a
-    compiled cyclic Jacobi method (:func:`metriccoarsen._akernels.eigh3`:
+    compiled cyclic Jacobi method (:func:`metriccoarsen.volume._akernels.eigh3`:
     eigenvector signs may differ from LAPACK's).
     """
     M = np.asarray(M, dtype=np.float64)
     if M.shape[-1] == 3 and M.ndim == 3:
         # cyclic Jacobi (numba): ~2.5x faster than LAPACK on 3x3 batches and
         # accurate to the last bits on the small eigenvalues of thin cells
-        return K.eigh3(np.ascontiguousarray(M))
+        return _metric_jit.eigh3(np.ascontiguousarray(M))
     if M.shape[-1] != 2:
         return np.linalg.eigh(M)
     # w = m -+ hypot((a - c) / 2, b), m = (a + c) / 2, b = (M01 + M10) / 2 (one
     # pass, numba); the angle with numpy's own trigonometry (bit-identical)
-    w, y, x = K.eig2_parts(np.ascontiguousarray(M))
+    w, y, x = _metric_jit.eig2_parts(np.ascontiguousarray(M))
     th = 0.5 * np.arctan2(y, x)  # direction of the largest eigenvalue
     cs, sn = np.cos(th), np.sin(th)
     V = np.stack([-sn, cs, cs, sn], axis=1).reshape(M.shape)  # V00, V01, V10, V11
@@ -92,7 +92,7 @@ def compose(w: np.ndarray, V: np.ndarray) -> np.ndarray:
     # ``out[:, i, j] = sum_k Vw[:, i, k] * V[:, j, k]``
     w = np.ascontiguousarray(w, dtype=np.float64)
     V = np.ascontiguousarray(V, dtype=np.float64)
-    return K.compose(w, V)
+    return _metric_jit.compose(w, V)
 
 
 def sizes_directions(metric: np.ndarray):
@@ -133,14 +133,14 @@ def _cell_size_tensors(mesh) -> np.ndarray:
     """G_T = M_T^-1 = (sum x_e x_e^T) / C_T per cell: (n_cells, d, d) float64.
 
     Surface cells (triangles / quads of a 3D surface) get the tangent tensor
-    plus the normal direction (:func:`metriccoarsen._akernels.surface_size_tensors`).
+    plus the normal direction (:func:`metriccoarsen.volume._akernels.surface_size_tensors`).
     """
     d = metric_dim(mesh)
     pts = _coords(mesh)
     # volume cells (3D), planar cells (2D) and surface cells (2D cells in 3D):
     # one compiled pass per block straight into the result (no (n, ne, d)
     # edge vectors, no concatenation)
-    kerns = {(3, 3): K.size_tensors3, (2, 2): K.size_tensors2, (3, 2): K.surface_size_tensors}
+    kerns = {(3, 3): _metric_jit.size_tensors3, (2, 2): _metric_jit.size_tensors2, (3, 2): _metric_jit.surface_size_tensors}
     out = np.empty((sum(len(b) for b in mesh.cells), d, d))
     o = 0
     for b in mesh.cells:
@@ -149,7 +149,7 @@ def _cell_size_tensors(mesh) -> np.ndarray:
         if kern is not None:
             kern(pts, np.ascontiguousarray(b.data), e, float(len(e) / b.dim), out[o : o + len(b)])
         elif len(b):  # other cells (e.g. lines): plain edge sum
-            x = K.edge_vectors(pts, np.ascontiguousarray(b.data, dtype=np.int64), e)  # (n, ne, d)
+            x = _metric_jit.edge_vectors(pts, np.ascontiguousarray(b.data, dtype=np.int64), e)  # (n, ne, d)
             out[o : o + len(b)] = _outer_sum(x) / (len(e) / b.dim)  # C_T = n_edges / dim
         o += len(b)
     return out
@@ -172,9 +172,9 @@ def _surface_size_tensor_numpy(b, pts, x) -> np.ndarray:
     direction at the cell's largest tangent size (eigenvalue 1 / h_max^2).
 
     The reference (numpy) formulation of
-    :func:`metriccoarsen._akernels.surface_size_tensors`, kept for the tests:
+    :func:`metriccoarsen.volume._akernels.surface_size_tensors`, kept for the tests:
     b a surface cell block, pts (N, 3), x (n, ne, 3) its edge vectors
-    (``K.edge_vectors``) -> (n, 3, 3).
+    (``_metric_jit.edge_vectors``) -> (n, 3, 3).
     """
     p = pts[b.data]
     if b.type == "triangle":
@@ -221,7 +221,7 @@ def _mean_matrix(mesh) -> sp.csr_matrix:
             inv = np.divide(1.0, deg, out=np.zeros_like(deg), where=deg > 0)
             # the layout of ``(sp.diags(inv) @ P).tocsr()`` (rows listed
             # backwards) without the sparse product: the same sums, bit for bit
-            ind, dat = K.reversed_rows(P.indptr, P.indices, inv)
+            ind, dat = _metric_jit.reversed_rows(P.indptr, P.indices, inv)
             A = sp.csr_matrix((dat, ind, P.indptr.copy()), shape=P.shape)
             A.has_sorted_indices = False
         mesh.cache[key] = A
@@ -266,28 +266,28 @@ def _point_metric_parts(mesh, *, correct: bool = True, parts: bool = True, cells
     if d == 3:
         # one compiled pass per cell (Jacobi eigen, sqrt sizes, M_T^-1/2,
         # M_T) and one per point (weighted means, Jacobi eigen, compose)
-        s, half, cellM = K.cell_eigen3(np.ascontiguousarray(G), _TINY, bool(cells))
+        s, half, cellM = _metric_jit.cell_eigen3(np.ascontiguousarray(G), _TINY, bool(cells))
         A = _mean_matrix(mesh)
-        M, h, U = K.point_eigen3(A.indptr, A.indices, A.data, s, half, bool(correct), np.sqrt(_TINY))
+        M, h, U = _metric_jit.point_eigen3(A.indptr, A.indices, A.data, s, half, bool(correct), np.sqrt(_TINY))
         return M, (cellM if cells else None), h, U
     # sym_eigh's closed form (numpy's trigonometry for the angle), then the
     # clamped sizes s (ascending), M_T^-1/2 = G^1/2 and M_T in one compiled
     # pass, without the (n, 2, 2) eigenvector array
-    w, y, x = K.eig2_parts(np.ascontiguousarray(G))
+    w, y, x = _metric_jit.eig2_parts(np.ascontiguousarray(G))
     th = 0.5 * np.arctan2(y, x)
-    s, half, cellM = K.cell_parts2(w, np.cos(th), np.sin(th), _TINY, bool(cells))
+    s, half, cellM = _metric_jit.cell_parts2(w, np.cos(th), np.sin(th), _TINY, bool(cells))
     A = _mean_matrix(mesh)
     # per point, one compiled pass: Hm = A @ half (the averaged M_T^-1/2)
     # with its closed-form eigen-parts, hbar = A @ s (the rank-wise mean of
     # the cells' ascending sizes) and the orphans (points in no cell); the
     # same sums in the same order as scipy's products (pinned by
     # tests/test_analysis_speed2.py against _point_metric_parts_numpy)
-    h, y, x, orphan = K.point_means2(A.indptr, A.indices, A.data, s, half, bool(correct))
+    h, y, x, orphan = _metric_jit.point_means2(A.indptr, A.indices, A.data, s, half, bool(correct))
     th = 0.5 * np.arctan2(y, x)  # direction of the largest eigenvalue of Hm
     cs, sn = np.cos(th), np.sin(th)
     h = np.maximum(h, np.sqrt(_TINY))
     h[orphan] = 1.0
-    M = K.point_compose2(h ** -2.0, cs, sn, orphan)
+    M = _metric_jit.point_compose2(h ** -2.0, cs, sn, orphan)
     U = None
     if parts:
         U = np.stack([-sn, cs, cs, sn], axis=1).reshape(-1, d, d)
@@ -301,9 +301,9 @@ def _point_metric_parts_numpy(mesh, *, correct: bool = True):
     (scipy products and ``sym_eigh``); kept for the tests."""
     G = _cell_size_tensors(mesh)
     n, d = G.shape[0], G.shape[1]
-    w, y, x = K.eig2_parts(np.ascontiguousarray(G))
+    w, y, x = _metric_jit.eig2_parts(np.ascontiguousarray(G))
     th = 0.5 * np.arctan2(y, x)
-    s, half, cellM = K.cell_parts2(w, np.cos(th), np.sin(th), _TINY)
+    s, half, cellM = _metric_jit.cell_parts2(w, np.cos(th), np.sin(th), _TINY)
     A = _mean_matrix(mesh)
     Hm = (A @ half.reshape(n, d * d)).reshape(-1, d, d)
     a, U = sym_eigh(Hm)  # ascending sizes of the averaged tensor
@@ -372,7 +372,7 @@ def _hshock_scale(mesh, M: np.ndarray, *, beta: float | None, max_sweeps: int):
     # lengths and v^T M v (v the unit edge direction) from the d(d+1)/2
     # components in one pass over the edges (numba); v^T M v changes only by
     # the per-point scale: computed once, updated by scale
-    L, qP0, qQ0 = K.edge_length_forms(pts, np.ascontiguousarray(M), np.ascontiguousarray(E, dtype=np.int64))
+    L, qP0, qQ0 = _metric_jit.edge_length_forms(pts, np.ascontiguousarray(M), np.ascontiguousarray(E, dtype=np.int64))
     ok = L > 0
     if not ok.all():  # zero-length edges have no direction: left out
         E, L, qP0, qQ0 = E[ok], L[ok], qP0[ok], qQ0[ok]
@@ -395,7 +395,7 @@ def _hshock_scale(mesh, M: np.ndarray, *, beta: float | None, max_sweeps: int):
         # shocked where |lr| / l > log beta: log eta = l log beta - |lr| (< 0)
         # at the point with the larger size, the strongest per point (numba)
         le[:] = 0.0
-        if not K.hshock_edges(np.log(qP), np.log(qQ), qP, qQ, Ls, Ps, Qs, logb, thr, le):
+        if not _metric_jit.hshock_edges(np.log(qP), np.log(qQ), qP, qQ, Ls, Ps, Qs, logb, thr, le):
             break
         hit = le < 0
         scale[hit] *= np.exp(-2.0 * le[hit])

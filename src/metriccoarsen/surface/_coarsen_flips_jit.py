@@ -32,10 +32,11 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
-from numba import njit
 
-from ..errors import InvalidMeshError, ParameterError
+from ..model._shared_jit import INLINE, JIT
+from ..model.errors import InvalidMeshError, ParameterError
 
 __all__ = ["improve_by_flips"]
 
@@ -45,12 +46,12 @@ _GOLD = np.int64(-7046029254386353131)  # 0x9E3779B97F4A7C15 as a signed 64-bit 
 # --------------------------------------------------------------------------- hash of edge keys
 
 
-@njit(cache=True, inline="always")
+@numba.njit(**INLINE)
 def _home(key, shift, mask):
     return ((key * _GOLD) >> shift) & mask
 
 
-@njit(cache=True, inline="always")
+@numba.njit(**INLINE)
 def _h_find(hk, key, shift, mask):
     """Slot of ``key`` in the table ``hk`` (int64, -1 empty), or -1."""
     i = _home(key, shift, mask)
@@ -63,7 +64,7 @@ def _h_find(hk, key, shift, mask):
         i = (i + 1) & mask
 
 
-@njit(cache=True, inline="always")
+@numba.njit(**INLINE)
 def _h_insert(hk, hv, key, val, shift, mask):
     i = _home(key, shift, mask)
     while hk[i] >= 0:
@@ -72,7 +73,7 @@ def _h_insert(hk, hv, key, val, shift, mask):
     hv[i] = val
 
 
-@njit(cache=True, inline="always")
+@numba.njit(**INLINE)
 def _h_delete(hk, hv, slot, shift, mask):
     """Remove the entry at ``slot``; shift later entries of the run back."""
     i = slot
@@ -96,7 +97,7 @@ def _h_delete(hk, hv, slot, shift, mask):
     hv[i] = -1
 
 
-@njit(cache=True)
+@numba.njit(**JIT)
 def _build_hash(keys, bits):
     size = np.int64(1) << bits
     mask = size - 1
@@ -111,7 +112,7 @@ def _build_hash(keys, bits):
 # --------------------------------------------------------------------------- triangle measures
 
 
-@njit(cache=True, inline="always")
+@numba.njit(**INLINE)
 def _tri(px, py, pz, qx, qy, qz, rx, ry, rz):
     """(smallest angle in radians, n0, n1, n2, |n|) of triangle (p, q, r), n = (q-p) x (r-p)."""
     ax, ay, az = qx - px, qy - py, qz - pz
@@ -132,7 +133,7 @@ def _tri(px, py, pz, qx, qy, qz, rx, ry, rz):
     return ang, n0, n1, n2, math.sqrt(nn)
 
 
-@njit(cache=True, inline="always")
+@numba.njit(**INLINE)
 def _cos(u0, u1, u2, un, v0, v1, v2, vn):
     d = un * vn
     return (u0 * v0 + u1 * v1 + u2 * v2) / d if d > 0.0 else -2.0
@@ -141,7 +142,7 @@ def _cos(u0, u1, u2, un, v0, v1, v2, vn):
 # --------------------------------------------------------------------------- sweep
 
 
-@njit(cache=True)
+@numba.njit(**JIT)
 def _flip_sweeps(P, T, FE, EF, EV, locked, hk, hv, shift, mask, n, cosmax, gain, max_sweeps, below, dmax2):
     """Sequential flip sweeps, in place on T, FE, EF, EV, hk, hv. Returns the flip count."""
     E = EV.shape[0]

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import metric as Mt
-from .errors import ParameterError
+from ..model.errors import ParameterError
 from .layering import DEFAULT_ANISO_THRESHOLD, aniso_classes, layer_points
 
 
@@ -27,7 +27,7 @@ class Analysis:
     h_min, h_max : (N,).
     anisotropic : (N,) bool, ``h_max / h_min > aniso_threshold``.
     aniso_class : (N,) int 1..n_classes; class_edges : (n_classes + 1,) bin edges
-        of h_max/h_min (see :func:`metriccoarsen.layering.aniso_classes`).
+        of h_max/h_min (see :func:`metriccoarsen.volume.layering.aniso_classes`).
     layer : (N,) int, 1 at the wall (or wake centreline), -1 none.
     n_layers : boundary-layer layers at the wall; seeds : (S,) wall seeds.
     wake_layer : (N,) bool, points layered by the wake pass; wake_seeds : (W,).

@@ -3,7 +3,7 @@ smoothing per level, parent maps and reports (CONTRACT.md, ``mc.coarsen``).
 
 One level (paper, "The proposed algorithm, in brief"):
 
-1. analysis of the current mesh (:func:`metriccoarsen.analysis.analyse`):
+1. analysis of the current mesh (:func:`metriccoarsen.volume.analysis.analyse`):
    point metric, H-shock, coarsened metric, anisotropy classes, layers;
 2. boundary-layer/wake chords (every other layer merged towards the wall),
    as compound collapses;
@@ -28,10 +28,10 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from . import _akernels as K
-from . import geometry as G
-from . import topology as T
-from .errors import ParameterError
+from . import _hierarchy_jit
+from ..model import geometry as G
+from ..model import topology as T
+from ..model.errors import ParameterError
 
 
 #: an edge class is collapsed as a sheet when its mean length in the coarsened
@@ -171,7 +171,7 @@ def coarsen(mesh, *, levels: int = 1, cf: float = 2.0, beta: float | None = None
 
 
 def _coarsen_surface(mesh, *, levels, target_ratio, smooth, extra):
-    from .surface import coarsen_surface_mesh
+    from ..surface import coarsen_surface_mesh
 
     meshes, reports, parents, f2cs = [], [], [], []
     cur = mesh
@@ -241,7 +241,7 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
     ``analysis`` is the coarse mesh's analysis (the next level's input); with
     ``classes_only`` (the last level: no next level) only the coarse mesh's
     anisotropy classes are computed for the report
-    (:func:`metriccoarsen.analysis.point_classes`, the same values) and the
+    (:func:`metriccoarsen.volume.analysis.point_classes`, the same values) and the
     returned analysis is None.
     """
     from .analysis import analyse, point_classes
@@ -335,7 +335,7 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
         # edges along the thin direction of a done end are left out; the
         # unit edge vectors only for the edges with a done end (compiled,
         # the numpy form in _thin_edge_mask_numpy)
-        mask = K.thin_edge_mask(e, cur.points, pp, hdir0c, done0c, 0.7)
+        mask = _hierarchy_jit.thin_edge_mask(e, cur.points, pp, hdir0c, done0c, 0.7)
         c = SH.sheet_candidates(cur, active=None, metric=cur_arr(a.coarse_metric), max_length=SHEET_MAX_LENGTH,
                                 seed=opts.seed + sweep, protect=SH.sheet_protect(cur), edge_mask=mask)
         c = _drop_lone_hex_edges(cur, c)
@@ -359,7 +359,7 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
             # thin direction; lengths and vectors only for the edges between
             # two such points (compiled, the numpy form in
             # _aligned_edge_mask_numpy)
-            mask = K.aligned_edge_mask(e, cur.points, pp, hdir0c, an, cmetric0, SHEET_MAX_LENGTH, 0.8)
+            mask = _hierarchy_jit.aligned_edge_mask(e, cur.points, pp, hdir0c, an, cmetric0, SHEET_MAX_LENGTH, 0.8)
             if not mask.any():
                 break
             c = SH.sheet_candidates(cur, active=None, metric=cur_arr(a.coarse_metric), seed=opts.seed + 11 + sweep,
@@ -446,7 +446,7 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
 
 
 def _thin_edge_mask_numpy(cur, e, hd, dn):
-    """Reference form of :func:`metriccoarsen._akernels.thin_edge_mask`: e
+    """Reference form of :func:`metriccoarsen.volume._akernels.thin_edge_mask`: e
     (E, 2) edges of ``cur``, hd (N, d) thin directions and dn (N,) bool done
     points of the current points -> (E,) bool."""
     d = hd.shape[1]
@@ -459,7 +459,7 @@ def _thin_edge_mask_numpy(cur, e, hd, dn):
 
 
 def _aligned_edge_mask_numpy(cur, e, hd, an, Mc):
-    """Reference form of :func:`metriccoarsen._akernels.aligned_edge_mask`:
+    """Reference form of :func:`metriccoarsen.volume._akernels.aligned_edge_mask`:
     hd (N, d), an (N,) bool, Mc (N, d, d) of the current points -> (E,) bool."""
     from . import selection as S
 
@@ -480,7 +480,7 @@ def _drop_lone_hex_edges(mesh, c):
     hexes = [b.data for b in mesh.cells if b.type == "hexahedron" and len(b)]
     if not hexes or len(c) == 0:
         return c
-    from . import cells as C
+    from ..model import cells as C
     from . import selection as S
 
     n = mesh.n_points
@@ -634,9 +634,9 @@ def boundary_point_lost_measure(mesh, mask) -> np.ndarray:
         for j in range(k):
             # np.add.at's sums, compiled (rows added in face order)
             fj = np.ascontiguousarray(f[:, j], dtype=np.int64)
-            K.add_rows_at(acc, fj, np.ascontiguousarray(an))
+            _hierarchy_jit.add_rows_at(acc, fj, np.ascontiguousarray(an))
             others = (ps - p[:, j]) / (k - 1)
-            K.add_rows_at(ring, fj, others)
+            _hierarchy_jit.add_rows_at(ring, fj, others)
             cnt += np.bincount(fj, minlength=n)
     ok = mask & (cnt > 0)
     c = ring[ok] / cnt[ok, None]

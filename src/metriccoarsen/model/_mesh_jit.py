@@ -1,22 +1,24 @@
 """Compiled checks of the mesh model (numba, ``cache=True``).
 
-Imported lazily by :mod:`metriccoarsen.mesh` for blocks of at least
+Imported lazily by :mod:`metriccoarsen.model.mesh` for blocks of at least
 ``mesh._KERNEL_MIN_ROWS`` rows (importing numba costs ~0.3 s, small meshes
 stay in numpy).
 """
 
 from __future__ import annotations
 
+import numba
 import numpy as np
-from numba import njit
+
+from ._shared_jit import JIT
 
 
-@njit(cache=True, nogil=True)
+@numba.njit(**JIT)
 def repeated_node_rows(data):  # pragma: no cover - compiled
     """(m,) bool: rows of ``data`` (m, k) int64 with a repeated node, and their count.
 
     Every pair of entries of a row compared (k <= 8): the same mask as the
-    pairwise column comparisons of :func:`metriccoarsen.mesh._repeated_node_rows`,
+    pairwise column comparisons of :func:`metriccoarsen.model.mesh._repeated_node_rows`,
     one pass over the rows instead of k (k - 1) / 2 passes over the columns."""
     m, k = data.shape
     rep = np.zeros(m, np.bool_)

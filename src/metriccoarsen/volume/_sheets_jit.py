@@ -1,6 +1,6 @@
 """Compiled sequential kernels of the sheet / chord policy (numba, ``cache=True``).
 
-Each kernel replaces a numpy / scipy formulation of :mod:`metriccoarsen.sheets`
+Each kernel replaces a numpy / scipy formulation of :mod:`metriccoarsen.volume.sheets`
 that needed a sort or a hash (``np.unique``, ``searchsorted`` over packed keys,
 ``scipy.sparse.csgraph.connected_components``) by one or two linear passes,
 and returns exactly the same values (``tests/test_sheets_speed.py`` pins every
@@ -16,11 +16,11 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-_JIT = dict(cache=True, nogil=True)
+from ..model._shared_jit import INLINE, JIT, uf_find, uf_union
 
 
 # ------------------------------------------------------------------ edges
-@numba.njit(inline="always")
+@numba.njit(**INLINE)
 def _lookup1(ptr, E1, x, y):  # pragma: no cover - compiled
     """Edge id of the point pair (x, y), either order; -1 when no edge."""
     if x > y:
@@ -36,7 +36,7 @@ def _lookup1(ptr, E1, x, y):  # pragma: no cover - compiled
     return -1
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def lookup_edges(ptr, E1, a, b):  # pragma: no cover - compiled
     """Edge ids of the point pairs ``(a[i], b[i])`` (either order); -1 where
     the pair is no edge.
@@ -53,7 +53,7 @@ def lookup_edges(ptr, E1, a, b):  # pragma: no cover - compiled
     return out
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def cyclic_edge_ids(ptr, E1, Q):  # pragma: no cover - compiled
     """(F, k) int64 edge ids of the cyclic sides ``Q[f, j] - Q[f, (j + 1) % k]``
     of the faces Q (F, k) int64 (-1: no edge)."""
@@ -66,26 +66,7 @@ def cyclic_edge_ids(ptr, E1, Q):  # pragma: no cover - compiled
 
 
 # ------------------------------------------------------------------ components
-@numba.njit(inline="always")
-def _find(parent, v):  # pragma: no cover - compiled
-    """Root of v, halving the path on the way."""
-    while parent[v] != v:
-        parent[v] = parent[parent[v]]
-        v = parent[v]
-    return v
-
-
-@numba.njit(inline="always")
-def _union(parent, u, v):  # pragma: no cover - compiled
-    ru = _find(parent, u)
-    rv = _find(parent, v)
-    if ru < rv:
-        parent[rv] = ru
-    elif rv < ru:
-        parent[ru] = rv
-
-
-@numba.njit(inline="always")
+@numba.njit(**INLINE)
 def _link_face(parent, Q, f, e01, e12, e23, e30, elig, use):  # pragma: no cover - compiled
     """Union the end nodes across quad face f (see end_components)."""
     f0 = Q[f, 0]
@@ -95,16 +76,16 @@ def _link_face(parent, Q, f, e01, e12, e23, e30, elig, use):  # pragma: no cover
     if not use or (elig[e01] and elig[e23]):
         sa = 1 if f0 > f1 else 0  # end bit of f0 in e01
         sb = 1 if f3 > f2 else 0  # end bit of f3 (f0's partner) in e23
-        _union(parent, 2 * e01 + sa, 2 * e23 + sb)
-        _union(parent, 2 * e01 + 1 - sa, 2 * e23 + 1 - sb)
+        uf_union(parent, 2 * e01 + sa, 2 * e23 + sb)
+        uf_union(parent, 2 * e01 + 1 - sa, 2 * e23 + 1 - sb)
     if not use or (elig[e12] and elig[e30]):
         sa = 1 if f1 > f2 else 0  # end bit of f1 in e12
         sb = 1 if f0 > f3 else 0  # end bit of f0 (f1's partner) in e30
-        _union(parent, 2 * e12 + sa, 2 * e30 + sb)
-        _union(parent, 2 * e12 + 1 - sa, 2 * e30 + 1 - sb)
+        uf_union(parent, 2 * e12 + sa, 2 * e30 + sb)
+        uf_union(parent, 2 * e12 + 1 - sa, 2 * e30 + 1 - sb)
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def _label(parent):  # pragma: no cover - compiled
     """Component labels of a union-find forest, numbered in the order of every
     component's smallest node (as scipy's connected_components)."""
@@ -113,7 +94,7 @@ def _label(parent):  # pragma: no cover - compiled
     rl = np.full(nn, -1, parent.dtype)  # label of each root
     k = 0
     for v in range(nn):
-        r = _find(parent, v)
+        r = uf_find(parent, v)
         if rl[r] < 0:
             rl[r] = k
             k += 1
@@ -121,7 +102,7 @@ def _label(parent):  # pragma: no cover - compiled
     return lab
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def end_components(nE, Q, qe, elig, proto):  # pragma: no cover - compiled
     """(2 nE,) component label of every edge-end node, the ends linked
     across the quad faces.
@@ -154,7 +135,7 @@ def end_components(nE, Q, qe, elig, proto):  # pragma: no cover - compiled
     return _label(parent)
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def quad_topology(ptr, E1, Q, nE, proto):  # pragma: no cover - compiled
     """Edge ids, end components and facts of the quad faces in one pass.
 
@@ -191,7 +172,7 @@ def quad_topology(ptr, E1, Q, nE, proto):  # pragma: no cover - compiled
     return qe, _label(parent), has_q, cross[:nf].copy()
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def rank_pairs(c0, c1, K):  # pragma: no cover - compiled
     """Ranks of the unordered pairs ``{c0[i], c1[i]}`` (values in [0, K)):
     ((m,) int64 id of each pair among the distinct (min, max) pairs in
@@ -240,7 +221,7 @@ def rank_pairs(c0, c1, K):  # pragma: no cover - compiled
     return ids, g + 1
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def rank_ends(lab, pe):  # pragma: no cover - compiled
     """Class (piece) ids of the edges ``pe`` from their end components:
     ((m,) int64 rank of the unordered pair ``{lab[2 e], lab[2 e + 1]}`` among
@@ -288,7 +269,7 @@ def rank_ends(lab, pe):  # pragma: no cover - compiled
 
 
 # ------------------------------------------------------------------ sides of the pieces
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def piece_sides(piece, pe, lab, E, P, n):  # pragma: no cover - compiled
     """Sides of the pieces and the (piece, point) keys met twice.
 
@@ -360,7 +341,7 @@ def piece_sides(piece, pe, lab, E, P, n):  # pragma: no cover - compiled
     return a_pt, b_pt, bad, multiA, multiB
 
 
-@numba.njit(inline="always")
+@numba.njit(**INLINE)
 def _removable1(hard, bnd, bedge, curve, fedge, pz, ez, pcz, ecz, e, p):  # pragma: no cover - compiled
     """Point p may be merged along edge e into its other end (the rules of
     sheets._removable): not hard, a boundary point along a boundary edge, a
@@ -375,7 +356,7 @@ def _removable1(hard, bnd, bedge, curve, fedge, pz, ez, pcz, ecz, e, p):  # prag
     return (not bad) and z == 0
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def removable(hard, bnd, bedge, curve, fedge, pz, ez, pcz, ecz, e, p):  # pragma: no cover - compiled
     """(m,) bool: point ``p[i]`` may be merged along edge ``e[i]`` into its
     other end. hard, bnd, curve (N,) bool; bedge, fedge (E,) bool; pz, pcz
@@ -387,7 +368,7 @@ def removable(hard, bnd, bedge, curve, fedge, pz, ez, pcz, ecz, e, p):  # pragma
     return out
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def side_rules(piece, pe, a_pt, b_pt, multiA, multiB, active, P, n,
                hard, bnd, bedge, curve, fedge, pz, ez, pcz, ecz):  # pragma: no cover - compiled
     """Per piece facts of its two sides.
@@ -427,7 +408,7 @@ def side_rules(piece, pe, a_pt, b_pt, multiA, multiB, active, P, n,
 
 
 # ------------------------------------------------------------------ quad faces and crossings
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def crossing_flags(cross, pe_loc, n_el, ti, tj):  # pragma: no cover - compiled
     """(T,) bool: the touching pairs (ti[k], tj[k]) (ti < tj, local piece ids
     in [0, n_el)) that also *cross*: some quad face has its two opposite-edge
@@ -482,7 +463,7 @@ def crossing_flags(cross, pe_loc, n_el, ti, tj):  # pragma: no cover - compiled
     return out
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def piece_graph(pl, a_pt, b_pt, n_el, n):  # pragma: no cover - compiled
     """Pairs of pieces that touch (share a point) and which of their sides
     touch the other piece.
@@ -604,7 +585,7 @@ def piece_graph(pl, a_pt, b_pt, n_el, n):  # pragma: no cover - compiled
     return ti[:T].copy(), tj[:T].copy(), uA, uB, vA, vB
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def sets_per_item(n, vals, sid):  # pragma: no cover - compiled
     """(n,) int64 number of distinct sets holding every item: vals (m,) int64
     items in [0, n), sid (m,) int64 their set, each set's items contiguous."""

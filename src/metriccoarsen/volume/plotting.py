@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import topology as T
-from .atomic import atomic_path
+from ..model import topology as T
+from ..model.atomic import atomic_path
 
 
 def _edges_2d(mesh):

@@ -1,0 +1,16 @@
+"""The mesh model and what every stage reads.
+
+Modules, from the data to the measures:
+
+* :mod:`.errors`    the exception hierarchy (``MetricCoarsenError`` and its ``ValueError`` subclasses)
+* :mod:`.cells`     cell types: node counts, local edges and faces, VTK orders
+* :mod:`.mesh`      ``HybridMesh``: points, homogeneous cell blocks, tagged facets, named zones
+* :mod:`.topology`  edges, faces, boundary facets and adjacency built from the cell blocks
+* :mod:`.geometry`  signed measures, scaled Jacobians, aspect ratios, mirrored cells
+* :mod:`.atomic`    atomic file writes (temporary file, then rename)
+
+Compiled code sits beside the module it serves: ``_mesh_jit`` (``mesh``),
+``_topology_jit`` (``topology``), ``_geometry_jit`` (``geometry``); the
+kernels several modules share (union-find, small sorts) and the one set of
+numba options are in ``_shared_jit``.
+"""

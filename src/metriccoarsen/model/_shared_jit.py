@@ -1,0 +1,48 @@
+"""The numba options every compiled module uses, and the kernels several share.
+
+``JIT`` compiles a kernel once per installation (``cache=True``, next to its
+source) and releases the GIL; ``INLINE`` is for the small helpers inlined
+into their callers. numba's cache of a caller is keyed on the caller's own
+file: after an edit here, clear the ``__pycache__`` folders of the packages
+(``find src -name __pycache__ -exec rm -r {} +``) so no caller keeps a stale
+copy of a helper.
+"""
+
+from __future__ import annotations
+
+import numba
+
+JIT = dict(cache=True, nogil=True)
+INLINE = dict(cache=True, nogil=True, inline="always")
+
+
+@numba.njit(**INLINE)
+def uf_find(parent, i):  # pragma: no cover - compiled
+    """Root of i with path halving (roots are the smallest member)."""
+    while parent[i] != i:
+        parent[i] = parent[parent[i]]
+        i = parent[i]
+    return i
+
+
+@numba.njit(**INLINE)
+def uf_union(parent, i, j):  # pragma: no cover - compiled
+    """Join the sets of i and j under the smaller root."""
+    ri = uf_find(parent, i)
+    rj = uf_find(parent, j)
+    if ri < rj:
+        parent[rj] = ri
+    elif rj < ri:
+        parent[ri] = rj
+
+
+@numba.njit(**INLINE)
+def sort_small(t, k):  # pragma: no cover - compiled
+    """Insertion sort of t[:k] in place (k small: the node ids of a face or a cell)."""
+    for s in range(1, k):
+        x = t[s]
+        u = s - 1
+        while u >= 0 and t[u] > x:
+            t[u + 1] = t[u]
+            u -= 1
+        t[u + 1] = x
