@@ -1,5 +1,8 @@
 """Command line: ``metriccoarsen info|coarsen|metric|demo|compare|solve-bench``.
 
+The parser shell and the dispatch: each sub-command's arguments and behaviour
+live in its module of :mod:`metriccoarsen.commands`.
+
 This is the only module that turns exceptions into exit codes: 0 success,
 2 bad input or usage (one ``metriccoarsen: error:`` line on stderr, no
 traceback), 1 internal error.
@@ -8,9 +11,9 @@ traceback), 1 internal error.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import warnings
+from importlib import import_module
 
 PROG = "metriccoarsen"
 
@@ -24,55 +27,20 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
-def _add_coarsen_options(p):
-    p.add_argument("--levels", type=int, default=1, help="number of successively coarser meshes")
-    p.add_argument("--cf", type=float, default=2.0, help="metric coarsening factor C_cf (default 2)")
-    p.add_argument("--beta", type=float, default=None, help="spacing factor beta (default sqrt(2) in 2D, sqrt(3) in 3D)")
-    p.add_argument("--aniso-threshold", type=float, default=None, help="h_max/h_min above which a point is anisotropic")
-    p.add_argument("--smooth", type=int, default=1, help="smoothing passes (default 1)")
-    p.add_argument("--hshock", type=float, default=None, help="H-shock gradation bound beta_shock")
-    p.add_argument("--target-ratio", type=float, default=None, help="surfaces: fraction of faces kept; volumes: cap per level")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+def _command_modules() -> dict:
+    """Sub-command name -> its module of :mod:`metriccoarsen.commands`, in ``--help`` order."""
+    from .commands import MODULES
+
+    mods = (import_module(f".commands.{m}", __package__) for m in MODULES)
+    return {mod.NAME: mod for mod in mods}
 
 
 def build_parser() -> argparse.ArgumentParser:
     ap = _Parser(prog=PROG, description="Metric-based coarsening of 2D/3D hybrid meshes.")
     ap.add_argument("--version", action="version", version=f"{PROG} " + _version())
     sub = ap.add_subparsers(dest="command", parser_class=_Parser)
-
-    p = sub.add_parser("info", help="counts, zones and quality of a mesh")
-    p.add_argument("mesh")
-    p.add_argument("--json", action="store_true", help="print JSON")
-
-    p = sub.add_parser("coarsen", help="coarsen a mesh")
-    p.add_argument("input")
-    p.add_argument("output")
-    p.add_argument("--report", default=None, help="write the report JSON here")
-    p.add_argument("--plot", default=None, help="write a PNG of fine (red) over coarse (green)")
-    _add_coarsen_options(p)
-
-    p = sub.add_parser("metric", help="write the point metric, sizes, anisotropy and layers as VTU")
-    p.add_argument("mesh")
-    p.add_argument("output")
-    p.add_argument("--plot", default=None)
-    p.add_argument("--cf", type=float, default=2.0)
-    p.add_argument("--hshock", type=float, default=None)
-    p.add_argument("--aniso-threshold", type=float, default=None)
-
-    p = sub.add_parser("demo", help="the main job on the built-in default mesh")
-    p.add_argument("outdir", nargs="?", default="demo_out")
-    p.add_argument("--quiet", action="store_true")
-
-    p = sub.add_parser("compare", help="compare with QEM simplifiers")
-    p.add_argument("mesh")
-    p.add_argument("--tools", default=None)
-    p.add_argument("--ratios", default="0.5,0.1")
-    p.add_argument("--out", default="compare_out")
-
-    p = sub.add_parser("solve-bench", help="multigrid convergence with the hierarchy vs PyAMG")
-    p.add_argument("mesh")
-    p.add_argument("--levels", type=int, default=4)
-    p.add_argument("--json", action="store_true")
+    for name, mod in _command_modules().items():
+        mod.add_arguments(sub.add_parser(name, help=mod.HELP))
     return ap
 
 
@@ -88,34 +56,8 @@ def _die(msg: str, code: int = 2) -> int:
     return code
 
 
-def cmd_info(args) -> int:
-    from . import io
-    from .volume.report import mesh_info
-
-    mesh = io.read(args.mesh)
-    d = mesh_info(mesh, format=io.format_of(args.mesh))
-    if args.json:
-        print(json.dumps(d, indent=2))
-    else:
-        print(f"{args.mesh}: {d['format']}, {d['dimension']}D, {d['points']} points")
-        print("cells:          " + ", ".join(f"{k} {v}" for k, v in d["cells"].items()))
-        print("boundary faces: " + (", ".join(f"{k} {v}" for k, v in d["boundary_faces"].items()) or "none"))
-        for name, z in d["zones"].items():
-            n = z.get("cells", z.get("faces"))
-            print(f"zone {name!r}: {z['kind']}, {n} {'cells' if z['kind'] == 'cell' else 'faces'}")
-        print(f"inverted cells: {d['inverted_cells']}, min scaled Jacobian {d['min_scaled_jacobian']:.4g}, "
-              f"max aspect ratio {d['max_aspect_ratio']:.4g}")
-    return 0
-
-
 def _dispatch(args) -> int:
-    if args.command == "info":
-        return cmd_info(args)
-    # the other commands live in their own modules (imported lazily)
-    from importlib import import_module
-
-    mod = import_module(f".commands.{args.command.replace('-', '_')}", __package__)
-    return mod.run(args)
+    return _command_modules()[args.command].run(args)
 
 
 def main(argv=None) -> int:
@@ -127,7 +69,7 @@ def main(argv=None) -> int:
     except UsageError as e:
         return _die(e)
     if not args.command:
-        return _die("missing command (info, coarsen, metric, demo, compare, solve-bench); see --help")
+        return _die(f"missing command ({', '.join(_command_modules())}); see --help")
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("default")

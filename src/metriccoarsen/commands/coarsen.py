@@ -1,4 +1,6 @@
-"""``metriccoarsen coarsen INPUT OUTPUT [--levels N] [--report R] [--plot P] ...``"""
+"""``metriccoarsen coarsen INPUT OUTPUT [--levels N] [--report R] [--plot P] ...``:
+coarsen a mesh (:func:`metriccoarsen.coarsen`) into OUTPUT, or for several
+levels into ``STEM_L1.EXT`` ... ``STEM_LN.EXT`` beside it."""
 
 from __future__ import annotations
 
@@ -6,6 +8,24 @@ import json
 import os
 import sys
 from pathlib import Path
+
+NAME = "coarsen"
+HELP = "coarsen a mesh"
+
+
+def add_arguments(p) -> None:
+    p.add_argument("input")
+    p.add_argument("output")
+    p.add_argument("--report", default=None, help="write the report JSON here")
+    p.add_argument("--plot", default=None, help="write a PNG of fine (red) over coarse (green)")
+    p.add_argument("--levels", type=int, default=1, help="number of successively coarser meshes")
+    p.add_argument("--cf", type=float, default=2.0, help="metric coarsening factor C_cf (default 2)")
+    p.add_argument("--beta", type=float, default=None, help="spacing factor beta (default sqrt(2) in 2D, sqrt(3) in 3D)")
+    p.add_argument("--aniso-threshold", type=float, default=None, help="h_max/h_min above which a point is anisotropic")
+    p.add_argument("--smooth", type=int, default=1, help="smoothing passes (default 1)")
+    p.add_argument("--hshock", type=float, default=None, help="H-shock gradation bound beta_shock")
+    p.add_argument("--target-ratio", type=float, default=None, help="surfaces: fraction of faces kept; volumes: cap per level")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def level_paths(output: str, levels: int) -> list[str]:

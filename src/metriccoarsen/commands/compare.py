@@ -8,6 +8,16 @@ from __future__ import annotations
 
 import sys
 
+NAME = "compare"
+HELP = "compare with QEM simplifiers"
+
+
+def add_arguments(p) -> None:
+    p.add_argument("mesh")
+    p.add_argument("--tools", default=None)
+    p.add_argument("--ratios", default="0.5,0.1")
+    p.add_argument("--out", default="compare_out")
+
 
 def run(args) -> int:
     from ..compare import compare_files

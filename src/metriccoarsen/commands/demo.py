@@ -10,7 +10,8 @@ into OUTDIR:
 * ``default_L<k>.png``: each level in green over its finer mesh in red, the
   whole domain and a zoom on the airfoil, like the paper's figures.
 
-It prints one line per level.
+Unless ``--quiet``, it prints the fine mesh's ``info`` lines, one line per
+level and the path of the report.
 """
 
 from __future__ import annotations
@@ -18,25 +19,17 @@ from __future__ import annotations
 import os
 import sys
 
+from .info import format_info
 
-def format_info(d: dict, name: str) -> list[str]:
-    """The text lines of ``info`` for an info dict ``d`` (as cli.cmd_info prints)."""
-    lines = [
-        f"{name}: {d['format']}, {d['dimension']}D, {d['points']} points",
-        "cells:          " + ", ".join(f"{k} {v}" for k, v in d["cells"].items()),
-        "boundary faces: " + (", ".join(f"{k} {v}" for k, v in d["boundary_faces"].items()) or "none"),
-    ]
-    for zname, z in d["zones"].items():
-        n = z.get("cells", z.get("faces"))
-        lines.append(f"zone {zname!r}: {z['kind']}, {n} {'cells' if z['kind'] == 'cell' else 'faces'}")
-    lines.append(
-        f"inverted cells: {d['inverted_cells']}, min scaled Jacobian {d['min_scaled_jacobian']:.4g}, "
-        f"max aspect ratio {d['max_aspect_ratio']:.4g}"
-    )
-    return lines
-
+NAME = "demo"
+HELP = "the main job on the built-in default mesh"
 
 LEVELS = 3
+
+
+def add_arguments(p) -> None:
+    p.add_argument("outdir", nargs="?", default="demo_out")
+    p.add_argument("--quiet", action="store_true")
 
 
 def run(args) -> int:

@@ -9,11 +9,22 @@ as meshio cell blocks), atomically (temporary file, then ``os.replace``).
 
 from __future__ import annotations
 
-
 import numpy as np
 
 from ..model.atomic import atomic_path
 from ..model.errors import ParameterError
+
+NAME = "metric"
+HELP = "write the point metric, sizes, anisotropy and layers as VTU"
+
+
+def add_arguments(p) -> None:
+    p.add_argument("mesh")
+    p.add_argument("output")
+    p.add_argument("--plot", default=None)
+    p.add_argument("--cf", type=float, default=2.0)
+    p.add_argument("--hshock", type=float, default=None)
+    p.add_argument("--aniso-threshold", type=float, default=None)
 
 
 def point_data(a) -> dict:

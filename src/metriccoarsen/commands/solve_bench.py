@@ -6,6 +6,15 @@ from __future__ import annotations
 
 import json
 
+NAME = "solve-bench"
+HELP = "multigrid convergence with the hierarchy vs PyAMG"
+
+
+def add_arguments(p) -> None:
+    p.add_argument("mesh")
+    p.add_argument("--levels", type=int, default=4)
+    p.add_argument("--json", action="store_true")
+
 
 def run(args) -> int:
     from .. import io
