@@ -25,7 +25,7 @@ import warnings
 import numpy as np
 
 from ..model.errors import InputError, ParameterError
-from . import measures as Ms
+from . import measures
 from .tools import get_tools
 
 __all__ = ["REQUIRED_KEYS", "parse_ratios", "targets", "run_compare", "surface_arrays"]
@@ -101,7 +101,7 @@ def run_compare(points, faces, *, tools=None, ratios=(0.5, 0.1), repeats: int = 
     P = np.asarray(points, np.float64)
     F = {"triangle": np.asarray(faces.get("triangle", np.zeros((0, 3))), np.int64).reshape(-1, 3),
          "quad": np.asarray(faces.get("quad", np.zeros((0, 4))), np.int64).reshape(-1, 4)}
-    F_tri = {"triangle": Ms.triangulate(F), "quad": np.zeros((0, 4), np.int64)}
+    F_tri = {"triangle": measures.triangulate(F), "quad": np.zeros((0, 4), np.int64)}
     nt, nq = len(F["triangle"]), len(F["quad"])
     cache: dict = {}
     rows, notes, outputs, info = [], [], {}, {}
@@ -130,7 +130,7 @@ def run_compare(points, faces, *, tools=None, ratios=(0.5, 0.1), repeats: int = 
                 notes.append(msg)
                 warnings.warn(msg, stacklevel=2)
                 continue
-            m = Ms.measure_all(P, F, Po, Fo, n_samples=n_samples, cache=cache)
+            m = measures.measure_all(P, F, Po, Fo, n_samples=n_samples, cache=cache)
             row = {"tool": tool.name, "ratio": ratio, "faces": m["faces"], "time_s": float(np.median(times))}
             row.update({k: m[k] for k in REQUIRED_KEYS if k not in row})
             row.update({"target_faces": int(target), "triangles": m["triangles"], "quads": m["quads"],
@@ -143,4 +143,4 @@ def run_compare(points, faces, *, tools=None, ratios=(0.5, 0.1), repeats: int = 
                 progress(tool.name, ratio)
     return {"rows": rows, "notes": notes, "outputs": outputs, "tools": info,
             "input": {"points": int(len(P)), "triangles": nt, "quads": nq, "faces": nt + nq,
-                      "triangulated_faces": nt + 2 * nq, "diagonal": Ms.bbox_diagonal(P)}}
+                      "triangulated_faces": nt + 2 * nq, "diagonal": measures.bbox_diagonal(P)}}

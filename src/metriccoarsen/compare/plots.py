@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import measures as Ms
+from . import measures
 
 __all__ = ["plot_error_curves", "plot_renders", "render_axes"]
 
@@ -64,14 +64,14 @@ def render_axes(ax, points, faces, *, view=None, light=None, edges=True):
     lt = np.asarray(light if light is not None else 0.6 * d + 0.3 * y + 0.2 * x)
     lt = lt / np.linalg.norm(lt)
     P = np.asarray(points, np.float64)
-    f = Ms._faces(faces)
+    f = measures._faces(faces)
     verts, depth, cols = [], [], []
     base = {"triangle": np.array([0.55, 0.65, 0.85]), "quad": np.array([0.95, 0.65, 0.35])}
     for kind, poly in f.items():
         if not len(poly):
             continue
         p = P[poly]
-        n = Ms.face_normals(P, {kind: poly})
+        n = measures.face_normals(P, {kind: poly})
         shade = 0.25 + 0.75 * np.abs(n @ lt)
         verts.append(np.stack([p @ x, p @ y], axis=2))
         depth.append((p @ d).mean(axis=1))
@@ -107,7 +107,7 @@ def plot_renders(points, faces, outputs: dict, rows, ratio: float, path: str) ->
     for ax in axs.ravel():
         ax.axis("off")
     for ax, (name, P, F, r) in zip(axs.ravel(), panels):
-        nf = sum(len(v) for v in Ms._faces(F).values())
+        nf = sum(len(v) for v in measures._faces(F).values())
         render_axes(ax, P, F, edges=nf < 40000)
         title = f"{name}: {nf} faces"
         if r is not None:

@@ -4,6 +4,9 @@
 Each format module defines ``read(path) -> HybridMesh`` and
 ``write(mesh, path)``. :func:`write` writes to a temporary file in the target
 folder and renames it, so a failed write leaves no partial output.
+
+Besides meshes, :func:`metriccoarsen.io.medit.read_sol` reads a Medit ``.sol``
+solution file (e.g. an MMG metric) into an (N, k) array.
 """
 
 from __future__ import annotations

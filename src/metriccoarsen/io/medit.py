@@ -23,7 +23,7 @@ import numpy as np
 
 from ..model.errors import MeshFormatError
 from ..model.mesh import HybridMesh
-from . import _meshio as H
+from . import _meshio
 
 REF = "medit:ref"
 #: meshio notes about sections we do not use (geometry associations)
@@ -33,18 +33,18 @@ _BENIGN = re.compile(r"doesn't know Gmf\w+ type")
 def read(path) -> HybridMesh:
     """Read a Medit ``.mesh``/``.meshb`` file (see the module docstring)."""
     path = str(path)
-    m = H.read_meshio(path, file_format="medit", ignore=_BENIGN)
-    top, cparts, fparts = H.split_by_dim(m, path)
-    refs = {i: H.native(a).astype(np.int64).ravel() for i, a in enumerate(m.cell_data.get(REF, []))}
+    m = _meshio.read_meshio(path, file_format="medit", ignore=_BENIGN)
+    top, cparts, fparts = _meshio.split_by_dim(m, path)
+    refs = {i: _meshio.native(a).astype(np.int64).ravel() for i, a in enumerate(m.cell_data.get(REF, []))}
     if not refs:
         refs = {i: np.zeros(len(c.data), np.int64) for i, c in enumerate(m.cells)}
-    cells, (cref,) = H.merge_by_type(cparts, [refs])
-    facets, fref = H.merge_by_type(fparts, [refs])
-    zones, cz, fz = H.zones_from_tags(list(cref), list(fref[0]) if facets else [], meta_key="medit_ref")
+    cells, (cref,) = _meshio.merge_by_type(cparts, [refs])
+    facets, fref = _meshio.merge_by_type(fparts, [refs])
+    zones, cz, fz = _meshio.zones_from_tags(list(cref), list(fref[0]) if facets else [], meta_key="medit_ref")
     pd = {}
     if REF in m.point_data:
-        pd[REF] = H.native(m.point_data[REF]).astype(np.int64)
-    return HybridMesh(points=H.points_for(m.points, top), cells=cells, facets=facets, cell_zone=cz,
+        pd[REF] = _meshio.native(m.point_data[REF]).astype(np.int64)
+    return HybridMesh(points=_meshio.points_for(m.points, top), cells=cells, facets=facets, cell_zone=cz,
                       facet_zone=fz, zones=zones, point_data=pd)
 
 
@@ -53,7 +53,7 @@ def write(mesh: HybridMesh, path) -> None:
     import meshio
 
     path = str(path)
-    tags = H.tags_for_write(mesh, "medit_ref")
+    tags = _meshio.tags_for_write(mesh, "medit_ref")
     ids = np.array(sorted(tags), np.int64)
     val = np.array([tags[i] for i in ids], np.int64)
     blocks, refs = [], []
@@ -66,9 +66,9 @@ def write(mesh: HybridMesh, path) -> None:
         pd[REF] = np.asarray(mesh.point_data[REF], np.int64)
     pts = mesh.points
     if mesh.dim == 3 and pts.shape[1] == 2:
-        pts = H.points3(pts)
+        pts = _meshio.points3(pts)
     m = meshio.Mesh(pts, blocks, point_data=pd, cell_data={REF: refs})
-    H.write_meshio(m, path, file_format="medit")
+    _meshio.write_meshio(m, path, file_format="medit")
 
 
 def read_sol(path) -> np.ndarray:

@@ -29,7 +29,7 @@ import numpy as np
 
 from ..model.errors import MeshFormatError
 from ..model.mesh import CellBlock, HybridMesh, Zone
-from . import _meshio as H
+from . import _meshio
 from .gmsh import _format_rows, _line_token_counts
 
 ZONE_NAME = "surface"
@@ -70,14 +70,14 @@ def _build(path: str, points: np.ndarray, tris, quads, point_data) -> HybridMesh
             raise MeshFormatError(f"{b.type} face {row} references vertex {b.data[row].tolist()} "
                                   f"outside [0, {n})", path=path)
     z = Zone(ZONE_NAME, "cell", 0, {"file_stem": Path(path).stem})
-    return HybridMesh(points=H.points3(points), cells=tuple(blocks),
+    return HybridMesh(points=_meshio.points3(points), cells=tuple(blocks),
                       cell_zone=tuple(np.zeros(len(b), np.int64) for b in blocks),
                       zones=(z,), point_data=point_data)
 
 
 # ------------------------------------------------------------ meshio formats
 def _read_meshio(path: str, fmt: str) -> HybridMesh:
-    m = H.read_meshio(path, file_format=fmt)
+    m = _meshio.read_meshio(path, file_format=fmt)
     by_k: dict[int, list] = {}
     for i, cb in enumerate(m.cells):
         t = cb.type
@@ -92,7 +92,7 @@ def _read_meshio(path: str, fmt: str) -> HybridMesh:
     n = len(m.points)
     pd = {}
     for k, v in m.point_data.items():
-        v = H.native(v)
+        v = _meshio.native(v)
         if len(v) != n:
             continue
         pd[{"obj:vn": "normal", "obj:vt": "uv"}.get(k, k)] = v
@@ -122,7 +122,7 @@ def _write_meshio(mesh: HybridMesh, path: str, fmt: str) -> None:
             pd[k] = v
     dt = np.int32 if fmt == "ply" else np.int64
     cells = [(b.type, b.data.astype(dt)) for b in mesh.cells]
-    H.write_meshio(meshio.Mesh(H.points3(mesh.points), cells, point_data=pd), path, file_format=fmt)
+    _meshio.write_meshio(meshio.Mesh(_meshio.points3(mesh.points), cells, point_data=pd), path, file_format=fmt)
 
 
 # ------------------------------------------------------------ OFF
@@ -218,7 +218,7 @@ def _read_off(path: str) -> HybridMesh:
 
 
 def _write_off(mesh: HybridMesh, path: str) -> None:
-    pts = H.points3(mesh.points)
+    pts = _meshio.points3(mesh.points)
     out = [f"OFF\n{len(pts)} {mesh.n_cells} 0\n", _format_rows(pts, "%.17g")]
     for b in mesh.cells:
         k = b.data.shape[1]
@@ -269,7 +269,7 @@ def _read_stl(path: str) -> HybridMesh:
 
 
 def _write_stl(mesh: HybridMesh, path: str) -> None:
-    pts = H.points3(mesh.points)
+    pts = _meshio.points3(mesh.points)
     tris = [b.data for b in mesh.cells if b.type == "triangle"]
     quads = [b.data for b in mesh.cells if b.type == "quad"]
     if quads:

@@ -32,7 +32,7 @@ import numpy as np
 
 from ..model.errors import MeshFormatError
 from ..model.mesh import HybridMesh, Zone
-from . import _meshio as H
+from . import _meshio
 
 ZONE_KEY = "zone"
 TABLE_KEY = "metriccoarsen_zones"
@@ -47,12 +47,12 @@ def read(path) -> HybridMesh:
     """Read a ``.vtu`` or ``.vtk`` file (see the module docstring)."""
     path = str(path)
     fmt = _fmt(path)
-    m = H.read_meshio(path, file_format=fmt)
-    top, cparts, fparts = H.split_by_dim(m, path)
+    m = _meshio.read_meshio(path, file_format=fmt)
+    top, cparts, fparts = _meshio.split_by_dim(m, path)
     table = None
     if TABLE_KEY in m.field_data:
         try:
-            raw = H.native(m.field_data[TABLE_KEY]).astype(np.uint8).tobytes()
+            raw = _meshio.native(m.field_data[TABLE_KEY]).astype(np.uint8).tobytes()
             table = json.loads(raw.decode("utf-8"))
             if not isinstance(table, dict) or "zones" not in table:
                 raise ValueError("no 'zones' list")
@@ -63,13 +63,14 @@ def read(path) -> HybridMesh:
         raise MeshFormatError(f"{TABLE_KEY} field data without the {ZONE_KEY!r} cell data", path=path)
     tag_arrays = {}
     if tag_key is not None:
-        tag_arrays = {i: H.native(a).astype(np.int64).ravel() for i, a in enumerate(m.cell_data[tag_key])}
-    other = {k: [H.native(a) for a in v] for k, v in m.cell_data.items() if k != tag_key}
+        tag_arrays = {i: _meshio.native(a).astype(np.int64).ravel() for i, a in enumerate(m.cell_data[tag_key])}
+    other = {k: [_meshio.native(a) for a in v] for k, v in m.cell_data.items() if k != tag_key}
     keys = list(other)
-    cells, merged = H.merge_by_type(cparts, [tag_arrays] * bool(tag_arrays) + [dict(enumerate(other[k])) for k in keys])
-    facets, fmerged = H.merge_by_type(fparts, [tag_arrays] * bool(tag_arrays))
-    pts = H.points_for(m.points, top)
-    pd = {k: H.native(v) for k, v in m.point_data.items()}
+    cells, merged = _meshio.merge_by_type(
+        cparts, [tag_arrays] * bool(tag_arrays) + [dict(enumerate(other[k])) for k in keys])
+    facets, fmerged = _meshio.merge_by_type(fparts, [tag_arrays] * bool(tag_arrays))
+    pts = _meshio.points_for(m.points, top)
+    pd = {k: _meshio.native(v) for k, v in m.point_data.items()}
     cd = {k: tuple(merged[i + bool(tag_arrays)]) for i, k in enumerate(keys)}
     if table is not None:
         for k, w in table.get("point_data_widths", {}).items():
@@ -80,7 +81,7 @@ def read(path) -> HybridMesh:
                           facet_zone=tuple(fmerged[0]) if facets else (), zones=zones,
                           point_data=pd, cell_data=cd)
     if tag_arrays:
-        zones, cz, fz = H.zones_from_tags(list(merged[0]), list(fmerged[0]) if facets else [], meta_key="tag")
+        zones, cz, fz = _meshio.zones_from_tags(list(merged[0]), list(fmerged[0]) if facets else [], meta_key="tag")
         return HybridMesh(points=pts, cells=cells, facets=facets, cell_zone=cz, facet_zone=fz,
                           zones=zones, point_data=pd, cell_data=cd)
     return HybridMesh(points=pts, cells=cells, facets=facets, point_data=pd, cell_data=cd)
@@ -98,11 +99,11 @@ def to_meshio(mesh: HybridMesh):
             continue
         fill = [np.zeros((len(b),) + np.asarray(arrs[0]).shape[1:], np.asarray(arrs[0]).dtype) for b in mesh.facets]
         cd[k] = [np.asarray(a) for a in arrs] + fill
-    return meshio.Mesh(H.points3(mesh.points), blocks, point_data=dict(mesh.point_data), cell_data=cd)
+    return meshio.Mesh(_meshio.points3(mesh.points), blocks, point_data=dict(mesh.point_data), cell_data=cd)
 
 
 def _table_bytes(mesh: HybridMesh) -> bytes:
-    t = [{"name": z.name, "kind": z.kind, "id": int(z.id), "meta": H.json_safe_meta(z.meta)} for z in mesh.zones]
+    t = [{"name": z.name, "kind": z.kind, "id": int(z.id), "meta": _meshio.json_safe_meta(z.meta)} for z in mesh.zones]
     # legacy VTK pads 2-component vectors to 3: record the widths to trim on reading
     widths = {k: int(np.asarray(v).shape[1]) for k, v in mesh.point_data.items() if np.asarray(v).ndim == 2}
     return json.dumps({"zones": t, "point_data_widths": widths}, ensure_ascii=False).encode("utf-8")
@@ -113,7 +114,7 @@ def write(mesh: HybridMesh, path) -> None:
     path = str(path)
     fmt = _fmt(path)
     # 2-component vectors padded by legacy VTK are trimmed again on reading
-    H.write_meshio(to_meshio(mesh), path, file_format=fmt, ignore=re.compile("requires 3D vectors"))
+    _meshio.write_meshio(to_meshio(mesh), path, file_format=fmt, ignore=re.compile("requires 3D vectors"))
     raw = _table_bytes(mesh)
     vals = " ".join(map(str, raw))
     data = Path(path).read_bytes()

@@ -1,4 +1,4 @@
-"""Geometric multigrid on the coarse mesh hierarchy (issue 8).
+"""Geometric multigrid on the coarse mesh hierarchy.
 
 * :mod:`.shape` reference elements, shape functions, quadrature (all six cell types);
 * :mod:`.prolongation` point location and shape-function prolongation;

@@ -25,7 +25,7 @@ import scipy.sparse as sp
 
 from ..model import topology
 from ..model.errors import ParameterError
-from . import shape as S
+from .shape import inv_small, quadrature, shape
 from .prolongation import cell_table, mesh_coords
 
 
@@ -33,11 +33,11 @@ def _gradients(cell_type, X):
     """Physical shape-function gradients and weights at the quadrature points.
 
     X : (m, k, d) node coordinates. Returns N (q, k), G (m, q, k, d), wdet (m, q)."""
-    qp, qw = S.quadrature(cell_type)
-    N, dN = S.shape(cell_type, qp)  # (q, k), (q, k, d)
+    qp, qw = quadrature(cell_type)
+    N, dN = shape(cell_type, qp)  # (q, k), (q, k, d)
     J = np.einsum("mkd,qke->mqde", X, dN)
     m, q, d, _ = J.shape
-    Jinv, det = S.inv_small(J.reshape(m * q, d, d))
+    Jinv, det = inv_small(J.reshape(m * q, d, d))
     Jinv = Jinv.reshape(m, q, d, d)
     G = np.einsum("qke,mqed->mqkd", dN, Jinv)
     return N, G, np.abs(det).reshape(m, q) * qw[None, :]
@@ -178,6 +178,8 @@ class DiffusionProblem:
     free : (n_free,) int64 indices of the free points; fixed : (n_fixed,) of the others.
     g : (n_fixed,) Dirichlet values at ``fixed``.
     n_points : N.
+
+    :meth:`expand` maps a solution of ``A u = b`` back to the (N,) nodal vector.
     """
 
     A: sp.csr_matrix

@@ -34,7 +34,7 @@ from scipy.spatial import cKDTree
 
 from ..model import topology
 from ..model.errors import InputError
-from . import shape as S
+from .shape import AFFINE, REF_CENTER, clip_reference, inv_small, outside_distance, shape
 
 _SUPPORTED = ("triangle", "quad", "tetra", "pyramid", "wedge", "hexahedron")
 
@@ -105,24 +105,24 @@ def local_coordinates(cell_type: str, X: np.ndarray, target: np.ndarray, *, iter
     outside : (m,) float64 distance of xi outside the reference domain (0 inside).
     """
     m, k, d = X.shape
-    xi = np.tile(S.REF_CENTER[cell_type], (m, 1))
-    n_it = 2 if S.AFFINE[cell_type] else iterations
+    xi = np.tile(REF_CENTER[cell_type], (m, 1))
+    n_it = 2 if AFFINE[cell_type] else iterations
     # the scale of each cell, for a relative stopping test
     h = np.abs(X - X.mean(axis=1, keepdims=True)).max(axis=(1, 2)) + 1e-300
     active = np.arange(m)
     for _ in range(n_it):
         if len(active) == 0:
             break
-        N, dN = S.shape(cell_type, xi[active])
+        N, dN = shape(cell_type, xi[active])
         Xa = X[active]
         x = np.einsum("mk,mkd->md", N, Xa)
         J = np.einsum("mkd,mke->mde", Xa, dN)
-        Jinv, _ = S.inv_small(J)
+        Jinv, _ = inv_small(J)
         delta = np.einsum("mde,me->md", Jinv, target[active] - x)
         xi[active] = np.clip(xi[active] + delta, -2.0, 3.0)
         res = np.abs(target[active] - x).max(axis=1) / h[active]
         active = active[(res > 1e-14) | (np.abs(delta).max(axis=1) > 1e-13)]
-    return xi, S.outside_distance(cell_type, xi)
+    return xi, outside_distance(cell_type, xi)
 
 
 def _evaluate_pairs(table: CellTable, x_coarse, pts, cells, targets):
@@ -250,7 +250,7 @@ def locate(coarse_mesh, x: np.ndarray, *, hint=None, k: int = 6, k_wide: int = 4
     for ti, t in enumerate(table.types):
         sel = ct == ti
         if sel.any():
-            best_xi[sel] = S.clip_reference(t, best_xi[sel])
+            best_xi[sel] = clip_reference(t, best_xi[sel])
     return Location(best_cell, best_xi, best_out)
 
 
@@ -268,7 +268,7 @@ def interpolation_matrix(coarse_mesh, x: np.ndarray, *, hint=None, drop: float =
         sel = np.flatnonzero(ct == ti)
         if len(sel) == 0:
             continue
-        N, _ = S.shape(t, loc.xi[sel])
+        N, _ = shape(t, loc.xi[sel])
         conn = table.conn[t][table.gid_local[loc.cell[sel]]]
         rows.append(np.repeat(sel, conn.shape[1]))
         cols.append(conn.ravel())
