@@ -51,6 +51,14 @@ def progress_bar(total_levels: int, quiet: bool):
     return tqdm(total=total_levels, desc="coarsening", unit="level", file=sys.stderr)
 
 
+def progress_callback(bar, total_levels: int):
+    """The ``progress`` callable of :func:`metriccoarsen.coarsen` that moves
+    ``bar`` to the levels done, or None without a bar."""
+    if bar is None:
+        return None
+    return lambda frac: bar.update(round(frac * total_levels) - bar.n)
+
+
 def run(args) -> int:
     import metriccoarsen as mc
     from metriccoarsen import io
@@ -69,17 +77,11 @@ def run(args) -> int:
         raise ParameterError(f"output {args.output} is the input file: the input is never overwritten")
     mesh = mc.read(args.input)
     bar = progress_bar(args.levels, args.quiet)
-    last = [0.0]
-
-    def prog(frac):
-        if bar is not None:
-            bar.update(round(frac * args.levels) - bar.n)
-        last[0] = frac
-
     try:
         result = mc.coarsen(mesh, levels=args.levels, cf=args.cf, beta=args.beta,
                             aniso_threshold=args.aniso_threshold, smooth=args.smooth,
-                            hshock=args.hshock, target_ratio=args.target_ratio, progress=prog)
+                            hshock=args.hshock, target_ratio=args.target_ratio,
+                            progress=progress_callback(bar, args.levels))
     finally:
         if bar is not None:
             bar.close()

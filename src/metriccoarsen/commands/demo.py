@@ -37,7 +37,7 @@ def run(args) -> int:
 
     from ..volume.default_mesh import naca0012
     from ..volume.plotting import plot_overlay
-    from .coarsen import level_paths, progress_bar, write_json_atomic
+    from .coarsen import level_paths, progress_bar, progress_callback, write_json_atomic
 
     outdir = args.outdir
     os.makedirs(outdir, exist_ok=True)
@@ -48,7 +48,7 @@ def run(args) -> int:
     if not quiet:
         print("\n".join(format_info(mc.info(mesh, format="su2"), fine_path)))
     bar = progress_bar(LEVELS, quiet)
-    result = mc.coarsen(mesh, levels=LEVELS, progress=(lambda f: bar.update(round(f * LEVELS) - bar.n)) if bar else None)
+    result = mc.coarsen(mesh, levels=LEVELS, progress=progress_callback(bar, LEVELS))
     if bar is not None:
         bar.close()
     paths = level_paths(fine_path, LEVELS)
