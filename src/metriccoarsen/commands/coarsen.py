@@ -1,4 +1,6 @@
-"""``metriccoarsen coarsen INPUT OUTPUT [--levels N] [--report R] [--plot P] ...``"""
+"""``metriccoarsen coarsen INPUT OUTPUT [--levels N] [--report R] [--plot P] ...``:
+coarsen a mesh (:func:`metriccoarsen.coarsen`) into OUTPUT, or for several
+levels into ``STEM_L1.EXT`` ... ``STEM_LN.EXT`` beside it."""
 
 from __future__ import annotations
 
@@ -6,6 +8,24 @@ import json
 import os
 import sys
 from pathlib import Path
+
+NAME = "coarsen"
+HELP = "coarsen a mesh"
+
+
+def add_arguments(p) -> None:
+    p.add_argument("input")
+    p.add_argument("output")
+    p.add_argument("--report", default=None, help="write the report JSON here")
+    p.add_argument("--plot", default=None, help="write a PNG of fine (red) over coarse (green)")
+    p.add_argument("--levels", type=int, default=1, help="number of successively coarser meshes")
+    p.add_argument("--cf", type=float, default=2.0, help="metric coarsening factor C_cf (default 2)")
+    p.add_argument("--beta", type=float, default=None, help="spacing factor beta (default sqrt(2) in 2D, sqrt(3) in 3D)")
+    p.add_argument("--aniso-threshold", type=float, default=None, help="h_max/h_min above which a point is anisotropic")
+    p.add_argument("--smooth", type=int, default=1, help="smoothing passes (default 1)")
+    p.add_argument("--hshock", type=float, default=None, help="H-shock gradation bound beta_shock")
+    p.add_argument("--target-ratio", type=float, default=None, help="surfaces: fraction of faces kept; volumes: cap per level")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def level_paths(output: str, levels: int) -> list[str]:
@@ -31,6 +51,14 @@ def progress_bar(total_levels: int, quiet: bool):
     return tqdm(total=total_levels, desc="coarsening", unit="level", file=sys.stderr)
 
 
+def progress_callback(bar, total_levels: int):
+    """The ``progress`` callable of :func:`metriccoarsen.coarsen` that moves
+    ``bar`` to the levels done, or None without a bar."""
+    if bar is None:
+        return None
+    return lambda frac: bar.update(round(frac * total_levels) - bar.n)
+
+
 def run(args) -> int:
     import metriccoarsen as mc
     from metriccoarsen import io
@@ -49,17 +77,11 @@ def run(args) -> int:
         raise ParameterError(f"output {args.output} is the input file: the input is never overwritten")
     mesh = mc.read(args.input)
     bar = progress_bar(args.levels, args.quiet)
-    last = [0.0]
-
-    def prog(frac):
-        if bar is not None:
-            bar.update(round(frac * args.levels) - bar.n)
-        last[0] = frac
-
     try:
         result = mc.coarsen(mesh, levels=args.levels, cf=args.cf, beta=args.beta,
                             aniso_threshold=args.aniso_threshold, smooth=args.smooth,
-                            hshock=args.hshock, target_ratio=args.target_ratio, progress=prog)
+                            hshock=args.hshock, target_ratio=args.target_ratio,
+                            progress=progress_callback(bar, args.levels))
     finally:
         if bar is not None:
             bar.close()
