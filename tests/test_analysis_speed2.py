@@ -11,6 +11,8 @@ from metriccoarsen.volume import metric as Mt
 from metriccoarsen.volume.analysis import _metric_sizes, analyse, point_classes
 from metriccoarsen.volume.default_mesh import structured_hybrid
 from metriccoarsen.model.mesh import HybridMesh
+from reference import metric as ref_metric
+from reference import selection as ref_selection
 
 
 def _with_orphans(m):
@@ -32,7 +34,7 @@ def test_point_metric_parts_2d_matches_numpy(correct, orphans):
     m = structured_hybrid(6000, dim=2)
     if orphans:
         m = _with_orphans(m)
-    ref = Mt._point_metric_parts_numpy(m, correct=correct)
+    ref = ref_metric.point_metric_parts_2d(m, correct=correct)
     got = Mt._point_metric_parts(m, correct=correct)
     for g, r in zip(got, ref):
         _same(g, r)
@@ -128,7 +130,7 @@ def test_moved_cells_matches_numpy(dim):
     is_rem[pick[:, 0]] = True
     for b in m.cells:
         got = _selection_jit.moved_cells(b.data, is_rem, remap)
-        ref = S._moved_cells_numpy(b.data, is_rem, remap)
+        ref = ref_selection.moved_cells(b.data, is_rem, remap)
         assert got.dtype == np.int64 and np.array_equal(got, ref)
         assert 0 < len(ref) < is_rem[b.data].any(axis=1).sum()  # both kinds of touched cells
 

@@ -187,7 +187,7 @@ def _reference_sums(mesh):
 def test_quality_pass_keeps_measures(dim):
     """quality_summary of a mesh whose measures are unknown computes them in
     its compiled pass; total_measure and mesh_orientation then reuse them."""
-    from metriccoarsen.volume.hierarchy import total_measure
+    from metriccoarsen.model.geometry import total_measure
 
     mesh = structured_hybrid(30000, dim=dim)
     assert G._cached_sums(mesh) is None
@@ -206,7 +206,7 @@ def test_quality_pass_keeps_measures(dim):
 
 @pytest.mark.parametrize("dim", [2, 3])
 def test_mesh_figures_unchanged(dim):
-    from metriccoarsen.volume.hierarchy import total_measure
+    from metriccoarsen.model.geometry import total_measure
 
     mesh = structured_hybrid(30000, dim=dim)
     o = G.mesh_orientation(mesh)

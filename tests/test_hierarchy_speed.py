@@ -2,13 +2,13 @@
 
 * the edge table (:func:`metriccoarsen.model.topology.edge_index`: one compiled
   bucket pass) equals the key-column build grouped by the counting sort
-  ``lex_group`` (``_edge_index_keys``);
-* the sheet sweeps' edge masks (``_akernels.thin_edge_mask``,
-  ``_akernels.aligned_edge_mask``: vectors and lengths only where an edge can
-  pass) equal the numpy forms over all edges (``hierarchy._thin_edge_mask_numpy``,
-  ``hierarchy._aligned_edge_mask_numpy``);
-* the chord pairs (``_akernels.chord_pairs``) equal the numpy filter of the
-  directed edges (``selection._chord_pairs_numpy``), and ``add_rows_at``
+  ``lex_group`` (``reference.topology.edge_index_keys``);
+* the sheet sweeps' edge masks (``_hierarchy_jit.thin_edge_mask``,
+  ``_hierarchy_jit.aligned_edge_mask``: vectors and lengths only where an edge can
+  pass) equal the numpy forms over all edges (``reference.hierarchy.thin_edge_mask``,
+  ``reference.hierarchy.aligned_edge_mask``);
+* the chord pairs (``_selection_jit.chord_pairs``) equal the numpy filter of the
+  directed edges (``reference.selection.chord_pairs``), and ``add_rows_at``
   (the lost-measure sums) equals ``np.add.at``.
 """
 
@@ -22,11 +22,14 @@ from metriccoarsen.model import topology as T
 from metriccoarsen.volume.analysis import analyse
 from metriccoarsen.volume.default_mesh import naca0012_3d, structured_hybrid
 from metriccoarsen.model.mesh import CellBlock, HybridMesh
+from reference import hierarchy as ref_hierarchy
+from reference import selection as ref_selection
+from reference import topology as ref_topology
 
 
 def _same_edges(mesh):
     a = T.edge_index(mesh)
-    b = T._edge_index_keys(mesh)
+    b = ref_topology.edge_index_keys(mesh)
     assert a.edges.dtype == b.edges.dtype and a.edges.shape == b.edges.shape
     assert np.array_equal(a.edges, b.edges)
     assert len(a.cell_edges) == len(b.cell_edges)
@@ -98,19 +101,19 @@ def test_sweep_masks_match_numpy(dim):
         hd0 = hdir if trial == 0 else rng.standard_normal(hdir.shape)
         hd0 = np.ascontiguousarray(hd0 / np.linalg.norm(hd0, axis=1, keepdims=True))
         got = _hierarchy_jit.thin_edge_mask(e, cur.points, pp, hd0, done0, 0.7)
-        assert np.array_equal(got, H._thin_edge_mask_numpy(cur, e, hd0[pp], done0[pp]))
+        assert np.array_equal(got, ref_hierarchy.thin_edge_mask(cur, e, hd0[pp], done0[pp]))
         an = (rng.random(cur.n_points) < 0.7) | (trial == 2)
         got = _hierarchy_jit.aligned_edge_mask(e, cur.points, pp, hd0, an, Mc, H.SHEET_MAX_LENGTH, 0.8)
-        ref = H._aligned_edge_mask_numpy(cur, e, hd0[pp], an, Mc[pp])
+        ref = ref_hierarchy.aligned_edge_mask(cur, e, hd0[pp], an, Mc[pp])
         assert np.array_equal(got, ref)
         # the edge vectors themselves as direction: every edge is aligned
         v = (cur.points[e[:, 1]] - cur.points[e[:, 0]])[:, : hd0.shape[1]]
         hd1 = hd0.copy()
         hd1[pp[e[:, 0]]] = v / np.linalg.norm(v, axis=1, keepdims=True)
         got = _hierarchy_jit.aligned_edge_mask(e, cur.points, pp, hd1, an, Mc * 40.0, H.SHEET_MAX_LENGTH, 0.8)
-        assert np.array_equal(got, H._aligned_edge_mask_numpy(cur, e, hd1[pp], an, (Mc * 40.0)[pp]))
+        assert np.array_equal(got, ref_hierarchy.aligned_edge_mask(cur, e, hd1[pp], an, (Mc * 40.0)[pp]))
         assert np.array_equal(_hierarchy_jit.thin_edge_mask(e, cur.points, pp, hd1, done0, 0.7),
-                              H._thin_edge_mask_numpy(cur, e, hd1[pp], done0[pp]))
+                              ref_hierarchy.thin_edge_mask(cur, e, hd1[pp], done0[pp]))
 
 
 def test_chord_pairs_match_numpy():
@@ -122,7 +125,7 @@ def test_chord_pairs_match_numpy():
     for layer in (rng.integers(-1, 7, m.n_points), np.asarray(analyse(m).layer)):
         layer = np.ascontiguousarray(layer, dtype=np.int64)
         a, b = _selection_jit.chord_pairs(e, layer)
-        ra, rb = S._chord_pairs_numpy(e, layer)
+        ra, rb = ref_selection.chord_pairs(e, layer)
         assert len(ra) > 0
         assert np.array_equal(a, ra) and np.array_equal(b, rb)
 

@@ -512,7 +512,7 @@ def test_topology_kernels_match_reference(name):
     b = np.r_[b, e[:, 1], e[:, 0], e[:50, 0]]  # reversed pairs and (p, p)
     np.testing.assert_array_equal(SH._edge_lookup(mesh, a, b), ref_edge_lookup(E, n, a, b))
     Q = SH._quad_faces(mesh)
-    qe = SH._face_edge_ids(mesh, Q)
+    qe = SH._quad_topology(mesh)[1]
     np.testing.assert_array_equal(qe, ref_face_edge_ids(E, n, Q))
     for elig in (None, rng.random(len(E)) < 0.8):
         r, c, cross = ref_side_links(E, n, Q, elig, qe=qe)

@@ -1,5 +1,5 @@
-"""The compiled surface size tensor (``_akernels.surface_size_tensors``) against
-its numpy reference (``metric._surface_size_tensor_numpy``): same values, bit
+"""The compiled surface size tensor (``_metric_jit.surface_size_tensors``) against
+its numpy reference (``reference.metric.surface_size_tensor``): same values, bit
 for bit, on random triangle and quad surfaces (non-planar quads, degenerate
 cells) and through the whole analysis of a surface mesh."""
 
@@ -11,6 +11,7 @@ from metriccoarsen.volume import _metric_jit
 from metriccoarsen.model import cells as C
 from metriccoarsen.volume import metric as Mt
 from metriccoarsen.volume.analysis import analyse
+from reference import metric as ref_metric
 
 
 def _reference(mesh):
@@ -20,7 +21,7 @@ def _reference(mesh):
     for b in mesh.cells:
         e = np.ascontiguousarray(C.EDGES[b.type], dtype=np.int64)
         x = _metric_jit.edge_vectors(pts, np.ascontiguousarray(b.data, dtype=np.int64), e)  # (n, ne, 3)
-        out.append(Mt._surface_size_tensor_numpy(b, pts, x))
+        out.append(ref_metric.surface_size_tensor(b, pts, x))
     return np.concatenate(out)
 
 

@@ -16,8 +16,8 @@ Local tables (plain int64 arrays, see :func:`tables`): ``corners`` (c, 3|4) as
 ``cells.CORNERS``; ``faces`` (f, 4) local face nodes with ``fsize`` (f,) of
 them used (``cells.FACES``); ``edges`` (e, 2) as ``cells.EDGES``.
 
-This module imports numba (about 0.3 s): geometry imports it on first use, for
-blocks large enough to pay for it.
+This module imports numba, which takes a noticeable moment: geometry imports it
+on first use, for blocks large enough to pay for it.
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
-"""Compiled checks of the mesh model (numba, ``cache=True``).
+"""Compiled kernels of :mod:`metriccoarsen.model.mesh` (numba): the rows of a
+cell block with a repeated node, in one pass over the rows.
 
-Imported lazily by :mod:`metriccoarsen.model.mesh` for blocks of at least
-``mesh._KERNEL_MIN_ROWS`` rows (importing numba costs ~0.3 s, small meshes
-stay in numpy).
+Imported lazily by ``mesh`` for blocks of at least ``mesh._KERNEL_MIN_ROWS``
+rows, so small meshes stay in numpy and never import numba.
 """
 
 from __future__ import annotations

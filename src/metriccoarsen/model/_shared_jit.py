@@ -1,4 +1,5 @@
-"""The numba options every compiled module uses, and the kernels several share.
+"""The numba options every compiled module uses, and the kernels several share
+(union-find, a small sort, the metric length of an edge).
 
 ``JIT`` compiles a kernel once per installation (``cache=True``, next to its
 source) and releases the GIL; ``INLINE`` is for the small helpers inlined
@@ -11,6 +12,7 @@ copy of a helper.
 from __future__ import annotations
 
 import numba
+import numpy as np
 
 JIT = dict(cache=True, nogil=True)
 INLINE = dict(cache=True, nogil=True, inline="always")
@@ -46,3 +48,25 @@ def sort_small(t, k):  # pragma: no cover - compiled
             t[u + 1] = t[u]
             u -= 1
         t[u + 1] = x
+
+
+@numba.njit(**INLINE)
+def metric_length(pts, M, a, b, ma, mb, d, x):  # pragma: no cover - compiled
+    """Metric length of the edge (a, b): ``0.5 (sqrt(x^T M[ma] x) + sqrt(x^T M[mb] x))``
+    with ``x = (pts[b] - pts[a])[:d]`` written into the scratch x (>= d,).
+
+    The quadratic forms sum ``x_i M_ij x_j`` with i outer, j inner, left to
+    right from 0.0 (the order of ``np.einsum("ei,eij,ej->e", ...)``); ma, mb
+    are the rows of M holding the two ends' metrics.
+    """
+    for i in range(d):
+        x[i] = pts[b, i] - pts[a, i]
+    qa = 0.0
+    for i in range(d):
+        for j in range(d):
+            qa += x[i] * M[ma, i, j] * x[j]
+    qb = 0.0
+    for i in range(d):
+        for j in range(d):
+            qb += x[i] * M[mb, i, j] * x[j]
+    return 0.5 * (np.sqrt(qa) + np.sqrt(qb))

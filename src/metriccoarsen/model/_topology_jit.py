@@ -1,9 +1,10 @@
-"""Compiled kernels of :mod:`metriccoarsen.model.topology` (numba): edge and face tables: counting-sort grouping of packed rows, unique edges and faces with their first occurrences.
+"""Compiled kernels of :mod:`metriccoarsen.model.topology` (numba): the edge and
+face tables of the cell blocks (counting-sort grouping of packed rows, unique
+edges and faces with their first occurrences).
 
-Each kernel reproduces, operation for operation, the numpy expression it
-replaces (same IEEE operations in the same order, no fast-math, no FMA
-contraction), so results are bit-identical to the numpy code; they only save
-the memory traffic of strided component arrays and of sort-based grouping.
+Each kernel gives the values of the numpy form (``np.unique`` of packed or
+sorted rows) in linear passes instead of a sort; the tests pin them against
+it.
 """
 
 from __future__ import annotations
@@ -109,27 +110,6 @@ def lex_group(c0, k1, k2, hi):  # pragma: no cover - compiled
             inv[order[q]] = g
     starts[g + 1] = m
     return order, inv, starts[: g + 2].copy()
-
-
-@numba.njit(**JIT)
-def edge_keys(data, E, c0, k1, off):  # pragma: no cover - compiled
-    """Sorted node pairs of the local edges of a block straight into key
-    arrays: data (n, nv) int cell nodes, E (ne, 2) int64 local edges, c0, k1
-    (m,) int32/int64 outputs, row ``off + c * ne + e`` = (min, max) of cell
-    c's edge e (the rows of :func:`edge_pairs`, as two columns)."""
-    n = data.shape[0]
-    ne = E.shape[0]
-    for c in range(n):
-        for e in range(ne):
-            p = data[c, E[e, 0]]
-            q = data[c, E[e, 1]]
-            r = off + c * ne + e
-            if p <= q:
-                c0[r] = p
-                k1[r] = q
-            else:
-                c0[r] = q
-                k1[r] = p
 
 
 @numba.njit(**JIT)

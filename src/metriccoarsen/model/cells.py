@@ -120,11 +120,6 @@ CORNERS = {
 FACET_TYPE = {2: "line", 3: "triangle", 4: "quad"}
 
 
-def facet_types_of(cell_type: str) -> set[str]:
-    """Types of the faces of a volume cell type (e.g. ``{'triangle','quad'}`` for a wedge)."""
-    return {FACET_TYPE[len(f)] for f in FACES[cell_type]}
-
-
 def check_type(cell_type: str) -> str:
     """Return ``cell_type`` if it is a known meshio name, else raise InvalidMeshError."""
     if cell_type not in NUM_NODES or cell_type == "vertex":

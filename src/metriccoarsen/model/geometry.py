@@ -49,8 +49,8 @@ def _compiled(name: str, points, cell_type, conn, *args):
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross product over the last axis, one component at a time (about 4x
-    faster than ``np.cross`` on large (n, c, 3) arrays here)."""
+    """Cross product over the last axis, one component at a time (cheaper
+    than ``np.cross`` on large (n, c, 3) arrays: no moved-axis copies)."""
     out = np.empty(np.broadcast_shapes(a.shape, b.shape))
     out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
     out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
@@ -224,12 +224,18 @@ def block_measure_sums(mesh) -> tuple:
     """((signed sum, absolute sum) of :func:`signed_measure`, as Python floats)
     per non-empty cell block of ``mesh``, computed once per mesh object
     (``mesh_orientation``, ``quality_summary``'s compiled pass and
-    ``hierarchy.total_measure`` of the same mesh share them)."""
+    :func:`total_measure` of the same mesh share them)."""
     sums = _cached_sums(mesh)
     if sums is None:
         sums = _store_sums(mesh, tuple(_sums_of(signed_measure(mesh.points, b.type, b.data))
                                        for b in mesh.cells if len(b)))
     return sums
+
+
+def total_measure(mesh) -> float:
+    """Sum of the cells' absolute areas / volumes, block by block (from
+    :func:`block_measure_sums`: once per mesh object)."""
+    return float(sum(a for _, a in block_measure_sums(mesh)))
 
 
 def mesh_orientation(mesh) -> float:

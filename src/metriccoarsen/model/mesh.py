@@ -41,12 +41,12 @@ _KERNEL_MIN_ROWS = 65536  # from here on the repeated-node check is one compiled
 def _repeated_node_rows(data: np.ndarray):
     """Mask (m,) of the rows of ``data`` (m, k) with a repeated node, or None when
     there is none: every pair of columns compared (k <= 8, so at most 28 (m,)
-    comparisons, several times faster than sorting the rows); large blocks in one
+    comparisons, cheaper than sorting the rows); large blocks in one
     compiled pass over the rows (:mod:`._mesh_jit`, the same mask)."""
     if len(data) >= _KERNEL_MIN_ROWS and data.dtype == np.int64:
-        from ._mesh_jit import repeated_node_rows
+        from . import _mesh_jit
 
-        rep, count = repeated_node_rows(np.ascontiguousarray(data))
+        rep, count = _mesh_jit.repeated_node_rows(np.ascontiguousarray(data))
         return rep if count else None
     k = data.shape[1]
     cols = [data[:, i] for i in range(k)]

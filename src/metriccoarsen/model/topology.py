@@ -29,7 +29,7 @@ def unique_rows(a: np.ndarray):
     only if the caller sorted them.
 
     Returns (uniq (u, k), inverse (m,), counts (u,)). Two columns are packed into
-    one int64 key (15x faster than ``np.unique(axis=0)``); more columns use a
+    one int64 key (a 1-D ``np.unique`` instead of ``np.unique(axis=0)``); more columns use a
     lexsort.
     """
     u, inv, cnt, _ = _group_rows(a)
@@ -41,7 +41,7 @@ def _group_rows(a: np.ndarray):
     occurrence of every distinct row.
 
     Non-negative entries below ``2 m + 1024`` (node ids) go through a numba
-    counting sort (:func:`metriccoarsen.volume._akernels.lex_group`, O(m)); other
+    counting sort (``_topology_jit.lex_group``, O(m)); other
     inputs use packed int64 keys or a lexsort.
     """
     a = np.asarray(a, dtype=np.int64)
@@ -118,7 +118,8 @@ def edge_index(mesh) -> EdgeIndex:
         # one compiled pass: the cell edges bucketed by their smaller node,
         # the distinct larger nodes of each bucket found by a stamp array and
         # numbered (the sorted unique rows and the inverse of unique_rows on
-        # the sorted node pairs, see _edge_index_keys)
+        # the sorted node pairs; the key-column build in
+        # tests/reference/topology.py)
         hi = max(int(mesh.n_points), 1)
         sizes = [(len(b), len(C.EDGES[b.type])) for b in mesh.cells]
         m = int(sum(n * ne for n, ne in sizes))
@@ -137,32 +138,6 @@ def edge_index(mesh) -> EdgeIndex:
         return EdgeIndex(uniq, tuple(ce))
 
     return _cached(mesh, "edge_index", build)
-
-
-def _edge_index_keys(mesh) -> EdgeIndex:
-    """The reference build of :func:`edge_index` (not cached): key columns
-    grouped by the counting sort :func:`metriccoarsen.volume._akernels.lex_group`."""
-    hi = int(mesh.n_points)
-    sizes = [(len(b), len(C.EDGES[b.type])) for b in mesh.cells]
-    m = int(sum(n * ne for n, ne in sizes))
-    it = np.int32 if max(m, hi) < 2**31 - 1 else np.int64
-    c0 = np.empty(m, it)
-    k1 = np.empty(m, it)
-    o = 0
-    for b, (n, ne) in zip(mesh.cells, sizes):
-        _topology_jit.edge_keys(np.ascontiguousarray(b.data), np.ascontiguousarray(C.EDGES[b.type], dtype=np.int64),
-                    c0, k1, o)
-        o += n * ne
-    order, inv, starts = _topology_jit.lex_group(c0, k1, np.zeros(0, it), max(hi, 1))
-    first = order[starts[:-1]]
-    uniq = np.empty((len(first), 2), np.int64)
-    uniq[:, 0] = c0[first]
-    uniq[:, 1] = k1[first]
-    ce, o = [], 0
-    for n, ne in sizes:
-        ce.append(inv[o : o + n * ne].reshape(n, ne))
-        o += n * ne
-    return EdgeIndex(uniq, tuple(ce))
 
 
 def edges(mesh) -> np.ndarray:

@@ -1,9 +1,12 @@
-"""Compiled kernels of :mod:`metriccoarsen.volume.hierarchy` (numba): the edge masks of the sheet sweeps and row scatters of the parent maps.
+"""Compiled kernels of :mod:`metriccoarsen.volume.hierarchy` (numba): the edge
+masks of the sheet sweeps of a level (edges along a done layer's thin
+direction, edges short in the coarsened metric and aligned with both ends'
+thin direction) and the row sums of the lost boundary measure.
 
-Each kernel reproduces, operation for operation, the numpy expression it
-replaces (same IEEE operations in the same order, no fast-math, no FMA
-contraction), so results are bit-identical to the numpy code; they only save
-the memory traffic of strided component arrays and of sort-based grouping.
+Each kernel performs the operations of a numpy form in the same order (no
+fast-math, no FMA contraction), so its results are bit-identical to it; the
+masks compute edge vectors and lengths only for the edges that can pass. The
+tests pin the kernels against those forms (``tests/reference/hierarchy.py``).
 """
 
 from __future__ import annotations
@@ -11,7 +14,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from ..model._shared_jit import INLINE, JIT
+from ..model._shared_jit import INLINE, JIT, metric_length
 
 
 @numba.njit(**INLINE)
@@ -81,7 +84,7 @@ def aligned_edge_mask(E, pts, pp, hdir, an, M, max_length, thr):  # pragma: no c
 
     Returns (m,) bool, ``L < max_length & an[a] & an[b] & |v . hdir_a| >= thr
     & |v . hdir_b| >= thr`` with L the metric length of
-    :func:`metric_edge_length` (metric ``M[pp]``) and v the unit edge
+    ``_shared_jit.metric_length`` (metric ``M[pp]``) and v the unit edge
     vector; L and v only for the edges between two ``an`` points.
     """
     m = E.shape[0]
@@ -99,17 +102,7 @@ def aligned_edge_mask(E, pts, pp, hdir, an, M, max_length, thr):  # pragma: no c
         _unit_edge(pts, a, b, d, v)
         if _abs_dot(v, hdir, pa, d) < thr or _abs_dot(v, hdir, pb, d) < thr:
             continue
-        for i in range(d):
-            x[i] = pts[b, i] - pts[a, i]
-        qa = 0.0
-        for i in range(d):
-            for j in range(d):
-                qa += x[i] * M[pa, i, j] * x[j]
-        qb = 0.0
-        for i in range(d):
-            for j in range(d):
-                qb += x[i] * M[pb, i, j] * x[j]
-        out[e] = 0.5 * (np.sqrt(qa) + np.sqrt(qb)) < max_length
+        out[e] = metric_length(pts, M, a, b, pa, pb, d, x) < max_length
     return out
 
 

@@ -1,9 +1,9 @@
-"""Compiled kernels of :mod:`metriccoarsen.volume.layering` (numba): the directed CSR of the layer sweeps.
+"""Compiled kernels of :mod:`metriccoarsen.volume.layering` (numba): the directed
+CSR of the point adjacency that the layer sweeps walk (lower neighbours, then
+upper ones, with the edge id of every entry).
 
-Each kernel reproduces, operation for operation, the numpy expression it
-replaces (same IEEE operations in the same order, no fast-math, no FMA
-contraction), so results are bit-identical to the numpy code; they only save
-the memory traffic of strided component arrays and of sort-based grouping.
+The kernel builds, in two linear passes over the sorted edges, the same CSR
+as the scipy form (sorted columns), without its sort.
 """
 
 from __future__ import annotations

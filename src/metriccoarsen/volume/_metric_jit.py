@@ -1,9 +1,14 @@
-"""Compiled kernels of :mod:`metriccoarsen.volume.metric` (numba): cell size tensors, closed-form 2x2 and Jacobi 3x3 eigen-decompositions, point means and compositions, H-shock edge sweeps.
+"""Compiled kernels of :mod:`metriccoarsen.volume.metric` (numba).
 
-Each kernel reproduces, operation for operation, the numpy expression it
-replaces (same IEEE operations in the same order, no fast-math, no FMA
-contraction), so results are bit-identical to the numpy code; they only save
-the memory traffic of strided component arrays and of sort-based grouping.
+They compute the cell size tensors (2D, 3D and surface cells), the closed-form
+2x2 and the cyclic-Jacobi 3x3 eigen-decompositions, the point means of the
+cell metrics with their eigenvalue correction, the compositions
+``V diag(w) V^T`` and the H-shock edge sweeps.
+
+Each kernel performs the operations of a numpy form in the same order (no
+fast-math, no FMA contraction), so its results are bit-identical to it; it
+saves the memory traffic of strided component arrays and of batched
+temporaries. The tests pin the kernels against those forms.
 """
 
 from __future__ import annotations
@@ -284,19 +289,19 @@ def surface_size_tensors(pts, data, E, ct, out):  # pragma: no cover - compiled
 
     pts (N, 3) float64, data (n, nv) int cell nodes (nv = 3 triangles, 4
     quads), E (ne, 2) int64 local edges, ct = ne / 2 (float) -> out (n, 3, 3)
-    float64, ``out[c] = Tb G2 Tb^T + w_max n n^T`` with
+    float64, ``out[c] = tb G2 tb^T + w_max n n^T`` with
 
     * n: unit normal, the cross of the edges 0->1, 0->2 (triangle) or of the
       diagonals 0->2, 1->3 (quad, non-planar ones included); a zero normal
       (degenerate cell) stays zero;
-    * Tb = [t1 t2] (3, 2): t1 the first edge projected on the tangent plane,
+    * tb = [t1 t2] (3, 2): t1 the first edge projected on the tangent plane,
       normalised (by at least 1e-300), t2 = n x t1;
-    * G2 = (sum_e x2_e x2_e^T) / ct, x2_e = Tb^T x_e the edges in tangent
+    * G2 = (sum_e x2_e x2_e^T) / ct, x2_e = tb^T x_e the edges in tangent
       coordinates; w_max its largest eigenvalue (``metric.sym_eigh``'s closed
       form), the size along the normal is the cell's largest tangent size.
 
-    The operations of ``metric._surface_size_tensor_numpy`` in its order
-    (bit-identical, pinned by tests/test_surface_size_kernel.py); no
+    The operations of the numpy form in ``tests/reference/metric.py``, in
+    its order (bit-identical, pinned by tests/test_surface_size_kernel.py); no
     (n, ne, 3) edge-vector array.
     """
     n = data.shape[0]
@@ -305,7 +310,7 @@ def surface_size_tensors(pts, data, E, ct, out):  # pragma: no cover - compiled
     nv = np.empty(3)  # unit normal
     t1 = np.empty(3)
     t2 = np.empty(3)
-    T = np.empty((3, 2))  # tangent basis as columns
+    tb = np.empty((3, 2))  # tangent basis as columns
     x2 = np.empty((ne, 2))  # edges in tangent coordinates
     G2 = np.empty((2, 2))
     for c in range(n):
@@ -342,8 +347,8 @@ def surface_size_tensors(pts, data, E, ct, out):  # pragma: no cover - compiled
             t1[i] = t1[i] / tn
         _cross_into(nv[0], nv[1], nv[2], t1[0], t1[1], t1[2], t2)
         for i in range(3):
-            T[i, 0] = t1[i]
-            T[i, 1] = t2[i]
+            tb[i, 0] = t1[i]
+            tb[i, 1] = t2[i]
         # edges in tangent coordinates, summed over i from 0.0 (as einsum)
         for e in range(ne):
             p = data[c, E[e, 0]]
@@ -353,9 +358,9 @@ def surface_size_tensors(pts, data, E, ct, out):  # pragma: no cover - compiled
             y2 = pts[q, 2] - pts[p, 2]
             for k in range(2):
                 a = 0.0
-                a += y0 * T[0, k]
-                a += y1 * T[1, k]
-                a += y2 * T[2, k]
+                a += y0 * tb[0, k]
+                a += y1 * tb[1, k]
+                a += y2 * tb[2, k]
                 x2[e, k] = a
         # tangent Gram tensor / C_T, summed over the edges from 0.0
         for k in range(2):
@@ -369,14 +374,14 @@ def surface_size_tensors(pts, data, E, ct, out):  # pragma: no cover - compiled
         gb = 0.5 * (G2[0, 1] + G2[1, 0])
         gc = G2[1, 1]
         wmax = 0.5 * (ga + gc) + np.hypot(0.5 * (ga - gc), gb)
-        # G = Tb G2 Tb^T (sum over k, l from 0.0) + (w_max n_i) n_j
+        # G = tb G2 tb^T (sum over k, l from 0.0) + (w_max n_i) n_j
         for i in range(3):
             wn = wmax * nv[i]
             for j in range(3):
                 a = 0.0
                 for k in range(2):
                     for m in range(2):
-                        a += T[i, k] * G2[k, m] * T[j, m]
+                        a += tb[i, k] * G2[k, m] * tb[j, m]
                 out[c, i, j] = a + wn * nv[j]
 
 

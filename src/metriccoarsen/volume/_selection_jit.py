@@ -1,9 +1,14 @@
-"""Compiled kernels of :mod:`metriccoarsen.volume.selection` (numba): metric edge lengths, the spacing criterion, Luby rounds, nearest targets, union-find forests of layer chords, BFS levels.
+"""Compiled kernels of :mod:`metriccoarsen.volume.selection` (numba).
 
-Each kernel reproduces, operation for operation, the numpy expression it
-replaces (same IEEE operations in the same order, no fast-math, no FMA
-contraction), so results are bit-identical to the numpy code; they only save
-the memory traffic of strided component arrays and of sort-based grouping.
+They compute metric edge lengths, the spacing criterion's conflicts, Luby
+rounds of the independent sets, nearest kept targets, union-find forests of
+the layer chords, BFS levels, the directed pairs of the layer chords and the
+cells a dry-run contraction only moves.
+
+Each kernel performs the operations of a numpy form in the same order (no
+fast-math, no FMA contraction), so its results are bit-identical to it; it
+saves the memory traffic of strided component arrays and of sort-based
+grouping. The tests pin the kernels against those forms.
 """
 
 from __future__ import annotations
@@ -11,7 +16,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from ..model._shared_jit import INLINE, JIT, uf_find, uf_union
+from ..model._shared_jit import INLINE, JIT, metric_length, uf_find, uf_union
 
 
 @numba.njit(**JIT)
@@ -32,17 +37,7 @@ def metric_edge_length(pts, M, E):  # pragma: no cover - compiled
     for e in range(m):
         a = E[e, 0]
         b = E[e, 1]
-        for i in range(d):
-            v[i] = pts[b, i] - pts[a, i]
-        qa = 0.0
-        for i in range(d):
-            for j in range(d):
-                qa += v[i] * M[a, i, j] * v[j]
-        qb = 0.0
-        for i in range(d):
-            for j in range(d):
-                qb += v[i] * M[b, i, j] * v[j]
-        out[e] = 0.5 * (np.sqrt(qa) + np.sqrt(qb))
+        out[e] = metric_length(pts, M, a, b, a, b, d, v)
     return out
 
 

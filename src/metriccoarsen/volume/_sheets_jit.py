@@ -1,10 +1,11 @@
-"""Compiled sequential kernels of the sheet / chord policy (numba, ``cache=True``).
+"""Compiled kernels of :mod:`metriccoarsen.volume.sheets` (numba): edge lookups,
+the end components of the quad faces, ranks of edge classes, the sides and
+graph of sheet pieces, and the removal rules of their points.
 
-Each kernel replaces a numpy / scipy formulation of :mod:`metriccoarsen.volume.sheets`
-that needed a sort or a hash (``np.unique``, ``searchsorted`` over packed keys,
-``scipy.sparse.csgraph.connected_components``) by one or two linear passes,
-and returns exactly the same values (``tests/test_sheets_speed.py`` pins every
-kernel against the numpy formulation it replaces).
+Each kernel does in one or two linear passes what a numpy / scipy form does
+with a sort or a hash (``np.unique``, ``searchsorted`` over packed keys,
+``scipy.sparse.csgraph.connected_components``), with exactly the same values
+(``tests/test_sheets_speed.py`` pins every kernel against its numpy form).
 
 Conventions: an edge ``e`` is the sorted point pair ``E[e] = (lo, hi)`` of
 ``topology.edges`` (lexicographically sorted); its two *ends* are the nodes
@@ -50,18 +51,6 @@ def lookup_edges(ptr, E1, a, b):  # pragma: no cover - compiled
     out = np.empty(m, np.int64)
     for i in range(m):
         out[i] = _lookup1(ptr, E1, a[i], b[i])
-    return out
-
-
-@numba.njit(**JIT)
-def cyclic_edge_ids(ptr, E1, Q):  # pragma: no cover - compiled
-    """(F, k) int64 edge ids of the cyclic sides ``Q[f, j] - Q[f, (j + 1) % k]``
-    of the faces Q (F, k) int64 (-1: no edge)."""
-    F, k = Q.shape
-    out = np.empty((F, k), np.int64)
-    for f in range(F):
-        for j in range(k):
-            out[f, j] = _lookup1(ptr, E1, Q[f, j], Q[f, (j + 1) % k])
     return out
 
 
@@ -141,7 +130,7 @@ def quad_topology(ptr, E1, Q, nE, proto):  # pragma: no cover - compiled
 
     ptr, E1: the edge table (lookup_edges), Q (F, 4) int64 quad faces, nE
     edges, proto as in end_components. Returns qe (F, 4) int64 (the
-    cyclic_edge_ids of Q), lab (2 nE,) (end_components over all faces),
+    edge ids of the sides f0-f1, f1-f2, f2-f3, f3-f0; -1: no edge), lab (2 nE,) (end_components over all faces),
     has_q (nE,) bool (edge of a quad face) and cross (F', 2) int64 (the
     edges f0-f1, f1-f2 of the faces whose four sides exist, in face order).
     """
@@ -346,7 +335,7 @@ def _removable1(hard, bnd, bedge, curve, fedge, pz, ez, pcz, ecz, e, p):  # prag
     """Point p may be merged along edge e into its other end (the rules of
     sheets._removable): not hard, a boundary point along a boundary edge, a
     curve point along a feature edge, every zone bit of p set on e. Written
-    without early exits (several times faster in numba)."""
+    without early exits (a branch-free form, the faster one in numba)."""
     z = np.uint64(0)
     for w in range(pz.shape[1]):
         z |= pz[p, w] & ~ez[e, w]
@@ -410,7 +399,7 @@ def side_rules(piece, pe, a_pt, b_pt, multiA, multiB, active, P, n,
 # ------------------------------------------------------------------ quad faces and crossings
 @numba.njit(**JIT)
 def crossing_flags(cross, pe_loc, n_el, ti, tj):  # pragma: no cover - compiled
-    """(T,) bool: the touching pairs (ti[k], tj[k]) (ti < tj, local piece ids
+    """(n_pairs,) bool: the touching pairs (ti[k], tj[k]) (ti < tj, local piece ids
     in [0, n_el)) that also *cross*: some quad face has its two opposite-edge
     pairs in the two pieces.
 
@@ -420,7 +409,7 @@ def crossing_flags(cross, pe_loc, n_el, ti, tj):  # pragma: no cover - compiled
     + cmax))`` over the faces whose two pieces exist and differ.
     """
     Fc = cross.shape[0]
-    T = ti.shape[0]
+    n_pairs = ti.shape[0]
     # crossing neighbours per smaller piece (CSR, with repeats)
     cnt = np.zeros(n_el + 1, np.int64)
     for f in range(Fc):
@@ -441,17 +430,17 @@ def crossing_flags(cross, pe_loc, n_el, ti, tj):  # pragma: no cover - compiled
             pos[r] += 1
     # touching pairs per row
     tc = np.zeros(n_el + 1, np.int64)
-    for k in range(T):
+    for k in range(n_pairs):
         tc[ti[k] + 1] += 1
     for r in range(n_el):
         tc[r + 1] += tc[r]
-    tord = np.empty(T, np.int64)
+    tord = np.empty(n_pairs, np.int64)
     tpos = tc[:-1].copy()
-    for k in range(T):
+    for k in range(n_pairs):
         tord[tpos[ti[k]]] = k
         tpos[ti[k]] += 1
     stamp = np.full(n_el, -1, np.int64)
-    out = np.zeros(T, np.bool_)
+    out = np.zeros(n_pairs, np.bool_)
     for r in range(n_el):
         if cnt[r] == cnt[r + 1] or tc[r] == tc[r + 1]:
             continue
@@ -470,9 +459,9 @@ def piece_graph(pl, a_pt, b_pt, n_el, n):  # pragma: no cover - compiled
 
     pl (m,) int64 local piece in [0, n_el) of every entry (an edge of a
     piece), a_pt, b_pt (m,) int64 its A-side / B-side point, n points.
-    Returns ti, tj (T,) int64 the distinct touching pairs, ti < tj, grouped
-    by ti (the upper triangle of ``S S^T``, S the (n_el, n) piece-point
-    incidence), and (T,) bool flags: ``uA`` (``uB``) some A-side (B-side)
+    Returns ti, tj (n_pairs,) int64 the distinct touching pairs, ti < tj, grouped
+    by ti (the upper triangle of ``S S^n_pairs``, S the (n_el, n) piece-point
+    incidence), and (n_pairs,) bool flags: ``uA`` (``uB``) some A-side (B-side)
     point of ti is a point of tj; ``vA``, ``vB`` the same for tj towards ti.
 
     Gustavson's row-by-row product: the (piece, side bits) of every point
@@ -542,7 +531,7 @@ def piece_graph(pl, a_pt, b_pt, n_el, n):  # pragma: no cover - compiled
     ti = np.empty(cap, np.int64)
     tj = np.empty(cap, np.int64)
     tf = np.empty(cap, np.int8)
-    T = 0
+    n_pairs = 0
     for u in range(n_el):
         nb = 0
         for q in range(pstart[u], pstart[u + 1]):
@@ -558,31 +547,31 @@ def piece_graph(pl, a_pt, b_pt, n_el, n):  # pragma: no cover - compiled
                     buf[nb] = v
                     nb += 1
                 fl[v] |= su | (rs[r] << 2)
-        if T + nb > cap:
-            cap = max(2 * cap, T + nb)
+        if n_pairs + nb > cap:
+            cap = max(2 * cap, n_pairs + nb)
             ti2 = np.empty(cap, np.int64)
             tj2 = np.empty(cap, np.int64)
             tf2 = np.empty(cap, np.int8)
-            ti2[:T] = ti[:T]
-            tj2[:T] = tj[:T]
-            tf2[:T] = tf[:T]
+            ti2[:n_pairs] = ti[:n_pairs]
+            tj2[:n_pairs] = tj[:n_pairs]
+            tf2[:n_pairs] = tf[:n_pairs]
             ti, tj, tf = ti2, tj2, tf2
         for k in range(nb):
             v = buf[k]
-            ti[T] = u
-            tj[T] = v
-            tf[T] = fl[v]
-            T += 1
-    uA = np.empty(T, np.bool_)
-    uB = np.empty(T, np.bool_)
-    vA = np.empty(T, np.bool_)
-    vB = np.empty(T, np.bool_)
-    for t in range(T):
+            ti[n_pairs] = u
+            tj[n_pairs] = v
+            tf[n_pairs] = fl[v]
+            n_pairs += 1
+    uA = np.empty(n_pairs, np.bool_)
+    uB = np.empty(n_pairs, np.bool_)
+    vA = np.empty(n_pairs, np.bool_)
+    vB = np.empty(n_pairs, np.bool_)
+    for t in range(n_pairs):
         uA[t] = (tf[t] & 1) != 0
         uB[t] = (tf[t] & 2) != 0
         vA[t] = (tf[t] & 4) != 0
         vB[t] = (tf[t] & 8) != 0
-    return ti[:T].copy(), tj[:T].copy(), uA, uB, vA, vB
+    return ti[:n_pairs].copy(), tj[:n_pairs].copy(), uA, uB, vA, vB
 
 
 @numba.njit(**JIT)

@@ -1,9 +1,9 @@
-"""Compiled kernels of :mod:`metriccoarsen.volume.smoothing` (numba): the symmetric CSR of the smoothing stencil.
+"""Compiled kernels of :mod:`metriccoarsen.volume.smoothing` (numba): the
+symmetric CSR of the smoothing stencil (edge weights at (a, b) and (b, a)).
 
-Each kernel reproduces, operation for operation, the numpy expression it
-replaces (same IEEE operations in the same order, no fast-math, no FMA
-contraction), so results are bit-identical to the numpy code; they only save
-the memory traffic of strided component arrays and of sort-based grouping.
+The kernel builds, in two linear passes over the sorted edges, the canonical
+CSR scipy builds from the COO triplets (sorted columns, no duplicates),
+without its sort.
 """
 
 from __future__ import annotations

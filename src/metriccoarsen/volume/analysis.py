@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import metric as Mt
+from . import metric
 from ..model.errors import ParameterError
 from .layering import DEFAULT_ANISO_THRESHOLD, aniso_classes, layer_points
 
@@ -101,28 +101,28 @@ def _metric_sizes(mesh, hshock, hshock_sweeps, cells=True):
     the corrected metric to rounding; directions up to sign and within equal
     sizes). 2D keeps the closed-form eigen-solve of the corrected metric.
     """
-    if Mt.metric_dim(mesh) == 3:
-        M, cellM, hp, U = Mt._point_metric_parts(mesh, cells=cells)
-        scale, changed = Mt._hshock_scale(mesh, M, beta=hshock, max_sweeps=hshock_sweeps)
+    if metric.metric_dim(mesh) == 3:
+        M, cellM, hp, U = metric._point_metric_parts(mesh, cells=cells)
+        scale, changed = metric._hshock_scale(mesh, M, beta=hshock, max_sweeps=hshock_sweeps)
         if scale is None:
             return M, cellM, hp, U, changed
         h = hp / np.sqrt(scale)[:, None]
         return M * scale[:, None, None], cellM, h, U, changed
-    M, cellM = Mt.point_metric(mesh, return_cell_metric=True) if cells else (Mt.point_metric(mesh), None)
-    M, changed = Mt.hshock(mesh, M, beta=hshock, max_sweeps=hshock_sweeps)
-    h, V = Mt.sizes_directions(M)
+    M, cellM = metric.point_metric(mesh, return_cell_metric=True) if cells else (metric.point_metric(mesh), None)
+    M, changed = metric.hshock(mesh, M, beta=hshock, max_sweeps=hshock_sweeps)
+    h, V = metric.sizes_directions(M)
     return M, cellM, h, V, changed
 
 
-def analyse(mesh, *, cf: float = 2.0, hshock: float | None = Mt.DEFAULT_HSHOCK, aniso_threshold: float | None = None,
+def analyse(mesh, *, cf: float = 2.0, hshock: float | None = metric.DEFAULT_HSHOCK, aniso_threshold: float | None = None,
             n_classes: int = 3, class_edges=None, walls=None, wake: bool = True,
             cos_threshold: float = 0.8, hshock_sweeps: int = 100) -> Analysis:
     """Analyse a mesh: point metric (with eigenvalue correction), H-shock,
     metric coarsening, anisotropy, classes and boundary-layer / wake layers.
 
-    Parameters (keyword-only, validated; bad values raise ParameterError naming
-    the parameter)
+    Parameters
     ----------
+    mesh : HybridMesh (N points; d = 2 planar, 3 volume or surface).
     cf : metric coarsening factor C_cf > 0 (default 2; < 1 would refine).
     hshock : H-shock bound beta_shock > 1, default 2.0 (``None`` = off).
     aniso_threshold : h_max/h_min above which a point is anisotropic, > 1
@@ -132,19 +132,25 @@ def analyse(mesh, *, cf: float = 2.0, hshock: float | None = Mt.DEFAULT_HSHOCK, 
     walls : optional boundary zone names used as walls (default: detected).
     wake : layer the wake (steps 6-8).
     cos_threshold : metric-space alignment bound of the layering sweep.
+    hshock_sweeps : most H-shock sweeps.
+
+    The options are keyword-only and validated: a bad value raises
+    ParameterError naming the parameter.
 
     Returns
     -------
     Analysis
+        The (N, d, d) metrics, (N, d) sizes, (N,) classes and layers (see
+        :class:`Analysis`).
     """
-    cf = Mt._check_cf(cf)
+    cf = metric._check_cf(cf)
     if hshock is not None:
         hshock = _num("hshock", hshock, gt=1)
     thr = DEFAULT_ANISO_THRESHOLD if aniso_threshold is None else _num("aniso_threshold", aniso_threshold, gt=1)
     if isinstance(n_classes, bool) or not isinstance(n_classes, (int, np.integer)) or n_classes < 1:
         raise ParameterError(f"n_classes must be an integer >= 1, got {n_classes!r}")
     M, cellM, h, V, changed = _metric_sizes(mesh, hshock, hshock_sweeps)
-    coarse = Mt.from_sizes(Mt.coarsen_sizes(h, cf), V)
+    coarse = metric.from_sizes(metric.coarsen_sizes(h, cf), V)
     hmin, hmax = h[:, 0].copy(), h[:, -1].copy()
     ratio = hmax / hmin
     aniso = ratio > thr
@@ -159,12 +165,18 @@ def analyse(mesh, *, cf: float = 2.0, hshock: float | None = Mt.DEFAULT_HSHOCK, 
     )
 
 
-def point_classes(mesh, *, hshock: float | None = Mt.DEFAULT_HSHOCK, aniso_threshold: float | None = None,
+def point_classes(mesh, *, hshock: float | None = metric.DEFAULT_HSHOCK, aniso_threshold: float | None = None,
                   n_classes: int = 3, class_edges=None, hshock_sweeps: int = 100):
     """Only the anisotropy classes of :func:`analyse` (same parameters, same
     values): point metric, H-shock, sizes, classes; no layering, no coarsened
     metric. For a mesh whose classes are all that is needed (the coarse mesh of
     the last level, for its report's classes table).
+
+    Parameters
+    ----------
+    mesh : HybridMesh (N points).
+    hshock, aniso_threshold, n_classes, class_edges, hshock_sweeps : as in
+        :func:`analyse`.
 
     Returns
     -------

@@ -7,15 +7,21 @@ One level (paper, "The proposed algorithm, in brief"):
    point metric, H-shock, coarsened metric, anisotropy classes, layers;
 2. boundary-layer/wake chords (every other layer merged towards the wall),
    as compound collapses;
-3. semi-coarsening of the anisotropic points outside the layers, along their
+3. sheets (3D) / chords (2D) of the structured parts outside the done layers
+   whose edges are short in the coarsened metric, then the pieces of sheets
+   that run along the thin direction;
+4. semi-coarsening of the anisotropic points outside the layers, along their
    smallest size;
-4. full coarsening of the isotropic points (spacing criterion, maximal
-   independent set), with a second try towards the next-nearest kept point for
-   collapses the validity checks refused;
-5. smoothing of the free interior points.
+5. full coarsening of the isotropic points (spacing criterion, maximal
+   independent set), with two more tries towards the nearest, then the
+   second-nearest kept point for collapses the validity checks refused;
+6. smoothing of the free interior points;
+7. the level's report and the analysis of the coarse mesh (the next level's).
 
-Each stage recomputes its candidates on the mesh the previous stage left, so a
-candidate never points at a vanished point.
+:func:`coarsen_level` reads as these stages; a small :class:`_Level` carries
+the current mesh and its maps to the level's input between them. Each stage
+recomputes its candidates on the mesh the previous stage left, so a candidate
+never points at a vanished point.
 """
 
 from __future__ import annotations
@@ -29,9 +35,17 @@ from types import SimpleNamespace
 import numpy as np
 
 from . import _hierarchy_jit
+from . import selection
+from . import sheets
+from .analysis import analyse, point_classes
+from .collapse import collapse
+from .report import mesh_info
+from .smoothing import smooth as smooth_mesh
+from ..model import cells as C
 from ..model import geometry as G
 from ..model import topology as T
 from ..model.errors import ParameterError
+from ..surface import levels as surface_levels
 
 
 #: an edge class is collapsed as a sheet when its mean length in the coarsened
@@ -108,8 +122,10 @@ def coarsen(mesh, *, levels: int = 1, cf: float = 2.0, beta: float | None = None
             seed: int = 0, progress=None, **extra) -> CoarsenResult:
     """Coarsen ``mesh`` into ``levels`` successively coarser meshes.
 
-    Parameters (keyword-only)
-    -------------------------
+    Parameters
+    ----------
+    mesh : HybridMesh, a 2D / 3D volume mesh or a graphics surface (2D cells
+        in 3D, coarsened by :mod:`metriccoarsen.surface`).
     levels : number of coarse levels (>= 1).
     cf : metric coarsening factor C_cf (> 1; default 2).
     beta : spacing factor of the isotropic criterion (default sqrt(2) in 2D, sqrt(3) in 3D).
@@ -122,13 +138,23 @@ def coarsen(mesh, *, levels: int = 1, cf: float = 2.0, beta: float | None = None
     min_quality : floor of the new cells' scaled Jacobian relative to the old.
     seed : seed of the deterministic tie-breaking hash.
     progress : optional callable(fraction) or None; a tqdm bar is shown by the CLI.
+    **extra : surfaces only, the other options of
+        :func:`metriccoarsen.surface.coarsen_surface`.
 
-    The input is never modified. Returns a :class:`CoarsenResult`.
+    All options are keyword-only. The input is never modified.
+
+    Returns
+    -------
+    CoarsenResult
+        ``meshes`` level 1 .. n (n <= ``levels``: a volume level that removes
+        less than ``min_removed_fraction`` of its points is the last),
+        per level ``point_parent`` (n_coarse,) int64 and ``fine_to_coarse``
+        (n_fine,) int64, the reports and the input's ``info``.
     """
-    from .report import mesh_info
-
     if mesh.is_surface:  # surface mode (graphics): metriccoarsen.surface
-        return _coarsen_surface(mesh, levels=levels, target_ratio=target_ratio, smooth=smooth, extra=extra)
+        meshes, reports, parents, f2cs = surface_levels.coarsen_levels(
+            mesh, levels=levels, target_ratio=target_ratio, smooth=smooth, options=extra)
+        return CoarsenResult(meshes, reports, parents, f2cs, mesh_info(mesh))
     if extra:
         raise ParameterError(f"unknown option(s): {', '.join(sorted(extra))}")
     opts = CoarsenOptions(levels=levels, cf=cf, beta=beta, aniso_threshold=aniso_threshold, smooth=smooth,
@@ -170,64 +196,64 @@ def coarsen(mesh, *, levels: int = 1, cf: float = 2.0, beta: float | None = None
     return CoarsenResult(meshes, reports, parents, f2cs, input_info)
 
 
-def _coarsen_surface(mesh, *, levels, target_ratio, smooth, extra):
-    from ..surface import coarsen_surface_mesh
+@dataclass
+class _Level:
+    """What the stages of one level share.
 
-    meshes, reports, parents, f2cs = [], [], [], []
-    cur = mesh
-    from .report import mesh_info
+    Fixed for the level: its input ``mesh`` (N0 points), ``opts``,
+    ``orientation``, the input's analysis ``a`` and the per-input-point arrays
+    ``aniso`` (N0,) bool, ``layer`` (N0,) int (the structured layers, -1
+    none), ``protect`` (N0,) bool corner points, ``hdir`` (N0, d) float64
+    smallest-size directions; ``beta`` the spacing factor and ``min_points``
+    the floor of the target ratio. Updated by :meth:`collapse`: the current
+    mesh ``cur``, ``f2c`` (N0,) int64 the current point of each input point,
+    ``pp`` (n_cur,) int64 the input point of each current point, and
+    ``stages`` the accepted collapses per stage name.
+    """
 
-    for _ in range(levels):
-        t0 = time.perf_counter()
-        out, rep, f2c, pp = coarsen_surface_mesh(cur, target_ratio=0.5 if target_ratio is None else target_ratio,
-                                                 smooth_iter=smooth, **extra)
-        rep = dict(rep)
-        rep.setdefault("time_s", round(time.perf_counter() - t0, 4))
-        for k, v in _surface_level_keys(cur, out, pp).items():
-            rep.setdefault(k, v)
-        meshes.append(out)
-        reports.append(rep)
-        parents.append(pp)
-        f2cs.append(f2c)
-        cur = out
-    return CoarsenResult(meshes, reports, parents, f2cs, mesh_info(mesh))
+    mesh: object
+    opts: CoarsenOptions
+    orientation: float
+    a: object
+    aniso: np.ndarray
+    layer: np.ndarray
+    protect: np.ndarray
+    hdir: np.ndarray
+    beta: float
+    min_points: int
+    cur: object
+    f2c: np.ndarray
+    pp: np.ndarray
+    stages: dict = field(default_factory=dict)
 
+    def at(self, x: np.ndarray) -> np.ndarray:
+        """A per-point array of the input at the current points (``x[pp]``)."""
+        return x[self.pp]
 
-def _surface_level_keys(fine, coarse, pp) -> dict:
-    """The contract's level keys for a surface level: no layers or anisotropy
-    classes on a graphics surface; the lost "volume" is the change of the
-    enclosed volume (closed surfaces, divergence theorem) or of the area (open
-    ones); boundary figures count border points."""
+    def collapse(self, cands, name: str, protect: np.ndarray, *, min_quality: float):
+        """Collapse ``cands`` on the current mesh and carry the maps through.
 
-    def border(m):
-        e = np.concatenate([np.sort(b.data[:, np.c_[np.arange(b.data.shape[1]), np.roll(np.arange(b.data.shape[1]), -1)]]
-                                    .reshape(-1, 2), axis=1) for b in m.cells if len(b)])
-        u, cnt = np.unique(e[:, 0] * m.n_points + e[:, 1], return_counts=True)
-        pts = np.zeros(m.n_points, bool)
-        b1 = u[cnt == 1]
-        pts[b1 // m.n_points] = True
-        pts[b1 % m.n_points] = True
-        return pts
+        With ``target_ratio`` the candidates are first capped (whole groups,
+        highest priority first) so the level never goes below ``min_points``.
+        Records the accepted count under ``name``.
 
-    def enclosed(m):
-        vol = 0.0
-        for b in m.cells:
-            p = m.points[b.data]
-            c = p.mean(axis=1, keepdims=True)
-            vol += float((np.cross(p - c, np.roll(p, -1, axis=1) - c).sum(axis=1) * c[:, 0]).sum()) / 6.0
-        return abs(vol)
-
-    bf = border(fine)
-    removed = np.ones(fine.n_points, bool)
-    removed[pp] = False
-    if bf.any():
-        vf, vc = total_measure(fine), total_measure(coarse)
-    else:
-        vf, vc = enclosed(fine), enclosed(coarse)
-    return {"anisotropic_points": 0, "layers": 0, "classes": [],
-            "lost_volume": abs(vf - vc) / vf if vf > 0 else 0.0,
-            "boundary_points_removed": int((removed & bf).sum()),
-            "max_boundary_points_removable": int(bf.sum()) // 2}
+        Returns
+        -------
+        res : the :func:`metriccoarsen.volume.collapse.collapse` result, or
+            None when no candidate is left.
+        cands : the candidates passed (after the cap).
+        """
+        if self.opts.target_ratio is not None:
+            cands = _cap(cands, self.cur.n_points, self.min_points)
+        if len(cands) == 0:
+            self.stages[name] = 0
+            return None, cands
+        res = collapse(self.cur, cands.remove, cands.keep, group=cands.group, priority=cands.priority,
+                       protect=protect, min_quality=min_quality, orientation=self.orientation)
+        self.stages[name] = int(np.asarray(res.accepted).sum())
+        self.f2c, self.pp = _compose(self.f2c, self.pp, res.fine_to_coarse, res.point_parent)
+        self.cur = res.mesh
+        return res, cands
 
 
 def _compose(f2c_a, pp_a, f2c_b, pp_b):
@@ -236,21 +262,46 @@ def _compose(f2c_a, pp_a, f2c_b, pp_b):
 
 
 def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=None, classes_only: bool = False):
-    """One level; returns (coarse, fine_to_coarse, point_parent, report, analysis).
+    """One level of the hierarchy (the stages of the module docstring).
 
-    ``analysis`` is the coarse mesh's analysis (the next level's input); with
-    ``classes_only`` (the last level: no next level) only the coarse mesh's
-    anisotropy classes are computed for the report
-    (:func:`metriccoarsen.volume.analysis.point_classes`, the same values) and the
-    returned analysis is None.
+    Parameters
+    ----------
+    mesh : HybridMesh, the level's input (N0 points, a volume mesh).
+    opts : CoarsenOptions.
+    orientation : +1 / -1, the sign of the input's cells (1 in 3D).
+    analysis : the :class:`metriccoarsen.volume.analysis.Analysis` of
+        ``mesh`` when known (the previous level's), else computed.
+    classes_only : the last level (no next level): only the coarse mesh's
+        anisotropy classes are computed for the report
+        (:func:`metriccoarsen.volume.analysis.point_classes`, the same values).
+
+    Returns
+    -------
+    coarse : HybridMesh (n points).
+    fine_to_coarse : (N0,) int64 coarse point of each input point.
+    point_parent : (n,) int64 input point of each coarse point.
+    report : dict, the level's report (``info`` keys, :func:`level_report`, ``stages``).
+    analysis : the coarse mesh's Analysis (the next level's input), or None
+        with ``classes_only``.
     """
-    from .analysis import analyse, point_classes
-    from .collapse import collapse
-    from . import selection as S
-    from . import sheets as SH
-    from .report import mesh_info
-    from .smoothing import smooth as smooth_mesh
+    lv = _start_level(mesh, opts, orientation, analysis)
+    if not opts.isotropic:
+        _layer_chords(lv)
+    done_layer = _done_layers(lv)
+    _sheets(lv, done_layer)
+    if not opts.isotropic:
+        _aligned_pieces(lv, done_layer)
+        _anisotropic_points(lv, done_layer)
+    _isotropic_points(lv)
+    if opts.smooth > 0:
+        _smooth_free_points(lv)
+    report, coarse_analysis = _level_result(lv, classes_only)
+    return lv.cur, lv.f2c, lv.pp, report, coarse_analysis
 
+
+def _start_level(mesh, opts, orientation, analysis) -> _Level:
+    """1. The input's analysis (given or computed), its structured layers (none
+    with ``isotropic``, which also drops the anisotropy) and corner points."""
     a = analysis if analysis is not None else analyse(
         mesh, cf=opts.cf, hshock=opts.hshock, aniso_threshold=opts.aniso_threshold)
     n0 = mesh.n_points
@@ -260,217 +311,198 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
         aniso[:] = False
         layer[:] = -1
     else:
-        layer = S.structured_layers(mesh, layer, wake=np.asarray(a.wake_layer, bool))
-    protect0 = S.corner_points(mesh, turning_angle=opts.turning_angle, feature_angle=opts.feature_angle)
-    hdir0 = a.directions[:, :, 0]  # smallest-size direction (column 0: ascending sizes)
+        layer = selection.structured_layers(mesh, layer, wake=np.asarray(a.wake_layer, bool))
+    protect = selection.corner_points(mesh, turning_angle=opts.turning_angle, feature_angle=opts.feature_angle)
+    hdir = np.ascontiguousarray(a.directions[:, :, 0], dtype=np.float64)  # column 0: ascending sizes
     beta = opts.beta if opts.beta is not None else (math.sqrt(2.0) if mesh.dim == 2 else math.sqrt(3.0))
-
-    cur = mesh
-    f2c = np.arange(n0, dtype=np.int64)
-    pp = np.arange(n0, dtype=np.int64)
-    stage_counts = {}
-
-    used = [None]  # the candidates the last run() passed to collapse (after the cap)
     min_points = int(math.ceil(opts.target_ratio * n0)) if opts.target_ratio is not None else 0
+    return _Level(mesh=mesh, opts=opts, orientation=orientation, a=a, aniso=aniso, layer=layer, protect=protect,
+                  hdir=hdir, beta=beta, min_points=min_points, cur=mesh,
+                  f2c=np.arange(n0, dtype=np.int64), pp=np.arange(n0, dtype=np.int64))
 
-    def run(cands, name, protect, min_quality=opts.min_quality):
-        nonlocal cur, f2c, pp
-        if opts.target_ratio is not None:
-            # --target-ratio caps the reduction of the level: never propose more
-            # removals than the points above target_ratio * n_input
-            cands = _cap(cands, cur.n_points, min_points)
-        used[0] = cands
-        if len(cands) == 0:
-            stage_counts[name] = 0
-            return None
-        res = collapse(cur, cands.remove, cands.keep, group=cands.group, priority=cands.priority,
-                       protect=protect, min_quality=min_quality, orientation=orientation)
-        stage_counts[name] = int(np.asarray(res.accepted).sum())
-        f2c, pp = _compose(f2c, pp, res.fine_to_coarse, res.point_parent)
-        cur = res.mesh
-        return res
 
-    # per-point arrays of the current mesh, through pp (index into the level's input)
-    def cur_arr(x):
-        return x[pp]
+def _layer_chords(lv: _Level) -> None:
+    """2. Chords / sheets of the layered regions (boundary layer and wake).
 
-    # 1. chords / sheets of the layered regions (boundary layer and wake)
-    if not opts.isotropic and (layer > 0).any():
-        # (refused chords are not retried as single collapses: those turn the
-        # layer's quads into triangles and hexahedra into pyramids; whatever
-        # structured part they leave is taken by the sheet stage below)
-        c = S.chord_candidates(cur, cur_arr(layer), cur_arr(hdir0), anisotropic=cur_arr(aniso))
-        c = S.prune_candidates(cur, c, orientation=orientation, min_quality=0.0)
-        # inside a boundary layer cells are thin by design: a chord is held
-        # to validity (no inverted cell, conforming, boundary kept), not to
-        # the Euclidean quality floor, which every stretched cell fails
-        run(c, "chords", cur_arr(protect0), min_quality=0.0)
+    Refused chords are not retried as single collapses: those turn the
+    layer's quads into triangles and hexahedra into pyramids; whatever
+    structured part they leave is taken by the sheet stage. Inside a boundary
+    layer cells are thin by design: a chord is held to validity (no inverted
+    cell, conforming, boundary kept), not to the Euclidean quality floor,
+    which every stretched cell fails.
+    """
+    if not (lv.layer > 0).any():
+        return
+    c = selection.chord_candidates(lv.cur, lv.at(lv.layer), lv.at(lv.hdir), anisotropic=lv.at(lv.aniso))
+    c = selection.prune_candidates(lv.cur, c, orientation=lv.orientation, min_quality=0.0)
+    lv.collapse(c, "chords", lv.at(lv.protect), min_quality=0.0)
 
-    # layered points next to a merged row are done for this level (their thin
-    # direction was coarsened); the others (layers the chords could not take,
-    # e.g. a trailing-edge fan whose rings run along the wake) fall to the
-    # sheet and anisotropic stages below
-    layered0 = layer > 0
-    e0 = T.edges(mesh)
+
+def _done_layers(lv: _Level) -> np.ndarray:
+    """(N0,) int: the layer index of the layered input points next to a
+    merged row, -1 elsewhere.
+
+    Those points are done for this level (their thin direction was
+    coarsened); the other layered points (layers the chords could not take,
+    e.g. a trailing-edge fan whose rings run along the wake) fall to the
+    sheet and anisotropic stages.
+    """
+    n0 = lv.mesh.n_points
+    e0 = T.edges(lv.mesh)
     removed0 = np.ones(n0, bool)
-    removed0[pp] = False
+    removed0[lv.pp] = False
     near = removed0.copy()
     near[e0[removed0[e0[:, 0]], 1]] = True
     near[e0[removed0[e0[:, 1]], 0]] = True
-    done0 = layered0 & near
-    todo_layer = np.where(done0, layer, -1)  # layer index of points still to be handled by layers
+    done0 = (lv.layer > 0) & near
+    return np.where(done0, lv.layer, -1)
 
-    # 2. structured parts outside the done layers: whole sheets (3D) / chords
-    # (2D) whose edges are short in the coarsened metric (the spacing
-    # criterion, applied to an edge class at a time). This removes every other
-    # z-layer of an extruded mesh whose thinnest size is z (the paper's Tables
-    # 9 and 13), every other column of an extruded triangle mesh, and every
-    # other sheet of an isotropic hex block, keeping cell types. Edges of the
-    # done layers along their thin direction are left out, so a boundary layer
-    # is not semi-coarsened twice in one level. One direction family per pass.
-    hdir0c = np.ascontiguousarray(hdir0, dtype=np.float64)  # (N0, d)
-    done0c = np.ascontiguousarray(todo_layer > 0)  # (N0,) points of the done layers
-    for sweep in range(2 * mesh.dim):
-        e = T.edges(cur)
-        # edges along the thin direction of a done end are left out; the
-        # unit edge vectors only for the edges with a done end (compiled,
-        # the numpy form in _thin_edge_mask_numpy)
-        mask = _hierarchy_jit.thin_edge_mask(e, cur.points, pp, hdir0c, done0c, 0.7)
-        c = SH.sheet_candidates(cur, active=None, metric=cur_arr(a.coarse_metric), max_length=SHEET_MAX_LENGTH,
-                                seed=opts.seed + sweep, protect=SH.sheet_protect(cur), edge_mask=mask)
-        c = _drop_lone_hex_edges(cur, c)
-        res = run(c, f"sheets{sweep}", SH.sheet_protect(cur), min_quality=0.0 if not opts.isotropic else opts.min_quality)
+
+def _sheets(lv: _Level, done_layer: np.ndarray) -> None:
+    """3. Structured parts outside the done layers: whole sheets (3D) / chords
+    (2D) whose edges are short in the coarsened metric.
+
+    The spacing criterion applied to an edge class at a time. This removes
+    every other z-layer of an extruded mesh whose thinnest size is z (the
+    paper's Tables 9 and 13), every other column of an extruded triangle
+    mesh, and every other sheet of an isotropic hex block, keeping cell
+    types. Edges along the thin direction of a done end are left out, so a
+    boundary layer is not semi-coarsened twice in one level (compiled mask,
+    the unit edge vectors only for the edges with a done end). One direction
+    family per sweep, until a sweep accepts nothing.
+    """
+    done = np.ascontiguousarray(done_layer > 0)  # (N0,) points of the done layers
+    min_quality = lv.opts.min_quality if lv.opts.isotropic else 0.0
+    for sweep in range(2 * lv.mesh.dim):
+        e = T.edges(lv.cur)
+        mask = _hierarchy_jit.thin_edge_mask(e, lv.cur.points, lv.pp, lv.hdir, done, 0.7)
+        c = sheets.sheet_candidates(lv.cur, active=None, metric=lv.at(lv.a.coarse_metric),
+                                    max_length=SHEET_MAX_LENGTH, seed=lv.opts.seed + sweep,
+                                    protect=sheets.sheet_protect(lv.cur), edge_mask=mask)
+        c = _drop_lone_hex_edges(lv.cur, c)
+        res, _ = lv.collapse(c, f"sheets{sweep}", sheets.sheet_protect(lv.cur), min_quality=min_quality)
         if res is None or not np.asarray(res.accepted).any():
             break
 
-    # 2b. partial sheets along the thin direction: where a sheet crosses both
-    # regions whose thin direction it follows and regions where it does not
-    # (an extruded mesh whose z spacing is the thinnest size only far from the
-    # wall), the piece along the thin direction goes on its own; the cells on
-    # its rim become pyramids / tetrahedra through the transition table
-    if not opts.isotropic:
-        cmetric0 = np.ascontiguousarray(a.coarse_metric, dtype=np.float64)
-        for sweep in range(2):
-            e = T.edges(cur)
-            an = cur_arr(aniso) & (cur_arr(todo_layer) <= 0)
-            if not an.any():
-                break
-            # short edges between free anisotropic points along both ends'
-            # thin direction; lengths and vectors only for the edges between
-            # two such points (compiled, the numpy form in
-            # _aligned_edge_mask_numpy)
-            mask = _hierarchy_jit.aligned_edge_mask(e, cur.points, pp, hdir0c, an, cmetric0, SHEET_MAX_LENGTH, 0.8)
-            if not mask.any():
-                break
-            c = SH.sheet_candidates(cur, active=None, metric=cur_arr(a.coarse_metric), seed=opts.seed + 11 + sweep,
-                                    protect=SH.sheet_protect(cur), edge_mask=mask)
-            c = _drop_lone_hex_edges(cur, c)
-            res = run(c, f"aligned_pieces{sweep}", SH.sheet_protect(cur), min_quality=0.0)
-            if res is None or not np.asarray(res.accepted).any():
-                break
 
-    # 3. unstructured anisotropic points outside the layers: single collapses
-    # along their smallest size
-    if not opts.isotropic:
-        act = cur_arr(aniso) & (cur_arr(todo_layer) <= 0) & ~_structured_only(cur)
-        if act.any():
-            e = T.edges(cur)
-            Mc = cur_arr(a.coarse_metric)
-            conf, L = S.spacing_conflicts(cur, Mc, beta=beta, e=e)
-            conf &= S.aligned_conflicts(cur, cur_arr(hdir0), e=e)
-            pr = S.hash_priority(cur.n_points, opts.seed)
-            c = S.mis_candidates(cur, conflict=conf, length=L, active=act, protect=cur_arr(protect0),
+def _aligned_pieces(lv: _Level, done_layer: np.ndarray) -> None:
+    """3b. Partial sheets along the thin direction.
+
+    Where a sheet crosses both regions whose thin direction it follows and
+    regions where it does not (an extruded mesh whose z spacing is the
+    thinnest size only far from the wall), the piece along the thin
+    direction goes on its own: short edges between free anisotropic points
+    along both ends' thin direction (compiled mask, lengths and vectors only
+    for the edges between two such points). The cells on its rim become
+    pyramids / tetrahedra through the transition table.
+    """
+    metric = np.ascontiguousarray(lv.a.coarse_metric, dtype=np.float64)
+    for sweep in range(2):
+        e = T.edges(lv.cur)
+        an = lv.at(lv.aniso) & (lv.at(done_layer) <= 0)
+        if not an.any():
+            break
+        mask = _hierarchy_jit.aligned_edge_mask(e, lv.cur.points, lv.pp, lv.hdir, an, metric, SHEET_MAX_LENGTH, 0.8)
+        if not mask.any():
+            break
+        c = sheets.sheet_candidates(lv.cur, active=None, metric=lv.at(lv.a.coarse_metric),
+                                    seed=lv.opts.seed + 11 + sweep, protect=sheets.sheet_protect(lv.cur),
+                                    edge_mask=mask)
+        c = _drop_lone_hex_edges(lv.cur, c)
+        res, _ = lv.collapse(c, f"aligned_pieces{sweep}", sheets.sheet_protect(lv.cur), min_quality=0.0)
+        if res is None or not np.asarray(res.accepted).any():
+            break
+
+
+def _anisotropic_points(lv: _Level, done_layer: np.ndarray) -> None:
+    """4. Unstructured anisotropic points outside the done layers: single
+    collapses along their smallest size (spacing conflicts aligned with it)."""
+    cur = lv.cur
+    act = lv.at(lv.aniso) & (lv.at(done_layer) <= 0) & ~_structured_only(cur)
+    if not act.any():
+        return
+    e = T.edges(cur)
+    conf, L = selection.spacing_conflicts(cur, lv.at(lv.a.coarse_metric), beta=lv.beta, e=e)
+    conf &= selection.aligned_conflicts(cur, lv.at(lv.hdir), e=e)
+    pr = selection.hash_priority(cur.n_points, lv.opts.seed)
+    c = selection.mis_candidates(cur, conflict=conf, length=L, active=act, protect=lv.at(lv.protect),
                                  priority=pr, kind=1, e=e)
-            run(c, "anisotropic", cur_arr(protect0))
+    lv.collapse(c, "anisotropic", lv.at(lv.protect), min_quality=lv.opts.min_quality)
 
-    # 4. unstructured isotropic points: spacing criterion, maximal independent set. The
-    # set is chosen once; the collapses the validity checks refused get up to
-    # two more tries on the updated mesh (nearest, then second-nearest kept
-    # neighbour), with the kept set frozen so no extra points go.
-    act = ~cur_arr(aniso) & (cur_arr(layer) <= 0) & ~_structured_only(cur)
-    if act.any():
-        e = T.edges(cur)
-        Mc = cur_arr(a.coarse_metric)
-        conf, L = S.spacing_conflicts(cur, Mc, beta=beta, e=e)
-        prot = cur_arr(protect0)
-        pr = S.hash_priority(cur.n_points, opts.seed) + 2.0 * prot + 1.0 * T.boundary_points(cur)
-        c = S.mis_candidates(cur, conflict=conf, length=L, active=act, protect=prot, priority=pr, kind=2, e=e)
-        kept = act.copy()
-        kept[c.remove] = False
-        res = run(c, "isotropic", prot)
-        c = used[0]
-        kept = act.copy()
-        kept[c.remove] = False
-        for rank in (0, 1):
-            if res is None or np.asarray(res.accepted).all():
-                break
-            left = res.fine_to_coarse[c.remove[~np.asarray(res.accepted)]]
-            kept = _moved_mask(kept, res.fine_to_coarse, cur.n_points)
-            todo = np.zeros(cur.n_points, bool)
-            todo[left] = True
-            e = T.edges(cur)
-            Mc = cur_arr(a.coarse_metric)
-            conf, L = S.spacing_conflicts(cur, Mc, beta=beta, e=e)
-            rem, tgt = S.nearest_target(todo, kept, e[conf], L[conf], rank=rank)
-            # boundary points only along their boundary edges
-            bnd = T.boundary_points(cur)
-            be = S.boundary_edge_mask(cur, e)
-            okb = ~bnd[rem] | _is_boundary_edge(rem, tgt, e[be], cur.n_points)
-            rem, tgt = rem[okb], tgt[okb]
-            c = S.Candidates(rem, tgt, np.arange(len(rem), dtype=np.int64), np.ones(len(rem)),
-                             np.full(len(rem), 2, np.int8))
-            res = run(c, f"isotropic_retry{rank}", cur_arr(protect0))
 
-    # 5. smoothing of free interior points
-    if opts.smooth > 0:
-        # only points of the unstructured part move (all their cells triangles or
-        # tetrahedra): structured rows and extruded layers keep their planes
-        free = ~cur_arr(aniso) & (cur_arr(layer) <= 0) & ~cur_arr(protect0) & _simplex_only(cur)
-        cur, _ = smooth_mesh(cur, free=free, passes=opts.smooth, metric=cur_arr(a.coarse_metric),
-                             orientation=orientation)
+def _isotropic_points(lv: _Level) -> None:
+    """5. Unstructured isotropic points: spacing criterion, maximal independent set.
 
-    rep = mesh_info(cur, orientation=orientation)
+    The set is chosen once; the collapses the validity checks refused get up
+    to two more tries on the updated mesh (nearest, then second-nearest kept
+    neighbour), with the kept set frozen so no extra points go.
+    """
+    cur = lv.cur
+    act = ~lv.at(lv.aniso) & (lv.at(lv.layer) <= 0) & ~_structured_only(cur)
+    if not act.any():
+        return
+    e = T.edges(cur)
+    conf, L = selection.spacing_conflicts(cur, lv.at(lv.a.coarse_metric), beta=lv.beta, e=e)
+    prot = lv.at(lv.protect)
+    pr = selection.hash_priority(cur.n_points, lv.opts.seed) + 2.0 * prot + 1.0 * T.boundary_points(cur)
+    c = selection.mis_candidates(cur, conflict=conf, length=L, active=act, protect=prot, priority=pr, kind=2, e=e)
+    res, c = lv.collapse(c, "isotropic", prot, min_quality=lv.opts.min_quality)
+    kept = act.copy()
+    kept[c.remove] = False
+    for rank in (0, 1):
+        if res is None or np.asarray(res.accepted).all():
+            break
+        refused = res.fine_to_coarse[c.remove[~np.asarray(res.accepted)]]
+        kept = _moved_mask(kept, res.fine_to_coarse, lv.cur.n_points)
+        c = _retry_candidates(lv, refused, kept, rank)
+        res, c = lv.collapse(c, f"isotropic_retry{rank}", lv.at(lv.protect), min_quality=lv.opts.min_quality)
+
+
+def _retry_candidates(lv: _Level, refused: np.ndarray, kept: np.ndarray, rank: int):
+    """The refused points (current ids) towards their ``rank``-th nearest
+    ``kept`` conflict neighbour; boundary points only along their boundary
+    edges. One group per candidate."""
+    cur = lv.cur
+    todo = np.zeros(cur.n_points, bool)
+    todo[refused] = True
+    e = T.edges(cur)
+    conf, L = selection.spacing_conflicts(cur, lv.at(lv.a.coarse_metric), beta=lv.beta, e=e)
+    rem, tgt = selection.nearest_target(todo, kept, e[conf], L[conf], rank=rank)
+    bnd = T.boundary_points(cur)
+    be = selection.boundary_edge_mask(cur, e)
+    okb = ~bnd[rem] | _is_boundary_edge(rem, tgt, e[be], cur.n_points)
+    rem, tgt = rem[okb], tgt[okb]
+    return selection.Candidates(rem, tgt, np.arange(len(rem), dtype=np.int64), np.ones(len(rem)),
+                                np.full(len(rem), 2, np.int8))
+
+
+def _smooth_free_points(lv: _Level) -> None:
+    """6. Smoothing of the free interior points: only points of the
+    unstructured part move (all their cells triangles or tetrahedra), so
+    structured rows and extruded layers keep their planes."""
+    free = ~lv.at(lv.aniso) & (lv.at(lv.layer) <= 0) & ~lv.at(lv.protect) & _simplex_only(lv.cur)
+    lv.cur, _ = smooth_mesh(lv.cur, free=free, passes=lv.opts.smooth, metric=lv.at(lv.a.coarse_metric),
+                            orientation=lv.orientation)
+
+
+def _level_result(lv: _Level, classes_only: bool):
+    """7. The level's report and the coarse mesh's analysis (None with
+    ``classes_only``: only its classes, for the report)."""
+    opts = lv.opts
+    rep = mesh_info(lv.cur, orientation=lv.orientation)
     if classes_only:
-        ccls, _ = point_classes(cur, hshock=opts.hshock, aniso_threshold=opts.aniso_threshold,
-                                class_edges=a.class_edges)
-        ac = None
+        ccls, _ = point_classes(lv.cur, hshock=opts.hshock, aniso_threshold=opts.aniso_threshold,
+                                class_edges=lv.a.class_edges)
+        coarse_analysis = None
         coarse_classes = SimpleNamespace(aniso_class=ccls)
     else:
-        ac = analyse(cur, cf=opts.cf, hshock=opts.hshock, aniso_threshold=opts.aniso_threshold,
-                     class_edges=a.class_edges)
-        coarse_classes = ac
-    rep.update(level_report(mesh, cur, a, f2c, pp, orientation=orientation, protect=protect0,
+        coarse_analysis = analyse(lv.cur, cf=opts.cf, hshock=opts.hshock, aniso_threshold=opts.aniso_threshold,
+                                  class_edges=lv.a.class_edges)
+        coarse_classes = coarse_analysis
+    rep.update(level_report(lv.mesh, lv.cur, lv.a, lv.f2c, lv.pp, orientation=lv.orientation, protect=lv.protect,
                             coarse_analysis=coarse_classes))
-    rep["stages"] = stage_counts
-    return cur, f2c, pp, rep, ac
-
-
-def _thin_edge_mask_numpy(cur, e, hd, dn):
-    """Reference form of :func:`metriccoarsen.volume._akernels.thin_edge_mask`: e
-    (E, 2) edges of ``cur``, hd (N, d) thin directions and dn (N,) bool done
-    points of the current points -> (E,) bool."""
-    d = hd.shape[1]
-    v = (cur.points[e[:, 1]] - cur.points[e[:, 0]])[:, :d]
-    v /= np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-300)
-    mask = np.ones(len(e), bool)
-    for j in (0, 1):
-        mask &= ~(dn[e[:, j]] & (np.abs((v * hd[e[:, j]]).sum(1)) >= 0.7))
-    return mask
-
-
-def _aligned_edge_mask_numpy(cur, e, hd, an, Mc):
-    """Reference form of :func:`metriccoarsen.volume._akernels.aligned_edge_mask`:
-    hd (N, d), an (N,) bool, Mc (N, d, d) of the current points -> (E,) bool."""
-    from . import selection as S
-
-    d = hd.shape[1]
-    v = (cur.points[e[:, 1]] - cur.points[e[:, 0]])[:, :d]
-    v /= np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-300)
-    L = S.metric_edge_length(cur.points, Mc, e)
-    mask = L < SHEET_MAX_LENGTH
-    for j in (0, 1):
-        mask &= an[e[:, j]] & (np.abs((v * hd[e[:, j]]).sum(1)) >= 0.8)
-    return mask
+    rep["stages"] = lv.stages
+    return rep, coarse_analysis
 
 
 def _drop_lone_hex_edges(mesh, c):
@@ -480,9 +512,6 @@ def _drop_lone_hex_edges(mesh, c):
     hexes = [b.data for b in mesh.cells if b.type == "hexahedron" and len(b)]
     if not hexes or len(c) == 0:
         return c
-    from ..model import cells as C
-    from . import selection as S
-
     n = mesh.n_points
     size = np.bincount(c.group)
     lone = np.flatnonzero(size[c.group] == 1)
@@ -499,7 +528,7 @@ def _drop_lone_hex_edges(mesh, c):
     if not bad.any():
         return c
     k = ~bad
-    return S.Candidates(c.remove[k], c.keep[k], c.group[k], c.priority[k], c.kind[k])
+    return selection.Candidates(c.remove[k], c.keep[k], c.group[k], c.priority[k], c.kind[k])
 
 
 def _structured_only(mesh) -> np.ndarray:
@@ -551,15 +580,28 @@ def _cap(c, n_points, min_points):
     return type(c)(c.remove[sel], c.keep[sel], c.group[sel], c.priority[sel], c.kind[sel])
 
 
-def total_measure(mesh) -> float:
-    """Sum of the cells' absolute areas / volumes (block by block; once per mesh
-    object, shared with ``geometry.mesh_orientation``)."""
-    return float(sum(a for _, a in G.block_measure_sums(mesh)))
-
-
 def level_report(fine, coarse, a, f2c, pp, *, orientation, protect, coarse_analysis) -> dict:
     """The level keys of the report besides ``info``'s: anisotropic points,
-    layers, the classes table (paper Table 2), lost volume, boundary figures."""
+    layers, the classes table (paper Table 2), lost volume, boundary figures.
+
+    Parameters
+    ----------
+    fine, coarse : HybridMesh, the level's input (N points) and output.
+    a : Analysis of ``fine``.
+    f2c : (N,) int64 coarse point of each fine point.
+    pp : (n_coarse,) int64 fine point of each coarse point.
+    orientation : +1 / -1 (1 in 3D).
+    protect : (N,) bool corner points of ``fine`` (never removed).
+    coarse_analysis : an object with ``aniso_class`` (n_coarse,) int, the
+        coarse points' classes binned with ``a.class_edges``.
+
+    Returns
+    -------
+    dict with ``max_lost_volume``, ``anisotropic_points``, ``layers``,
+    ``classes`` (one dict per class), ``lost_volume``,
+    ``boundary_points_removed``, ``max_boundary_points_removable`` and
+    ``points_removed``.
+    """
     n_fine = fine.n_points
     removed = np.ones(n_fine, bool)
     removed[pp] = False
@@ -579,8 +621,8 @@ def level_report(fine, coarse, a, f2c, pp, *, orientation, protect, coarse_analy
         inflow = sum(fine_n[j] - rem_n[j] - coarse_n[j] for j in range(i + 1, ncls))
         table.append({"class": f"C{k}", "fine": fine_n[i], "removed": rem_n[i], "coarse": coarse_n[i],
                       "max_allowed": fine_n[i] - rem_n[i] + max(inflow, 0)})
-    vf = total_measure(fine)
-    vc = total_measure(coarse)
+    vf = G.total_measure(fine)
+    vc = G.total_measure(coarse)
     bnd = np.asarray(T.point_zones(fine).sum(axis=1)).ravel() > 0
     n_b = int(bnd.sum())
     apex = int((protect & bnd).sum())
@@ -604,7 +646,17 @@ def boundary_point_lost_measure(mesh, mask) -> np.ndarray:
     (paper, ``lostAppexesVol``): 2D, the triangle (previous, point, next) along
     its boundary curve; 3D, the cone between the point and its flattened
     umbrella of boundary faces, ``|sum_f (p - c) . n_f A_f| / 3`` with ``c`` the
-    mean of the umbrella's other nodes. 0 elsewhere."""
+    mean of the umbrella's other nodes. 0 elsewhere.
+
+    Parameters
+    ----------
+    mesh : HybridMesh (N points).
+    mask : (N,) bool, the boundary points to measure.
+
+    Returns
+    -------
+    (N,) float64.
+    """
     n = mesh.n_points
     out = np.zeros(n)
     if mesh.dim == 2:

@@ -313,8 +313,8 @@ def wall_seeds(mesh, sizes, V, aniso, *, walls=None, normal_cos=0.5, min_fractio
         cand = on & aniso & (cmax < normal_cos)
         if not cand.any():
             continue
-        G = sp.coo_matrix((np.ones(len(fe)), (fe[:, 0], fe[:, 1])), shape=(n, n))
-        ncomp, lab = csgraph.connected_components(G, directed=False)
+        graph = sp.coo_matrix((np.ones(len(fe)), (fe[:, 0], fe[:, 1])), shape=(n, n))
+        ncomp, lab = csgraph.connected_components(graph, directed=False)
         lab_on = lab[on]
         tot = np.bincount(lab_on, minlength=ncomp)
         good = np.bincount(lab[cand], minlength=ncomp)
@@ -383,8 +383,8 @@ def layer_points(mesh, sizes, directions, anisotropic, *, walls=None, cos_thresh
             r, c, eid = _rows(A, ids)
             inside = free[c]
             r, c, eid = r[inside], c[inside], eid[inside]
-            G = sp.coo_matrix((np.ones(len(r)), (r, c)), shape=(n, n))
-            ncomp, lab = csgraph.connected_components(G, directed=False)
+            graph = sp.coo_matrix((np.ones(len(r)), (r, c)), shape=(n, n))
+            ncomp, lab = csgraph.connected_components(graph, directed=False)
             size = np.bincount(lab[ids], minlength=ncomp)
             big = free & (size[lab] >= min_wake_points)
             al = _alignment(pts, src, dst, None, sizes, V, eid) > cos_threshold

@@ -65,14 +65,14 @@ def sym_eigh(M: np.ndarray):
     w : (n, d) float64 eigenvalues, ascending.
     V : (n, d, d) float64, ``V[:, :, k]`` the unit eigenvector of ``w[:, k]``.
 
-    2x2 uses a closed form (3x faster than ``np.linalg.eigh`` here), 3x3 a
-    compiled cyclic Jacobi method (:func:`metriccoarsen.volume._akernels.eigh3`:
-    eigenvector signs may differ from LAPACK's).
+    2x2 uses a closed form, 3x3 a compiled cyclic Jacobi method
+    (``_metric_jit.eigh3``: eigenvector signs may differ from LAPACK's),
+    other sizes ``np.linalg.eigh``.
     """
     M = np.asarray(M, dtype=np.float64)
     if M.shape[-1] == 3 and M.ndim == 3:
-        # cyclic Jacobi (numba): ~2.5x faster than LAPACK on 3x3 batches and
-        # accurate to the last bits on the small eigenvalues of thin cells
+        # cyclic Jacobi (numba): one pass over the batch, accurate to the
+        # last bits on the small eigenvalues of thin cells
         return _metric_jit.eigh3(np.ascontiguousarray(M))
     if M.shape[-1] != 2:
         return np.linalg.eigh(M)
@@ -86,7 +86,17 @@ def sym_eigh(M: np.ndarray):
 
 
 def compose(w: np.ndarray, V: np.ndarray) -> np.ndarray:
-    """``V diag(w) V^T`` for a batch: w (n, d), V (n, d, d) -> (n, d, d)."""
+    """``V diag(w) V^T`` for a batch.
+
+    Parameters
+    ----------
+    w : (n, d) float64 eigenvalues.
+    V : (n, d, d) float64, ``V[:, :, k]`` the eigenvector of ``w[:, k]``.
+
+    Returns
+    -------
+    (n, d, d) float64.
+    """
     # one pass per matrix (numba); the same products and sums, in the same
     # order, as the numpy form ``Vw = V * w[:, None, :]``,
     # ``out[:, i, j] = sum_k Vw[:, i, k] * V[:, j, k]``
@@ -114,13 +124,24 @@ def sizes_directions(metric: np.ndarray):
 
 
 def from_sizes(h: np.ndarray, V: np.ndarray) -> np.ndarray:
-    """Metric with sizes h (n, d) along the columns of V (n, d, d)."""
+    """Metric with the sizes ``h`` along the columns of ``V``.
+
+    Parameters
+    ----------
+    h : (n, d) float64 sizes.
+    V : (n, d, d) float64 unit directions as columns, ``V[:, :, k]`` for ``h[:, k]``.
+
+    Returns
+    -------
+    (n, d, d) float64 SPD, ``V diag(h^-2) V^T``.
+    """
     return compose(np.asarray(h, float) ** -2.0, V)
 
 
 # ---------------------------------------------------------------- geometry
 def metric_dim(mesh) -> int:
-    """2 for planar 2D meshes, 3 for volume and surface meshes."""
+    """Dimension d of the metric of ``mesh`` (HybridMesh): 2 for planar 2D
+    meshes, 3 for volume and surface meshes."""
     return 2 if (mesh.dim == 2 and not mesh.is_surface) else 3
 
 
@@ -133,7 +154,7 @@ def _cell_size_tensors(mesh) -> np.ndarray:
     """G_T = M_T^-1 = (sum x_e x_e^T) / C_T per cell: (n_cells, d, d) float64.
 
     Surface cells (triangles / quads of a 3D surface) get the tangent tensor
-    plus the normal direction (:func:`metriccoarsen.volume._akernels.surface_size_tensors`).
+    plus the normal direction (``_metric_jit.surface_size_tensors``).
     """
     d = metric_dim(mesh)
     pts = _coords(mesh)
@@ -167,42 +188,19 @@ def _outer_sum(x: np.ndarray) -> np.ndarray:
     return S
 
 
-def _surface_size_tensor_numpy(b, pts, x) -> np.ndarray:
-    """Size tensor of surface cells: tangent-plane tensor plus the normal
-    direction at the cell's largest tangent size (eigenvalue 1 / h_max^2).
-
-    The reference (numpy) formulation of
-    :func:`metriccoarsen.volume._akernels.surface_size_tensors`, kept for the tests:
-    b a surface cell block, pts (N, 3), x (n, ne, 3) its edge vectors
-    (``_metric_jit.edge_vectors``) -> (n, 3, 3).
-    """
-    p = pts[b.data]
-    if b.type == "triangle":
-        n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    else:  # quad: cross of the diagonals (non-planar quads included)
-        n = np.cross(p[:, 2] - p[:, 0], p[:, 3] - p[:, 1])
-    nn = np.linalg.norm(n, axis=1, keepdims=True)
-    n = n / np.where(nn > 0, nn, 1.0)
-    t1 = x[:, 0] - np.sum(x[:, 0] * n, axis=1, keepdims=True) * n
-    t1 /= np.maximum(np.linalg.norm(t1, axis=1, keepdims=True), 1e-300)
-    t2 = np.cross(n, t1)
-    Tb = np.stack([t1, t2], axis=2)  # (n, 3, 2) tangent basis as columns
-    x2 = np.einsum("nei,nik->nek", x, Tb)  # edges in tangent coordinates
-    G2 = np.einsum("nei,nej->nij", x2, x2) / (x.shape[1] / 2.0)
-    w2, _ = sym_eigh(G2)
-    G = np.einsum("nik,nkl,njl->nij", Tb, G2, Tb) + w2[:, 1, None, None] * n[:, :, None] * n[:, None, :]
-    return G
-
-
 def cell_metric(mesh) -> np.ndarray:
     """Cell metric ``M_T`` of every volume cell (global cell order).
+
+    Parameters
+    ----------
+    mesh : HybridMesh
 
     Returns
     -------
     (n_cells, d, d) float64 SPD; a regular cell of edge h gives ``I / h^2``.
     """
-    G = _cell_size_tensors(mesh)
-    w, V = sym_eigh(G)
+    size_t = _cell_size_tensors(mesh)
+    w, V = sym_eigh(size_t)
     return compose(1.0 / np.maximum(w, _TINY), V)
 
 
@@ -261,19 +259,19 @@ def _point_metric_parts(mesh, *, correct: bool = True, parts: bool = True, cells
     h : (N, d) float64 ascending sizes, ``metric = U diag(h^-2) U^T``.
     U : (N, d, d) float64 unit directions (columns) of ``h``.
     """
-    G = _cell_size_tensors(mesh)
-    n, d = G.shape[0], G.shape[1]
+    size_t = _cell_size_tensors(mesh)
+    n, d = size_t.shape[0], size_t.shape[1]
     if d == 3:
         # one compiled pass per cell (Jacobi eigen, sqrt sizes, M_T^-1/2,
         # M_T) and one per point (weighted means, Jacobi eigen, compose)
-        s, half, cellM = _metric_jit.cell_eigen3(np.ascontiguousarray(G), _TINY, bool(cells))
+        s, half, cellM = _metric_jit.cell_eigen3(np.ascontiguousarray(size_t), _TINY, bool(cells))
         A = _mean_matrix(mesh)
         M, h, U = _metric_jit.point_eigen3(A.indptr, A.indices, A.data, s, half, bool(correct), np.sqrt(_TINY))
         return M, (cellM if cells else None), h, U
     # sym_eigh's closed form (numpy's trigonometry for the angle), then the
-    # clamped sizes s (ascending), M_T^-1/2 = G^1/2 and M_T in one compiled
+    # clamped sizes s (ascending), M_T^-1/2 = G_T^1/2 and M_T in one compiled
     # pass, without the (n, 2, 2) eigenvector array
-    w, y, x = _metric_jit.eig2_parts(np.ascontiguousarray(G))
+    w, y, x = _metric_jit.eig2_parts(np.ascontiguousarray(size_t))
     th = 0.5 * np.arctan2(y, x)
     s, half, cellM = _metric_jit.cell_parts2(w, np.cos(th), np.sin(th), _TINY, bool(cells))
     A = _mean_matrix(mesh)
@@ -294,26 +292,6 @@ def _point_metric_parts(mesh, *, correct: bool = True, parts: bool = True, cells
         if orphan.any():
             U[orphan] = np.eye(d)
     return M, (cellM if cells else None), (h if parts else None), U
-
-
-def _point_metric_parts_numpy(mesh, *, correct: bool = True):
-    """The reference formulation of the 2D :func:`_point_metric_parts`
-    (scipy products and ``sym_eigh``); kept for the tests."""
-    G = _cell_size_tensors(mesh)
-    n, d = G.shape[0], G.shape[1]
-    w, y, x = _metric_jit.eig2_parts(np.ascontiguousarray(G))
-    th = 0.5 * np.arctan2(y, x)
-    s, half, cellM = _metric_jit.cell_parts2(w, np.cos(th), np.sin(th), _TINY)
-    A = _mean_matrix(mesh)
-    Hm = (A @ half.reshape(n, d * d)).reshape(-1, d, d)
-    a, U = sym_eigh(Hm)  # ascending sizes of the averaged tensor
-    orphan = ~(np.asarray(A.sum(axis=1)).ravel() > 0)
-    h = A @ s if correct else a
-    h = np.where(orphan[:, None], 1.0, np.maximum(h, np.sqrt(_TINY)))
-    if orphan.any():
-        U[orphan] = np.eye(d)
-    M = compose(h ** -2.0, U)
-    return M, cellM, h, U
 
 
 # ---------------------------------------------------------------- H-shock
@@ -435,9 +413,17 @@ def coarsen_sizes(h: np.ndarray, cf: float) -> np.ndarray:
 
 
 def coarsen_metric(metric: np.ndarray, *, cf: float = 2.0) -> np.ndarray:
-    """Coarsened metric: :func:`coarsen_sizes` on the sizes, same eigenvectors.
+    """Coarsened metric: :func:`coarsen_sizes` on the sizes, same eigenvectors
+    (the paper's metric coarsening step).
 
-    metric : (n, d, d) SPD -> (n, d, d) SPD.
+    Parameters
+    ----------
+    metric : (n, d, d) float64 SPD.
+    cf : coarsening factor C_cf > 0.
+
+    Returns
+    -------
+    (n, d, d) float64 SPD.
     """
     cf = _check_cf(cf)
     h, V = sizes_directions(metric)

@@ -66,24 +66,6 @@ class Candidates:
         z = np.zeros(0, np.int64)
         return Candidates(z, z, z, np.zeros(0), np.zeros(0, np.int8))
 
-    @staticmethod
-    def concat(parts):
-        parts = [p for p in parts if len(p)]
-        if not parts:
-            return Candidates.empty()
-        off = 0
-        groups = []
-        for p in parts:
-            groups.append(p.group + off)
-            off += int(p.group.max()) + 1 if len(p.group) else 0
-        return Candidates(
-            np.concatenate([p.remove for p in parts]),
-            np.concatenate([p.keep for p in parts]),
-            np.concatenate(groups),
-            np.concatenate([p.priority for p in parts]),
-            np.concatenate([p.kind for p in parts]),
-        )
-
 
 def hash_priority(n: int, seed: int = 0) -> np.ndarray:
     """(n,) float64 in [0, 1): a deterministic pseudo-random priority per index."""
@@ -102,7 +84,7 @@ def metric_edge_length(points: np.ndarray, M: np.ndarray, e: np.ndarray) -> np.n
 
     points (N, g); M (N, d, d); e (E, 2). Surfaces (g = 3, d = 3) and planar
     meshes (g = d) alike. One compiled pass over the edges
-    (:func:`metriccoarsen.volume._akernels.metric_edge_length`), bit for bit the
+    (``_selection_jit.metric_edge_length``), bit for bit the
     numpy form ``0.5 * (sqrt(einsum("ei,eij,ej->e", v, M[a], v)) + ...)``.
     """
     return _selection_jit.metric_edge_length(np.ascontiguousarray(points, dtype=np.float64),
@@ -265,7 +247,7 @@ def chord_candidates(mesh, layer: np.ndarray, h_dir: np.ndarray, *, aligned: flo
     instead of across it. One group per connected piece of each even layer."""
     e = T.edges(mesh)
     # directed edges (a -> b) from an even layer to the layer below, forward
-    # pairs then backward ones (compiled; the numpy form in _chord_pairs_numpy)
+    # pairs then backward ones (compiled; its numpy form in tests/reference/selection.py)
     a, b = _selection_jit.chord_pairs(np.ascontiguousarray(e, dtype=np.int64), np.ascontiguousarray(layer, dtype=np.int64))
     if len(a) == 0:
         return Candidates.empty()
@@ -294,17 +276,6 @@ def chord_candidates(mesh, layer: np.ndarray, h_dir: np.ndarray, *, aligned: flo
     grp = chord_groups(mesh, rem, layer)
     pr = 2.0 + 1.0 / (1.0 + layer[rem].astype(np.float64))  # inner layers first
     return Candidates(rem.astype(np.int64), tgt.astype(np.int64), grp.astype(np.int64), pr, np.zeros(len(rem), np.int8))
-
-
-def _chord_pairs_numpy(e: np.ndarray, layer: np.ndarray):
-    """Reference form of :func:`metriccoarsen.volume._akernels.chord_pairs`."""
-    la, lb = layer[e[:, 0]], layer[e[:, 1]]
-    a = np.r_[e[:, 0], e[:, 1]]
-    b = np.r_[e[:, 1], e[:, 0]]
-    l_a = np.r_[la, lb]
-    l_b = np.r_[lb, la]
-    ok = (l_a > 0) & (l_a % 2 == 0) & (l_b == l_a - 1)
-    return a[ok], b[ok]
 
 
 def chord_groups(mesh, rem: np.ndarray, layer: np.ndarray) -> np.ndarray:
@@ -476,7 +447,7 @@ def prune_candidates(mesh, cands: Candidates, *, orientation: float = 1.0, min_q
             if not len(b):
                 continue
             # the cells with a removed node whose nodes stay distinct (only
-            # moved), one compiled pass (the numpy form: _moved_cells_numpy)
+            # moved), one compiled pass (its numpy form in tests/reference/selection.py)
             idx = _selection_jit.moved_cells(np.ascontiguousarray(b.data, dtype=np.int64), is_rem, remap)
             if not len(idx):
                 continue
@@ -502,11 +473,3 @@ def prune_candidates(mesh, cands: Candidates, *, orientation: float = 1.0, min_q
         keep_mask &= ~drop
     sel = np.flatnonzero(keep_mask)
     return Candidates(cands.remove[sel], cands.keep[sel], cands.group[sel], cands.priority[sel], cands.kind[sel])
-
-
-def _moved_cells_numpy(data, is_rem, remap):
-    """Reference form of :func:`metriccoarsen.volume._akernels.moved_cells` (tests)."""
-    touched = np.flatnonzero(is_rem[data].any(axis=1))
-    s = np.sort(remap[data[touched]], axis=1)
-    full = (s[:, 1:] != s[:, :-1]).all(axis=1)
-    return touched[full]

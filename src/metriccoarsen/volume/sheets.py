@@ -151,12 +151,6 @@ def _quad_faces(mesh, *, types=None) -> np.ndarray:
     return F[keep] if not keep.all() else F
 
 
-def _face_edge_ids(mesh, Q: np.ndarray) -> np.ndarray:
-    """(F, 4) edge ids of the quad faces' edges f0-f1, f1-f2, f2-f3, f3-f0 (-1: none)."""
-    ptr, hi = _edge_table(mesh)
-    return _sheets_jit.cyclic_edge_ids(ptr, hi, np.ascontiguousarray(Q, dtype=np.int64))
-
-
 def _quad_topology(mesh):
     """Cached (Q (F, 4) quad faces, (F, 4) their edge ids, (2E,) end components
     over all quad faces)."""
