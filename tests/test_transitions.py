@@ -12,9 +12,9 @@ from metriccoarsen.volume.transitions import (
     STANDARD,
     VANISH,
     TYPE_CODE,
-    labels_from_edges,
     transition_table,
 )
+from reference import transitions as ref
 
 # unit reference cells in VTK order with positive orientation
 REF = {
@@ -43,8 +43,8 @@ def edge_id(t, a, b):
 
 def row_for(t, pairs):
     tab = transition_table(t)
-    lab = labels_from_edges(t, [edge_id(t, a, b) for a, b in pairs])
-    return tab, tab.row_of_labels(lab)
+    lab = ref.labels_from_edges(t, [edge_id(t, a, b) for a, b in pairs])
+    return tab, ref.row_of_labels(tab, lab)
 
 
 REQUIRED = [
@@ -203,8 +203,8 @@ def test_every_edge_bitmask_is_covered(t):
     seen = set()
     for mask in range(1 << ne):
         edges = [e for e in range(ne) if mask >> e & 1]
-        lab = labels_from_edges(t, edges)
-        r = tab.row_of_labels(lab)  # raises if missing
+        lab = ref.labels_from_edges(t, edges)
+        r = ref.row_of_labels(tab, lab)  # raises if missing
         seen.add(r)
         # edge-connected partitions are never illegal for lack of edges
         if tab.kind[r] == ILLEGAL:
@@ -218,12 +218,12 @@ def test_every_edge_bitmask_is_covered(t):
 def test_hexahedron_single_edges_all_illegal_and_pairs():
     tab = transition_table("hexahedron")
     for e in range(12):
-        r = tab.row_of_labels(labels_from_edges("hexahedron", [e]))
+        r = ref.row_of_labels(tab, ref.labels_from_edges("hexahedron", [e]))
         assert tab.kind[r] == ILLEGAL
     # two parallel edges of one face -> wedge, for each of the 12 such pairs (6 faces x 2)
     n_wedge = 0
     for e1, e2 in itertools.combinations(range(12), 2):
-        r = tab.row_of_labels(labels_from_edges("hexahedron", [e1, e2]))
+        r = ref.row_of_labels(tab, ref.labels_from_edges("hexahedron", [e1, e2]))
         if tab.kind[r] == STANDARD:
             assert C.TYPE_ORDER[tab.new_type[r]] == "wedge"
             n_wedge += 1

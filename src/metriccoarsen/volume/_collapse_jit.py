@@ -1,12 +1,16 @@
-"""Compiled kernels of :mod:`metriccoarsen.volume.collapse` (numba), used where
-a numpy formulation needs a full sort: row ids, collapse groups, the
-duplicate / face-conformity checks, transition tables applied to the
-connectivity, inverted / scaled-Jacobian passes, stars and compaction.
+"""Compiled passes of :mod:`metriccoarsen.volume.collapse` (numba), its only
+user: row ids, the independent set of collapse groups, the duplicate-cell and
+face-conformity checks, transition tables applied to the connectivity,
+inverted / scaled-Jacobian passes, stars, neighbourhoods, the point -> cell
+incidence and the compaction. Each replaces a numpy formulation that needs a
+full sort or large temporaries, and gives the same output.
 
-Each kernel takes plain int64 arrays and returns plain arrays; they run the
-same on numpy 1.26 and 2.x. :mod:`.collapse` imports this module (and so
-numba) on first use, so small meshes that never reach a kernel do not pay
-the import.
+Every kernel (``_<name>_kernel``) has a Python wrapper of the public name
+(``row_ids``, ``greedy_groups``, ``dup_check``, ``face_check``, ...) that
+takes plain arrays, converts them to the kernel's types and returns plain
+arrays; they run the same on numpy 1.26 and 2.x. :mod:`.collapse` imports
+this module (and so numba) on first use, so small meshes that never reach a
+compiled pass do not pay the import.
 """
 
 from __future__ import annotations
@@ -15,6 +19,11 @@ import numba
 import numpy as np
 
 from ..model._shared_jit import INLINE, JIT, sort_small
+
+
+def _c64(a):
+    """``a`` as a C-contiguous int64 array (no copy when it is one)."""
+    return np.ascontiguousarray(a, dtype=np.int64)
 
 
 def _ix(a):
@@ -68,8 +77,6 @@ def _row_ids_kernel(rows):  # pragma: no cover - compiled
                 break
             p = (p + 1) & mask
     return out, nu
-
-
 
 
 def row_ids(rows: np.ndarray):
@@ -169,117 +176,10 @@ def _greedy_groups_kernel(nG, grank, pq, pc, cg, n_cells, max_iter):  # pragma: 
     return out
 
 
-
-
 def greedy_groups(nG, grank, pq, pc, cg, n_cells, max_iter=64):
     """(nG,) bool selected groups of ``collapse._independent_groups`` (the same
     set), one sequential pass in rank order; see ``_greedy_groups_kernel``."""
-    c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
-    return _greedy_groups_kernel(int(nG), c64(grank), c64(pq), c64(pc), c64(cg), int(n_cells), int(max_iter))
-
-
-@numba.njit(**JIT)
-def _inv_sj_3d_kernel(points, conn, rows, k, corners, faces, fsize, is_tet, orient, inv, sj):  # pragma: no cover - compiled
-    """Inverted flag and scaled Jacobian of 3D cells of one type, written into
-    ``inv`` (n,) bool and ``sj`` (n,) float64.
-
-    points : (N, 3) float64; conn : (n, W) int64, of which the cells ``rows``
-    (r,) int64 are read, k nodes each (inv, sj : (r,)); corners : (c, 4) int64 local
-    corner node and its three neighbours (``cells.CORNERS``); faces : (f, 4)
-    int64 local face nodes, ``fsize`` (f,) int64 of them used; is_tet : bool;
-    orient : +1 / -1. The floating-point operations and their order are those
-    of ``collapse._inverted_and_sj_3d`` (corner determinants, sub-tet volumes
-    around the face and cell centroids, edge-length products), so the values
-    are bit for bit the same.
-    """
-    s2 = np.sqrt(2.0)
-    for ii in range(len(rows)):
-        i = rows[ii]
-        bad = False
-        best = np.inf
-        for c in range(corners.shape[0]):
-            p0 = conn[i, corners[c, 0]]
-            p1 = conn[i, corners[c, 1]]
-            p2 = conn[i, corners[c, 2]]
-            p3 = conn[i, corners[c, 3]]
-            kx, ky, kz = points[p0, 0], points[p0, 1], points[p0, 2]
-            ax, ay, az = points[p1, 0] - kx, points[p1, 1] - ky, points[p1, 2] - kz
-            bx, by, bz = points[p2, 0] - kx, points[p2, 1] - ky, points[p2, 2] - kz
-            cx, cy, cz = points[p3, 0] - kx, points[p3, 1] - ky, points[p3, 2] - kz
-            x0 = ay * bz - az * by
-            x1 = az * bx - ax * bz
-            x2 = ax * by - ay * bx
-            d = x0 * cx + x1 * cy + x2 * cz
-            if d * orient <= 0:
-                bad = True
-            den = np.sqrt((ax * ax + ay * ay) + az * az)
-            den = den * np.sqrt((bx * bx + by * by) + bz * bz)
-            den = den * np.sqrt((cx * cx + cy * cy) + cz * cz)
-            s = d / (den if den > 1e-300 else 1e-300) if den == den else d / den
-            if is_tet:
-                s = s * s2
-            # np.minimum's rule, sequentially: NaN sticks, ties take the later
-            # value (so -0.0 / +0.0 come out as in ndarray.min)
-            if best == best and not (best < s):
-                best = s
-        if not is_tet:
-            q = conn[i, 0]
-            ccx, ccy, ccz = points[q, 0], points[q, 1], points[q, 2]
-            for j in range(1, k):
-                q = conn[i, j]
-                ccx = ccx + points[q, 0]
-                ccy = ccy + points[q, 1]
-                ccz = ccz + points[q, 2]
-            ccx, ccy, ccz = ccx / k, ccy / k, ccz / k
-            for f in range(faces.shape[0]):
-                m = fsize[f]
-                q = conn[i, faces[f, 0]]
-                mx, my, mz = points[q, 0], points[q, 1], points[q, 2]
-                for j in range(1, m):
-                    q = conn[i, faces[f, j]]
-                    mx = mx + points[q, 0]
-                    my = my + points[q, 1]
-                    mz = mz + points[q, 2]
-                mx, my, mz = mx / m, my / m, mz / m
-                cx, cy, cz = ccx - mx, ccy - my, ccz - mz
-                for j in range(m):
-                    qa = conn[i, faces[f, j]]
-                    qb = conn[i, faces[f, (j + 1) % m]]
-                    ax, ay, az = points[qa, 0] - mx, points[qa, 1] - my, points[qa, 2] - mz
-                    bx, by, bz = points[qb, 0] - mx, points[qb, 1] - my, points[qb, 2] - mz
-                    x0 = ay * bz - az * by
-                    x1 = az * bx - ax * bz
-                    x2 = ax * by - ay * bx
-                    if -(x0 * cx + x1 * cy + x2 * cz) / 6.0 <= 0:
-                        bad = True
-        inv[ii] = bad
-        sj[ii] = best
-
-
-
-
-def inverted_and_sj_3d(points, conn, corners, faces, orient, rows=None, k=None):
-    """(inverted (n,) bool, scaled Jacobian (n,) float64) of 3D cells of one type;
-    see ``_inv_sj_3d_kernel``. faces : list of tuples of local nodes (``cells.FACES``),
-    empty for tetrahedra (whose sub-tets are not checked). With ``rows``
-    (n,) int64, the cells ``conn[rows, :k]`` (no gathered copy)."""
-    conn = np.ascontiguousarray(conn, dtype=np.int64)
-    if rows is None:
-        rows, k = np.arange(len(conn), dtype=np.int64), conn.shape[1]
-    rows = np.ascontiguousarray(rows, dtype=np.int64)
-    n = len(rows)
-    inv = np.zeros(n, np.bool_)
-    sj = np.empty(n, np.float64)
-    fa = np.zeros((max(len(faces), 1), 4), np.int64)
-    fs = np.zeros(max(len(faces), 1), np.int64)
-    for j, f in enumerate(faces):
-        fa[j, : len(f)] = f
-        fs[j] = len(f)
-    if n:
-        _inv_sj_3d_kernel(np.ascontiguousarray(points, dtype=np.float64), conn, rows, int(k),
-                          np.ascontiguousarray(corners, dtype=np.int64), fa, fs, len(faces) == 0,
-                          float(orient), inv, sj)
-    return inv, sj
+    return _greedy_groups_kernel(int(nG), _c64(grank), _c64(pq), _c64(pc), _c64(cg), int(n_cells), int(max_iter))
 
 
 # --------------------------------------------------------------------------- _check: duplicate cells, faces
@@ -293,9 +193,10 @@ def inverted_and_sj_3d(points, conn, corners, faces, orient, rows=None, k=None):
 
 
 @numba.njit(**INLINE)
-def _find_or_add(key, w, head, nxt, rows, nid):  # pragma: no cover - compiled, inlined
-    """Id of the row key[:w]; a new row gets id ``nid`` (the caller counts
-    it: the returned id equals nid; room for it is the caller's business)."""
+def _row_lookup_or_add(key, w, head, nxt, rows, nid):  # pragma: no cover - compiled, inlined
+    """Id of the row key[:w] in the chained table; a new row gets id ``nid``
+    (the caller counts it: the returned id equals nid; room for it is the
+    caller's business)."""
     h = key[0]
     i = head[h]
     while i >= 0:
@@ -315,8 +216,8 @@ def _find_or_add(key, w, head, nxt, rows, nid):  # pragma: no cover - compiled, 
 
 
 @numba.njit(**INLINE)
-def _find(key, w, head, nxt, rows):  # pragma: no cover - compiled, inlined
-    """Id of the row key[:w], -1 when absent."""
+def _row_lookup(key, w, head, nxt, rows):  # pragma: no cover - compiled, inlined
+    """Id of the row key[:w] in the chained table, -1 when absent (nothing added)."""
     i = head[key[0]]
     while i >= 0:
         same = True
@@ -343,9 +244,19 @@ def _apply_reason(i, r, gmin, gmax, flag, final):  # pragma: no cover - compiled
             flag[i] |= 4
 
 
+@numba.njit(**INLINE)
+def _cell_key(key, cells, i, W, inP):  # pragma: no cover - compiled, inlined
+    """key[:W] = cells[i, :W]; False (key partly filled) at the first node not in P."""
+    for j in range(W):
+        key[j] = cells[i, j]
+        if not inP[key[j]]:
+            return False
+    return True
+
+
 @numba.njit(**JIT)
 def _dup_check_kernel(N, nc, no, rc, inP, final, defer, reason):  # pragma: no cover - compiled
-    """Duplicate cells of ``collapse._check`` (step 3a).
+    """Duplicate cells of ``collapse._check_topology`` (step 3a).
 
     nc : (a, W) int64 new cells (alive, not illegal), padded with N; no : (a,)
     int64 owner groups; rc : (b, W) int64 the other current cells of the
@@ -365,41 +276,18 @@ def _dup_check_kernel(N, nc, no, rc, inP, final, defer, reason):  # pragma: no c
     a_id = np.full(len(nc), -1, np.int64)
     r_id = np.full(len(rc), -1, np.int64)
     for i in range(len(nc)):
-        ok = True
-        for j in range(W):
-            key[j] = nc[i, j]
-            if not inP[key[j]]:
-                ok = False
-                break
-        if not ok:
+        if not _cell_key(key, nc, i, W, inP):
             continue
         sort_small(key, W)
-        a_id[i] = _find_or_add(key, W, head, nxt, rows, nid)
+        a_id[i] = _row_lookup_or_add(key, W, head, nxt, rows, nid)
         if a_id[i] == nid:
             nid += 1
     for i in range(len(rc)):
-        ok = True
-        for j in range(W):
-            key[j] = rc[i, j]
-            if not inP[key[j]]:
-                ok = False
-                break
-        if not ok:
+        if not _cell_key(key, rc, i, W, inP):
             continue
         sort_small(key, W)
         # a rest cell only matters when it equals a new cell: look up, never add
-        h = key[0]
-        k = head[h]
-        while k >= 0:
-            same = True
-            for j in range(1, W):
-                if rows[k, j] != key[j]:
-                    same = False
-                    break
-            if same:
-                r_id[i] = k
-                break
-            k = nxt[k]
+        r_id[i] = _row_lookup(key, W, head, nxt, rows)
     cnt = np.zeros(nid, np.int64)
     for i in range(len(nc)):
         k = a_id[i]
@@ -438,21 +326,139 @@ def _dup_check_kernel(N, nc, no, rc, inP, final, defer, reason):  # pragma: no c
             defer[no[i]] = True
 
 
+def dup_check(N, nc, no, rc, inP, final, defer, reason):
+    """Duplicate-cell check of ``collapse._check_topology``; see ``_dup_check_kernel``.
+
+    N : number of points (the padding sentinel); nc : (a, W) int64 new
+    cells, no : (a,) int64 their owner groups; rc : (b, W) int64 the rest
+    cells of the neighbourhood; inP : (N + 1,) bool; final : (nG,) int16 and
+    defer : (nG,) bool, updated in place; reason : the reason code."""
+    W = nc.shape[1]
+    rc = rc.reshape(-1, W) if len(rc) else np.zeros((0, W), np.int64)
+    _dup_check_kernel(int(N), _c64(nc), _c64(no), _c64(rc), inP, final, defer, int(reason))
+
+
+# The face checks, in 3D (``_face_check_kernel``: faces of up to 4 nodes, as
+# sorted keys) and in 2D (``_face_check_2d_kernel``: every face an edge, two
+# scalars), build the same entries in the same order through the helpers
+# below; they differ in how a row is read and stored, and share the verdicts
+# (``_face_verdicts``).
+
+
+@numba.njit(**INLINE)
+def _face_count(types, NF):  # pragma: no cover - compiled, inlined
+    """Faces of the cells of types ``types`` (NF[t] faces per type code t)."""
+    m = 0
+    for i in range(len(types)):
+        m += NF[types[i]]
+    return m
+
+
+@numba.njit(**INLINE)
+def _face_entries(ot, nt, NF, n_facets):  # pragma: no cover - compiled, inlined
+    """Room for the entries of a face check: (o_id, o_img, o_own) per face of
+    the old cells (types ot), (n_id, n_own) per face of the new cells (types
+    nt), and the number of rows the table can reach: an old face and its
+    image per old entry, a new face per new entry, the facets. The table is
+    sized for all of them at once, so its arrays are never reassigned inside
+    the loops (a reassigned array costs reference counting on every
+    iteration); untouched pages cost nothing."""
+    mo = _face_count(ot, NF)
+    mn = _face_count(nt, NF)
+    o_id = np.empty(mo, np.int32)
+    o_img = np.empty(mo, np.int32)
+    o_own = np.empty(mo, np.int32)
+    n_id = np.empty(mn, np.int32)
+    n_own = np.empty(mn, np.int32)
+    return o_id, o_img, o_own, n_id, n_own, 2 * mo + mn + n_facets + 1
+
+
+@numba.njit(**INLINE)
+def _moved_cell_faces(i, t, e0, e, oc, opn, newrow, nc, nt, no, NF, NN, remap, o_img, n_id, n_own, en,
+                      done):  # pragma: no cover - compiled, inlined
+    """Old cell i (type t, its faces the old entries e0:e) of an open group
+    that only moves (its new cell has the same type and the remapped old
+    nodes in the same order, and each of its faces has an image): the images
+    are its new faces, written as new entries from ``en`` on, and its new
+    cell is marked done. Returns the next new entry."""
+    j = newrow[i]
+    if j >= 0 and opn[i] and nt[j] == t and e - e0 == NF[t]:
+        same = True
+        for c in range(NN[t]):
+            if nc[j, c] != remap[oc[i, c]]:
+                same = False
+        for q in range(e0, e):
+            if o_img[q] < 0:
+                same = False
+        if same:
+            for q in range(e0, e):
+                n_id[en] = o_img[q]
+                n_own[en] = no[j]
+                en += 1
+            done[j] = True
+    return en
+
+
+@numba.njit(**INLINE)
+def _face_key(key, cells, i, FT, t, f, m, W4, inP, N):  # pragma: no cover - compiled, inlined
+    """key[:W4] = the m nodes of face f of cell i (type t) of ``cells``, padded
+    with N; False (key partly filled) at the first node not in P."""
+    for j in range(W4):
+        if j < m:
+            key[j] = cells[i, FT[t, f, j]]
+            if not inP[key[j]]:
+                return False
+        else:
+            key[j] = N
+    return True
+
+
+@numba.njit(**INLINE)
+def _facet_key(key, fc, i, m, W4, inP, N):  # pragma: no cover - compiled, inlined
+    """key[:W4] = the m nodes of facet i of ``fc``, padded with N; False (key
+    partly filled) at the first node not in P."""
+    for j in range(W4):
+        if j < m:
+            key[j] = fc[i, j]
+            if not inP[key[j]]:
+                return False
+        else:
+            key[j] = N
+    return True
+
+
+@numba.njit(**INLINE)
+def _image_key(img, key, m, remap, W4, N):  # pragma: no cover - compiled, inlined
+    """img[:W4] = the distinct remapped nodes of the sorted face key[:m], sorted
+    and padded with N; returns their number (the image's size)."""
+    for j in range(m):
+        img[j] = remap[key[j]]
+    sort_small(img, m)
+    d = 1
+    for j in range(1, m):
+        if img[j] != img[d - 1]:
+            img[d] = img[j]
+            d += 1
+    for j in range(d, W4):
+        img[j] = N
+    return d
+
+
 @numba.njit(**JIT)
 def _face_check_kernel(N, dim, FT, FS, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, rc, rt, fc, ft, fo,
-                   inP, moved, remap, final, defer, r_nm, r_bnd):  # pragma: no cover - compiled
-    """Face checks of ``collapse._check`` (step 3b), every face size at once.
+                       inP, moved, remap, final, defer, r_nm, r_bnd):  # pragma: no cover - compiled
+    """Face checks of ``collapse._check_topology`` (step 3b), every face size at once.
 
     FT : (n_types, 6, 4) int64 local nodes of each face of each cell type,
     FS : (n_types, 6) int64 face sizes, NF : (n_types,) number of faces,
     NN : (n_types,) nodes per type. oc, ot, oo : old changed cells (n, W)
     int64, their types and owner groups; opn : (n,) bool, the owner has no
     reason yet; newrow : (n,) int64, the row of nc of each old cell or -1;
-    nc, nt, no : the new changed cells (alive, not illegal); rc, rt : the other current cells of the
-    neighbourhood; fc, ft, fo : the touched facets after the remap (alive,
-    not illegal), their types and owners. inP, moved : (N + 1,) bool, the
-    points of P (faces outside P are not rows) and the moved points; remap :
-    (N + 1,) int64.
+    nc, nt, no : the new changed cells (alive, not illegal); rc, rt : the
+    other current cells of the neighbourhood; fc, ft, fo : the touched
+    facets after the remap (alive, not illegal), their types and owners.
+    inP, moved : (N + 1,) bool, the points of P (faces outside P are not
+    rows) and the moved points; remap : (N + 1,) int64.
 
     The rows: old faces (owner), rest faces, new faces (owner), the image of
     each old face (remapped, repeats dropped, kept when it has >= dim nodes;
@@ -474,27 +480,12 @@ def _face_check_kernel(N, dim, FT, FS, NF, NN, oc, ot, oo, opn, newrow, nc, nt, 
     head = np.full(N + 1, -1, np.int32)
     key = np.empty(W4, np.int64)
     img = np.empty(W4, np.int64)
-    # old faces: entry ids and their images
-    mo = 0
-    for i in range(len(oc)):
-        mo += NF[ot[i]]
-    o_id = np.empty(mo, np.int32)
-    o_img = np.empty(mo, np.int32)
-    o_own = np.empty(mo, np.int32)
-    mn = 0
-    for i in range(len(nc)):
-        mn += NF[nt[i]]
-    n_id = np.empty(mn, np.int32)
-    n_own = np.empty(mn, np.int32)
-    # room for every row at once (an old face and its image per old entry, a
-    # new face per new entry, the facets): the table arrays are never
-    # reassigned inside the loops (a reassigned array costs reference
-    # counting on every iteration); untouched pages cost nothing
-    cap = 2 * mo + mn + len(fc) + 1
+    o_id, o_img, o_own, n_id, n_own, cap = _face_entries(ot, nt, NF, len(fc))
     rows = np.empty((cap, W4), np.int32)
     nxt = np.empty(cap, np.int32)
     nid = 0
     done = np.zeros(len(nc), np.bool_)  # new cells whose faces are the old ones' images
+    # old faces: entry ids and their images
     en = 0
     e = 0
     for i in range(len(oc)):
@@ -502,19 +493,10 @@ def _face_check_kernel(N, dim, FT, FS, NF, NN, oc, ot, oo, opn, newrow, nc, nt, 
         e0 = e
         for f in range(NF[t]):
             m = FS[t, f]
-            ok = True
-            for j in range(W4):
-                if j < m:
-                    key[j] = oc[i, FT[t, f, j]]
-                    if not inP[key[j]]:
-                        ok = False
-                        break
-                else:
-                    key[j] = N
-            if not ok:
+            if not _face_key(key, oc, i, FT, t, f, m, W4, inP, N):
                 continue
             sort_small(key, m)
-            fid = _find_or_add(key, W4, head, nxt, rows, nid)
+            fid = _row_lookup_or_add(key, W4, head, nxt, rows, nid)
             if fid == nid:
                 nid += 1
             o_id[e] = fid
@@ -525,39 +507,15 @@ def _face_check_kernel(N, dim, FT, FS, NF, NN, oc, ot, oo, opn, newrow, nc, nt, 
                     mv = True
             if not mv:
                 o_img[e] = fid
+            elif _image_key(img, key, m, remap, W4, N) >= dim:
+                o_img[e] = _row_lookup_or_add(img, W4, head, nxt, rows, nid)
+                if o_img[e] == nid:
+                    nid += 1
             else:
-                for j in range(m):
-                    img[j] = remap[key[j]]
-                sort_small(img, m)
-                d = 1
-                for j in range(1, m):
-                    if img[j] != img[d - 1]:
-                        img[d] = img[j]
-                        d += 1
-                if d >= dim:
-                    for j in range(d, W4):
-                        img[j] = N
-                    o_img[e] = _find_or_add(img, W4, head, nxt, rows, nid)
-                    if o_img[e] == nid:
-                        nid += 1
-                else:
-                    o_img[e] = -1
+                o_img[e] = -1
             e += 1
-        j = newrow[i]
-        if j >= 0 and opn[i] and nt[j] == t and e - e0 == NF[t]:
-            same = True
-            for c in range(NN[t]):
-                if nc[j, c] != remap[oc[i, c]]:
-                    same = False
-            for q in range(e0, e):
-                if o_img[q] < 0:
-                    same = False
-            if same:
-                for q in range(e0, e):
-                    n_id[en] = o_img[q]
-                    n_own[en] = no[j]
-                    en += 1
-                done[j] = True
+        en = _moved_cell_faces(i, t, e0, e, oc, opn, newrow, nc, nt, no, NF, NN, remap, o_img, n_id, n_own, en,
+                               done)
     mo = e
     # new faces, facets
     e = en
@@ -567,19 +525,10 @@ def _face_check_kernel(N, dim, FT, FS, NF, NN, oc, ot, oo, opn, newrow, nc, nt, 
         t = nt[i]
         for f in range(NF[t]):
             m = FS[t, f]
-            ok = True
-            for j in range(W4):
-                if j < m:
-                    key[j] = nc[i, FT[t, f, j]]
-                    if not inP[key[j]]:
-                        ok = False
-                        break
-                else:
-                    key[j] = N
-            if not ok:
+            if not _face_key(key, nc, i, FT, t, f, m, W4, inP, N):
                 continue
             sort_small(key, m)
-            n_id[e] = _find_or_add(key, W4, head, nxt, rows, nid)
+            n_id[e] = _row_lookup_or_add(key, W4, head, nxt, rows, nid)
             if n_id[e] == nid:
                 nid += 1
             n_own[e] = no[i]
@@ -590,47 +539,26 @@ def _face_check_kernel(N, dim, FT, FS, NF, NN, oc, ot, oo, opn, newrow, nc, nt, 
     e = 0
     for i in range(len(fc)):
         m = NN[ft[i]]
-        ok = True
-        for j in range(W4):
-            if j < m:
-                key[j] = fc[i, j]
-                if not inP[key[j]]:
-                    ok = False
-                    break
-            else:
-                key[j] = N
-        if not ok:
+        if not _facet_key(key, fc, i, m, W4, inP, N):
             continue
         sort_small(key, m)
-        f_id[e] = _find_or_add(key, W4, head, nxt, rows, nid)
+        f_id[e] = _row_lookup_or_add(key, W4, head, nxt, rows, nid)
         if f_id[e] == nid:
             nid += 1
         f_own[e] = fo[i]
         e += 1
     mf = e
     # rest faces: looked up only (a face of them alone is in no list)
-    mr = 0
-    for i in range(len(rc)):
-        mr += NF[rt[i]]
-    r_id = np.empty(mr, np.int32)
+    r_id = np.empty(_face_count(rt, NF), np.int32)
     e = 0
     for i in range(len(rc)):
         t = rt[i]
         for f in range(NF[t]):
             m = FS[t, f]
-            ok = True
-            for j in range(W4):
-                if j < m:
-                    key[j] = rc[i, FT[t, f, j]]
-                    if not inP[key[j]]:
-                        ok = False
-                        break
-                else:
-                    key[j] = N
-            if not ok:
+            if not _face_key(key, rc, i, FT, t, f, m, W4, inP, N):
                 continue
             sort_small(key, m)
-            x = _find(key, W4, head, nxt, rows)
+            x = _row_lookup(key, W4, head, nxt, rows)
             if x >= 0:
                 r_id[e] = x
                 e += 1
@@ -762,7 +690,7 @@ def _face_verdicts(nid, rows, W4, N, o_id, o_img, o_own, mo, r_id, mr, n_id, n_o
 
 
 @numba.njit(**INLINE)
-def _edge_id(a, b, head, tab, nid):  # pragma: no cover - compiled, inlined
+def _edge_lookup_or_add(a, b, head, tab, nid):  # pragma: no cover - compiled, inlined
     """Id of the edge (a, b) (a <= b) in the table chained by its first node:
     ``head[a]`` the last id of the edges of first node a, ``tab[id]`` = (second
     node, previous id of the chain or -1), side by side (one cache line per
@@ -779,8 +707,8 @@ def _edge_id(a, b, head, tab, nid):  # pragma: no cover - compiled, inlined
 
 
 @numba.njit(**INLINE)
-def _edge_find(a, b, head, tab):  # pragma: no cover - compiled, inlined
-    """Id of the edge (a, b) (a <= b), -1 when absent."""
+def _edge_lookup(a, b, head, tab):  # pragma: no cover - compiled, inlined
+    """Id of the edge (a, b) (a <= b), -1 when absent (nothing added)."""
     i = head[a]
     while i >= 0:
         if tab[i, 0] == b:
@@ -789,9 +717,24 @@ def _edge_find(a, b, head, tab):  # pragma: no cover - compiled, inlined
     return -1
 
 
+@numba.njit(**INLINE)
+def _edge_key(cells, i, ja, jb, inP):  # pragma: no cover - compiled, inlined
+    """(a, b, ok): the nodes cells[i, ja], cells[i, jb] as a <= b, ok False when
+    one is not in P (the second is read only when the first is)."""
+    a = cells[i, ja]
+    if not inP[a]:
+        return a, a, False
+    b = cells[i, jb]
+    if not inP[b]:
+        return a, b, False
+    if a > b:
+        a, b = b, a
+    return a, b, True
+
+
 @numba.njit(**JIT)
 def _face_check_2d_kernel(N, FT, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, rc, rt, fc, ft, fo,
-                      inP, moved, remap, final, defer, r_nm, r_bnd):  # pragma: no cover - compiled
+                          inP, moved, remap, final, defer, r_nm, r_bnd):  # pragma: no cover - compiled
     """``_face_check_kernel`` for dim == 2, where every face row is an edge: the
     same rows with the same ids in the same order, the same entries, counts
     and reasons, with the two nodes of a row held as scalars (no key arrays,
@@ -800,22 +743,7 @@ def _face_check_2d_kernel(N, FT, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, rc
     order of the reasons) are all one size: the verdicts get the table as
     (nid, 1) second nodes, never the sentinel, i.e. one size for every row."""
     head = np.full(N + 1, -1, np.int32)
-    mo = 0
-    for i in range(len(oc)):
-        mo += NF[ot[i]]
-    o_id = np.empty(mo, np.int32)
-    o_img = np.empty(mo, np.int32)
-    o_own = np.empty(mo, np.int32)
-    mn = 0
-    for i in range(len(nc)):
-        mn += NF[nt[i]]
-    n_id = np.empty(mn, np.int32)
-    n_own = np.empty(mn, np.int32)
-    # room for every row at once (an old face and its image per old entry, a
-    # new face per new entry, the facets): no growing, so the table arrays
-    # are never reassigned inside the loops (reassigned arrays cost
-    # reference counting on every iteration); untouched pages cost nothing
-    cap = 2 * mo + mn + len(fc) + 1
+    o_id, o_img, o_own, n_id, n_own, cap = _face_entries(ot, nt, NF, len(fc))
     tab = np.empty((cap, 2), np.int32)
     nid = 0
     done = np.zeros(len(nc), np.bool_)
@@ -825,15 +753,10 @@ def _face_check_2d_kernel(N, FT, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, rc
         t = ot[i]
         e0 = e
         for f in range(NF[t]):
-            a = oc[i, FT[t, f, 0]]
-            if not inP[a]:
+            a, b, ok = _edge_key(oc, i, FT[t, f, 0], FT[t, f, 1], inP)
+            if not ok:
                 continue
-            b = oc[i, FT[t, f, 1]]
-            if not inP[b]:
-                continue
-            if a > b:
-                a, b = b, a
-            fid = _edge_id(a, b, head, tab, nid)
+            fid = _edge_lookup_or_add(a, b, head, tab, nid)
             if fid == nid:
                 nid += 1
             o_id[e] = fid
@@ -848,25 +771,12 @@ def _face_check_2d_kernel(N, FT, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, rc
                 else:
                     if x > y:
                         x, y = y, x
-                    o_img[e] = _edge_id(x, y, head, tab, nid)
+                    o_img[e] = _edge_lookup_or_add(x, y, head, tab, nid)
                     if o_img[e] == nid:
                         nid += 1
             e += 1
-        j = newrow[i]
-        if j >= 0 and opn[i] and nt[j] == t and e - e0 == NF[t]:
-            same = True
-            for c in range(NN[t]):
-                if nc[j, c] != remap[oc[i, c]]:
-                    same = False
-            for q in range(e0, e):
-                if o_img[q] < 0:
-                    same = False
-            if same:
-                for q in range(e0, e):
-                    n_id[en] = o_img[q]
-                    n_own[en] = no[j]
-                    en += 1
-                done[j] = True
+        en = _moved_cell_faces(i, t, e0, e, oc, opn, newrow, nc, nt, no, NF, NN, remap, o_img, n_id, n_own, en,
+                               done)
     mo = e
     e = en
     for i in range(len(nc)):
@@ -874,15 +784,10 @@ def _face_check_2d_kernel(N, FT, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, rc
             continue
         t = nt[i]
         for f in range(NF[t]):
-            a = nc[i, FT[t, f, 0]]
-            if not inP[a]:
+            a, b, ok = _edge_key(nc, i, FT[t, f, 0], FT[t, f, 1], inP)
+            if not ok:
                 continue
-            b = nc[i, FT[t, f, 1]]
-            if not inP[b]:
-                continue
-            if a > b:
-                a, b = b, a
-            n_id[e] = _edge_id(a, b, head, tab, nid)
+            n_id[e] = _edge_lookup_or_add(a, b, head, tab, nid)
             if n_id[e] == nid:
                 nid += 1
             n_own[e] = no[i]
@@ -892,54 +797,30 @@ def _face_check_2d_kernel(N, FT, NF, NN, oc, ot, oo, opn, newrow, nc, nt, no, rc
     f_own = np.empty(len(fc), np.int32)
     e = 0
     for i in range(len(fc)):
-        a = fc[i, 0]
-        if not inP[a]:
+        a, b, ok = _edge_key(fc, i, 0, 1, inP)
+        if not ok:
             continue
-        b = fc[i, 1]
-        if not inP[b]:
-            continue
-        if a > b:
-            a, b = b, a
-        f_id[e] = _edge_id(a, b, head, tab, nid)
+        f_id[e] = _edge_lookup_or_add(a, b, head, tab, nid)
         if f_id[e] == nid:
             nid += 1
         f_own[e] = fo[i]
         e += 1
     mf = e
-    mr = 0
-    for i in range(len(rc)):
-        mr += NF[rt[i]]
-    r_id = np.empty(mr, np.int32)
+    r_id = np.empty(_face_count(rt, NF), np.int32)
     e = 0
     for i in range(len(rc)):
         t = rt[i]
         for f in range(NF[t]):
-            a = rc[i, FT[t, f, 0]]
-            if not inP[a]:
+            a, b, ok = _edge_key(rc, i, FT[t, f, 0], FT[t, f, 1], inP)
+            if not ok:
                 continue
-            b = rc[i, FT[t, f, 1]]
-            if not inP[b]:
-                continue
-            if a > b:
-                a, b = b, a
-            x = _edge_find(a, b, head, tab)
+            x = _edge_lookup(a, b, head, tab)
             if x >= 0:
                 r_id[e] = x
                 e += 1
     mr = e
     _face_verdicts(nid, tab, 1, N, o_id, o_img, o_own, mo, r_id, mr, n_id, n_own, mn, f_id, f_own, mf,
                    final, defer, r_nm, r_bnd)
-
-
-
-
-def dup_check(N, nc, no, rc, inP, final, defer, reason):
-    """Duplicate-cell check of ``collapse._check``; see ``_dup_check_kernel``.
-    Updates final (nG,) int16 and defer (nG,) bool in place."""
-    c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
-    W = nc.shape[1]
-    rc = rc.reshape(-1, W) if len(rc) else np.zeros((0, W), np.int64)
-    _dup_check_kernel(int(N), c64(nc), c64(no), c64(rc), inP, final, defer, int(reason))
 
 
 def _face_tables():
@@ -967,26 +848,27 @@ _FT = None
 
 def face_check(N, dim, oc, ot, oo, opn, newrow, nc, nt, no, rc, rt, fc, ft, fo, inP, moved, remap, final, defer,
                r_nm, r_bnd):
-    """Face checks of ``collapse._check``; see ``_face_check_kernel``.
-    Updates final (nG,) int16 and defer (nG,) bool in place."""
+    """Face checks of ``collapse._check_topology``; see ``_face_check_kernel`` (its
+    arguments but the face tables). In 2D with line facets only, the edge
+    pass ``_face_check_2d_kernel``, with the same verdicts. Updates final
+    (nG,) int16 and defer (nG,) bool in place."""
     global _FT
     if _FT is None:
         _FT = _face_tables()
-    c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
+    opn = np.ascontiguousarray(opn, np.bool_)
     if dim == 2 and fc.shape[1] >= 2 and (not len(ft) or (_FT[3][np.asarray(ft)] == 2).all()):
         # edges only (facets are lines): the specialised pass, the same verdicts
         FT, FS, NF, NN = _FT
-        _face_check_2d_kernel(int(N), FT, NF, NN, c64(oc), c64(ot), c64(oo), np.ascontiguousarray(opn, np.bool_),
-                              c64(newrow), c64(nc), c64(nt), c64(no), c64(rc), c64(rt), c64(fc), c64(ft), c64(fo),
-                              inP, moved, c64(remap), final, defer, int(r_nm), int(r_bnd))
+        _face_check_2d_kernel(int(N), FT, NF, NN, _c64(oc), _c64(ot), _c64(oo), opn, _c64(newrow), _c64(nc),
+                              _c64(nt), _c64(no), _c64(rc), _c64(rt), _c64(fc), _c64(ft), _c64(fo),
+                              inP, moved, _c64(remap), final, defer, int(r_nm), int(r_bnd))
         return
-    _face_check_kernel(int(N), int(dim), *_FT, c64(oc), c64(ot), c64(oo), np.ascontiguousarray(opn, np.bool_),
-                       c64(newrow), c64(nc), c64(nt), c64(no),
-                       c64(rc), c64(rt), c64(fc), c64(ft), c64(fo), inP, moved, c64(remap),
-                       final, defer, int(r_nm), int(r_bnd))
+    _face_check_kernel(int(N), int(dim), *_FT, _c64(oc), _c64(ot), _c64(oo), opn, _c64(newrow), _c64(nc),
+                       _c64(nt), _c64(no), _c64(rc), _c64(rt), _c64(fc), _c64(ft), _c64(fo), inP, moved,
+                       _c64(remap), final, defer, int(r_nm), int(r_bnd))
 
 
-# --------------------------------------------------------------------------- _apply_table, 2D geometry
+# --------------------------------------------------------------------------- _apply_table, cell geometry
 
 
 @numba.njit(**JIT)
@@ -1036,6 +918,13 @@ def _apply_table_kernel(conn, ctype, cells, remap, codes, kind, new_type, order,
             ctype[c] = t2
 
 
+def apply_table(conn, ctype, cells, remap, tab, NN, k, kind_out, loc, pad):
+    """Transition of the cells ``cells[loc]`` of one type through its
+    ``TransitionTable`` ``tab``, in place; see ``_apply_table_kernel``."""
+    _apply_table_kernel(conn, ctype, cells, remap, tab.codes, tab.kind, tab.new_type, tab.order, NN,
+                        int(k), kind_out, np.ascontiguousarray(loc, dtype=np.int64), int(pad))
+
+
 @numba.njit(**JIT)
 def _inv_sj_2d_kernel(P, conn, rows, corners, is_tri, orient, inv, sj):  # pragma: no cover - compiled
     """Inverted flag and scaled Jacobian of planar 2D cells of one type, into
@@ -1073,15 +962,6 @@ def _inv_sj_2d_kernel(P, conn, rows, corners, is_tri, orient, inv, sj):  # pragm
         sj[ii] = best
 
 
-
-
-def apply_table(conn, ctype, cells, remap, tab, NN, k, kind_out, loc, pad):
-    """Transition of the cells ``cells[loc]`` of one type through its
-    ``TransitionTable`` ``tab``, in place; see ``_apply_table_kernel``."""
-    _apply_table_kernel(conn, ctype, cells, remap, tab.codes, tab.kind, tab.new_type, tab.order, NN,
-                        int(k), kind_out, np.ascontiguousarray(loc, dtype=np.int64), int(pad))
-
-
 def inverted_and_sj_2d(points, conn, corners, is_tri, orient, rows=None):
     """(inverted (n,) bool, scaled Jacobian (n,) float64) of planar 2D cells of
     one type; see ``_inv_sj_2d_kernel``. With ``rows`` (n,) int64, the cells
@@ -1098,6 +978,111 @@ def inverted_and_sj_2d(points, conn, corners, is_tri, orient, rows=None):
         _inv_sj_2d_kernel(P, conn, rows, np.ascontiguousarray(corners, dtype=np.int64), bool(is_tri),
                           float(orient), inv, sj)
     return inv, sj
+
+
+@numba.njit(**JIT)
+def _inv_sj_3d_kernel(points, conn, rows, k, corners, faces, fsize, is_tet, orient, inv, sj):  # pragma: no cover - compiled
+    """Inverted flag and scaled Jacobian of 3D cells of one type, written into
+    ``inv`` (n,) bool and ``sj`` (n,) float64.
+
+    points : (N, 3) float64; conn : (n, W) int64, of which the cells ``rows``
+    (r,) int64 are read, k nodes each (inv, sj : (r,)); corners : (c, 4) int64 local
+    corner node and its three neighbours (``cells.CORNERS``); faces : (f, 4)
+    int64 local face nodes, ``fsize`` (f,) int64 of them used; is_tet : bool;
+    orient : +1 / -1. The floating-point operations and their order are those
+    of ``collapse._inverted_and_sj_3d`` (corner determinants, sub-tet volumes
+    around the face and cell centroids, edge-length products), so the values
+    are bit for bit the same.
+    """
+    s2 = np.sqrt(2.0)
+    for ii in range(len(rows)):
+        i = rows[ii]
+        bad = False
+        best = np.inf
+        for c in range(corners.shape[0]):
+            p0 = conn[i, corners[c, 0]]
+            p1 = conn[i, corners[c, 1]]
+            p2 = conn[i, corners[c, 2]]
+            p3 = conn[i, corners[c, 3]]
+            kx, ky, kz = points[p0, 0], points[p0, 1], points[p0, 2]
+            ax, ay, az = points[p1, 0] - kx, points[p1, 1] - ky, points[p1, 2] - kz
+            bx, by, bz = points[p2, 0] - kx, points[p2, 1] - ky, points[p2, 2] - kz
+            cx, cy, cz = points[p3, 0] - kx, points[p3, 1] - ky, points[p3, 2] - kz
+            x0 = ay * bz - az * by
+            x1 = az * bx - ax * bz
+            x2 = ax * by - ay * bx
+            d = x0 * cx + x1 * cy + x2 * cz
+            if d * orient <= 0:
+                bad = True
+            den = np.sqrt((ax * ax + ay * ay) + az * az)
+            den = den * np.sqrt((bx * bx + by * by) + bz * bz)
+            den = den * np.sqrt((cx * cx + cy * cy) + cz * cz)
+            s = d / (den if den > 1e-300 else 1e-300) if den == den else d / den
+            if is_tet:
+                s = s * s2
+            # np.minimum's rule, sequentially: NaN sticks, ties take the later
+            # value (so -0.0 / +0.0 come out as in ndarray.min)
+            if best == best and not (best < s):
+                best = s
+        if not is_tet:
+            q = conn[i, 0]
+            ccx, ccy, ccz = points[q, 0], points[q, 1], points[q, 2]
+            for j in range(1, k):
+                q = conn[i, j]
+                ccx = ccx + points[q, 0]
+                ccy = ccy + points[q, 1]
+                ccz = ccz + points[q, 2]
+            ccx, ccy, ccz = ccx / k, ccy / k, ccz / k
+            for f in range(faces.shape[0]):
+                m = fsize[f]
+                q = conn[i, faces[f, 0]]
+                mx, my, mz = points[q, 0], points[q, 1], points[q, 2]
+                for j in range(1, m):
+                    q = conn[i, faces[f, j]]
+                    mx = mx + points[q, 0]
+                    my = my + points[q, 1]
+                    mz = mz + points[q, 2]
+                mx, my, mz = mx / m, my / m, mz / m
+                cx, cy, cz = ccx - mx, ccy - my, ccz - mz
+                for j in range(m):
+                    qa = conn[i, faces[f, j]]
+                    qb = conn[i, faces[f, (j + 1) % m]]
+                    ax, ay, az = points[qa, 0] - mx, points[qa, 1] - my, points[qa, 2] - mz
+                    bx, by, bz = points[qb, 0] - mx, points[qb, 1] - my, points[qb, 2] - mz
+                    x0 = ay * bz - az * by
+                    x1 = az * bx - ax * bz
+                    x2 = ax * by - ay * bx
+                    if -(x0 * cx + x1 * cy + x2 * cz) / 6.0 <= 0:
+                        bad = True
+        inv[ii] = bad
+        sj[ii] = best
+
+
+def inverted_and_sj_3d(points, conn, corners, faces, orient, rows=None, k=None):
+    """(inverted (n,) bool, scaled Jacobian (n,) float64) of 3D cells of one type;
+    see ``_inv_sj_3d_kernel``. faces : list of tuples of local nodes (``cells.FACES``),
+    empty for tetrahedra (whose sub-tets are not checked). With ``rows``
+    (n,) int64, the cells ``conn[rows, :k]`` (no gathered copy)."""
+    conn = np.ascontiguousarray(conn, dtype=np.int64)
+    if rows is None:
+        rows, k = np.arange(len(conn), dtype=np.int64), conn.shape[1]
+    rows = np.ascontiguousarray(rows, dtype=np.int64)
+    n = len(rows)
+    inv = np.zeros(n, np.bool_)
+    sj = np.empty(n, np.float64)
+    fa = np.zeros((max(len(faces), 1), 4), np.int64)
+    fs = np.zeros(max(len(faces), 1), np.int64)
+    for j, f in enumerate(faces):
+        fa[j, : len(f)] = f
+        fs[j] = len(f)
+    if n:
+        _inv_sj_3d_kernel(np.ascontiguousarray(points, dtype=np.float64), conn, rows, int(k),
+                          np.ascontiguousarray(corners, dtype=np.int64), fa, fs, len(faces) == 0,
+                          float(orient), inv, sj)
+    return inv, sj
+
+
+# --------------------------------------------------------------------------- stars, neighbourhoods, incidence
 
 
 @numba.njit(**JIT)
@@ -1137,16 +1122,13 @@ def _region_kernel(old_conn, N, indptr, indices, cur, removed_ids, n_cells, excl
     return out
 
 
-
-
 def region(old_conn, N, indptr, indices, cur, removed_ids, n_cells, exclude=None, alive=None):
     """Sorted cells around the points of old_conn, without the cells
     ``exclude`` and, with ``alive`` (n_cells,) bool, the dead ones; see ``_region_kernel``."""
-    c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
-    ex = np.zeros(0, np.int64) if exclude is None else c64(exclude)
+    ex = np.zeros(0, np.int64) if exclude is None else _c64(exclude)
     al = np.zeros(0, np.bool_) if alive is None else np.ascontiguousarray(alive, np.bool_)
-    return _region_kernel(c64(old_conn).reshape(len(old_conn), -1), int(N), _ix(indptr), _ix(indices), c64(cur),
-                          c64(removed_ids), int(n_cells), ex, al)
+    return _region_kernel(_c64(old_conn).reshape(len(old_conn), -1), int(N), _ix(indptr), _ix(indices), _c64(cur),
+                          _c64(removed_ids), int(n_cells), ex, al)
 
 
 @numba.njit(**JIT)
@@ -1198,76 +1180,9 @@ def _star_pairs_kernel(indptr, indices, alive, conn, ctype, adj, u, v, need_edge
     return pc[:e], which[:e], edge[:e], has_edge
 
 
-
-
 def star_pairs(indptr, indices, alive, conn, ctype, adj, u, v, need_edge=True):
     """(pc, which, edge, has_edge) of one collapse round; see ``_star_pairs_kernel``."""
-    c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
-    return _star_pairs_kernel(_ix(indptr), _ix(indices), alive, conn, ctype, adj, c64(u), c64(v), bool(need_edge))
-
-
-# --------------------------------------------------------------------------- _compact
-
-
-@numba.njit(**JIT)
-def _compact_blocks_kernel(conn, ctype, alive, NN, coarse_ext):  # pragma: no cover - compiled
-    """Alive rows of a padded connectivity grouped by type, renumbered.
-
-    conn : (n, W) int64; ctype : (n,) int8 type codes; alive : (n,) bool;
-    NN : (n_types,) int64 nodes per type; coarse_ext : (N + 1,) int64 new
-    number of every point. Returns (idx (a,) int64 the alive rows by type
-    code, then by row; cnt (n_types,) int64 rows per type; data (sum over
-    types of cnt * NN,) int64 ``coarse_ext[conn[row, :NN[type]]]`` of the
-    rows of idx, row after row).
-    """
-    n = conn.shape[0]
-    nt = len(NN)
-    cnt = np.zeros(nt, np.int64)
-    for i in range(n):
-        if alive[i]:
-            cnt[ctype[i]] += 1
-    ro = np.zeros(nt, np.int64)  # first position of each type in idx
-    do = np.zeros(nt, np.int64)  # ... and in data
-    a = 0
-    d = 0
-    for t in range(nt):
-        ro[t] = a
-        do[t] = d
-        a += cnt[t]
-        d += cnt[t] * NN[t]
-    idx = np.empty(a, np.int64)
-    data = np.empty(d, np.int64)
-    for i in range(n):
-        if alive[i]:
-            t = ctype[i]
-            idx[ro[t]] = i
-            ro[t] += 1
-            k = NN[t]
-            p = do[t]
-            for j in range(k):
-                data[p + j] = coarse_ext[conn[i, j]]
-            do[t] = p + k
-    return idx, cnt, data
-
-
-
-
-def compact_blocks(conn, ctype, alive, NN, coarse_ext):
-    """Per type code t with alive rows: (t, rows (n_t,) int64, renumbered nodes
-    (n_t, NN[t]) int64), in type-code order; see ``_compact_blocks_kernel``."""
-    c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
-    idx, cnt, data = _compact_blocks_kernel(c64(conn), np.ascontiguousarray(ctype, np.int8),
-                                            np.ascontiguousarray(alive, np.bool_), c64(NN), c64(coarse_ext))
-    out = []
-    a = d = 0
-    for t in range(len(NN)):
-        c = int(cnt[t])
-        if c:
-            k = int(NN[t])
-            out.append((t, idx[a : a + c], data[d : d + c * k].reshape(c, k)))
-        a += c
-        d += c * int(NN[t])
-    return out
+    return _star_pairs_kernel(_ix(indptr), _ix(indices), alive, conn, ctype, adj, _c64(u), _c64(v), bool(need_edge))
 
 
 @numba.njit(**JIT)
@@ -1301,17 +1216,14 @@ def _live_pairs_kernel(pc, which, live_c, gci):  # pragma: no cover - compiled
     return pc_l[:e], pq[:e], pg[:e]
 
 
-
-
 def live_pairs(pc, which, live_c, gci):
     """(pc_l, pq, pg) of ``collapse._live_pairs``; see ``_live_pairs_kernel``."""
-    c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
-    return _live_pairs_kernel(c64(pc), c64(which), np.ascontiguousarray(live_c, np.bool_), c64(gci))
+    return _live_pairs_kernel(_c64(pc), _c64(which), np.ascontiguousarray(live_c, np.bool_), _c64(gci))
 
 
 @numba.njit(**JIT)
 def _star_cells_kernel(sel, pg, pc, n_cells, conn, ctype):  # pragma: no cover - compiled
-    """The changed cells of a batch (``collapse._apply``).
+    """The changed cells of a batch (``collapse._star_cells``).
 
     sel : (nG,) bool selected groups; pg, pc : (P,) int64 group and cell of
     each (candidate, star cell) pair; conn : (n_cells, W) int64; ctype :
@@ -1349,12 +1261,9 @@ def _star_cells_kernel(sel, pg, pc, n_cells, conn, ctype):  # pragma: no cover -
     return cown, Acells, Aown, old_conn, old_type
 
 
-
-
 def star_cells(sel, pg, pc, n_cells, conn, ctype):
-    """(cown, Acells, Aown, old_conn, old_type) of ``collapse._apply``; see ``_star_cells_kernel``."""
-    c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
-    return _star_cells_kernel(np.ascontiguousarray(sel, np.bool_), c64(pg), c64(pc), int(n_cells), conn, ctype)
+    """(cown, Acells, Aown, old_conn, old_type) of ``collapse._star_cells``; see ``_star_cells_kernel``."""
+    return _star_cells_kernel(np.ascontiguousarray(sel, np.bool_), _c64(pg), _c64(pc), int(n_cells), conn, ctype)
 
 
 @numba.njit(**JIT)
@@ -1401,14 +1310,11 @@ def _point_cell_csr_kernel(conn, ctype, NN, N, indptr, indices):  # pragma: no c
     return nnz
 
 
-
-
 def point_cell_csr(conn, ctype, NN, N):
     """(indptr (N + 1,) int64, indices (nnz,) int32, or int64 from 2**31 - 1
     cells on) of the point -> cell incidence; see ``_point_cell_csr_kernel``."""
-    c64 = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
     f = _point_cell_csr_kernel
-    conn, NN = c64(conn), c64(NN)
+    conn, NN = _c64(conn), _c64(NN)
     ctype = np.ascontiguousarray(ctype, np.int8)
     indptr = np.empty(N + 1, np.int64)
     # an upper bound of nnz: the nodes of every row (repeats are rare: one pass)
@@ -1427,8 +1333,6 @@ def _add_counts_kernel(cnt, ids):  # pragma: no cover - compiled
             cnt[ids[i, j]] += 1
 
 
-
-
 def id_counts(id_arrays, n):
     """(n,) int64 occurrences of every id in a list of (m_b, k_b) integer
     arrays (np.bincount of their concatenation, without concatenating)."""
@@ -1441,3 +1345,64 @@ def id_counts(id_arrays, n):
                 raise ValueError("id out of range")
             f(cnt, np.ascontiguousarray(a.reshape(len(a), -1)))
     return cnt
+
+
+# --------------------------------------------------------------------------- _compact
+
+
+@numba.njit(**JIT)
+def _compact_blocks_kernel(conn, ctype, alive, NN, coarse_ext):  # pragma: no cover - compiled
+    """Alive rows of a padded connectivity grouped by type, renumbered.
+
+    conn : (n, W) int64; ctype : (n,) int8 type codes; alive : (n,) bool;
+    NN : (n_types,) int64 nodes per type; coarse_ext : (N + 1,) int64 new
+    number of every point. Returns (idx (a,) int64 the alive rows by type
+    code, then by row; cnt (n_types,) int64 rows per type; data (sum over
+    types of cnt * NN,) int64 ``coarse_ext[conn[row, :NN[type]]]`` of the
+    rows of idx, row after row).
+    """
+    n = conn.shape[0]
+    nt = len(NN)
+    cnt = np.zeros(nt, np.int64)
+    for i in range(n):
+        if alive[i]:
+            cnt[ctype[i]] += 1
+    ro = np.zeros(nt, np.int64)  # first position of each type in idx
+    do = np.zeros(nt, np.int64)  # ... and in data
+    a = 0
+    d = 0
+    for t in range(nt):
+        ro[t] = a
+        do[t] = d
+        a += cnt[t]
+        d += cnt[t] * NN[t]
+    idx = np.empty(a, np.int64)
+    data = np.empty(d, np.int64)
+    for i in range(n):
+        if alive[i]:
+            t = ctype[i]
+            idx[ro[t]] = i
+            ro[t] += 1
+            k = NN[t]
+            p = do[t]
+            for j in range(k):
+                data[p + j] = coarse_ext[conn[i, j]]
+            do[t] = p + k
+    return idx, cnt, data
+
+
+def compact_blocks(conn, ctype, alive, NN, coarse_ext):
+    """Per type code t with alive rows: (t, rows (n_t,) int64, renumbered nodes
+    (n_t, NN[t]) int64), in type-code order; see ``_compact_blocks_kernel``."""
+    idx, cnt, data = _compact_blocks_kernel(_c64(conn), np.ascontiguousarray(ctype, np.int8),
+                                            np.ascontiguousarray(alive, np.bool_), _c64(NN), _c64(coarse_ext))
+    out = []
+    a = d = 0
+    for t in range(len(NN)):
+        c = int(cnt[t])
+        if c:
+            k = int(NN[t])
+            out.append((t, idx[a : a + c], data[d : d + c * k].reshape(c, k)))
+        a += c
+        d += c * int(NN[t])
+    return out

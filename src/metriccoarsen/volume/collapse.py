@@ -144,6 +144,14 @@ class CollapseResult:
 
 
 # --------------------------------------------------------------------------- helpers
+def _compiled():
+    """:mod:`._collapse_jit`, imported on first use: numba's import is paid
+    only by the meshes that reach a compiled pass (the thresholds below)."""
+    from . import _collapse_jit
+
+    return _collapse_jit
+
+
 _TYPES = C.TYPE_ORDER
 _NN = np.array([C.NUM_NODES[t] for t in _TYPES], np.int64)
 
@@ -268,15 +276,20 @@ def _dedup_sorted(s: np.ndarray):
     return out
 
 
-#: from this many rows on, :func:`_ids` rows without a packed 63-bit key go to
-#: the compiled hash table of :mod:`metriccoarsen.volume._collapse_jit` (below it, the
-#: numpy hash-and-sort path: no numba import for small meshes)
+#: from this many rows (pairs, cells) on, the passes over rows run compiled
+#: (:mod:`metriccoarsen.volume._collapse_jit`): :func:`_ids` of rows without a
+#: packed 63-bit key (a hash table; below it the numpy hash-and-sort path), the
+#: independent set, the live pairs, the star cells, the point -> cell incidence
+#: and the 2D boundary edges; small meshes need no numba import
 _KERNEL_MIN_ROWS = 1 << 16
 
 
 #: from this many changed and neighbouring cells on, the duplicate-cell and
 #: face checks of :func:`_check` run as compiled passes
-#: (``_collapse_jit.dup_check`` / ``face_check``; below it :func:`_check_faces_np`)
+#: (``_collapse_jit.dup_check`` / ``face_check``; below it :func:`_dup_check_np`
+#: and :func:`_face_check_np`); so do the neighbourhoods (:func:`_region`,
+#: :func:`_rest`, from this many old cells) and the star pairs
+#: (:func:`_star_pairs`, from this many candidates)
 _CHECK_KERNEL_MIN_CELLS = 4096
 
 
@@ -295,11 +308,11 @@ def _ids(parts: list[np.ndarray]):
 
     Returns (list of (n_i,) int64 ids, number of distinct rows). When the packed
     row key and the row index fit together in 63 bits, one ``np.sort`` of
-    ``key << b | index`` replaces the argsort inside ``np.unique`` (5-10x faster);
-    otherwise (from ``_KERNEL_MIN_ROWS`` rows on) a compiled hash table, or
-    a hash of the row packed with the index and an exact check of each run.
-    The ids are dense; their numbering is unspecified (callers only compare
-    and count them).
+    ``key << b | index`` (:func:`_ids_packed`: no argsort, unlike ``np.unique``);
+    otherwise, from ``_KERNEL_MIN_ROWS`` rows on, a compiled hash table, below
+    it a hash of the row packed with the index and an exact check of each run
+    (:func:`_ids_hashed`). The ids are dense; their numbering is unspecified
+    (callers only compare and count them).
     """
     lens = [len(p) for p in parts]
     allr = np.concatenate(parts) if parts else np.zeros((0, 1), np.int64)
@@ -311,75 +324,17 @@ def _ids(parts: list[np.ndarray]):
     kbits = int(np.ceil(k * np.log2(max(hi, 2))))
     ibits = max(int(n - 1).bit_length(), 1)
     if kbits + ibits <= 63:
-        key = allr[:, 0].copy()
-        for j in range(1, k):
-            key *= hi
-            key += allr[:, j]
-        packed = (key << ibits) | np.arange(n, dtype=np.int64)
-        packed.sort()
-        skey = packed >> ibits
-        new = np.empty(n, bool)
-        new[0] = True
-        np.not_equal(skey[1:], skey[:-1], out=new[1:])
-        gid = np.cumsum(new) - 1
-        inv = np.empty(n, np.int64)
-        inv[packed & ((1 << ibits) - 1)] = gid
-        nu = int(gid[-1]) + 1
+        inv, nu = _ids_packed(allr, hi, ibits)
     elif n >= _KERNEL_MIN_ROWS:
         # no packed key: one pass of a compiled hash table (exact; the ids
         # number the rows by first occurrence, which no caller depends on:
         # they only compare and count ids)
-        from ._collapse_jit import row_ids
-
-        inv, nu = row_ids(allr)
+        inv, nu = _compiled().row_ids(allr)
+    elif k > 2:
+        inv, nu = _ids_hashed(allr, ibits)
     else:
-        inv = None
-        if k > 2:
-            # hash of the (sorted) row, packed with the index; exact check of
-            # every run of equal hashes, unique_rows only on the colliding runs
-            # (a linear combination with odd 64-bit constants, then one splitmix
-            # finaliser; collisions cost time, never exactness)
-            h = allr[:, 0].astype(np.uint64) * _HASH_K[0]
-            for j in range(1, k):
-                h += allr[:, j].astype(np.uint64) * _HASH_K[j]
-            h = _splitmix64(h)
-            hb = 63 - ibits
-            hk = (h >> np.uint64(64 - hb)).astype(np.int64)
-            packed = (hk << ibits) | np.arange(n, dtype=np.int64)
-            packed.sort()
-            pos = packed & ((1 << ibits) - 1)
-            skey = packed >> ibits
-            new = np.empty(n, bool)
-            new[0] = True
-            np.not_equal(skey[1:], skey[:-1], out=new[1:])
-            gid = np.cumsum(new) - 1
-            inv = np.empty(n, np.int64)
-            inv[pos] = gid
-            nu = int(gid[-1]) + 1
-            # every row that is not the first of its run must equal the row
-            # before it (one gather of whole rows in sorted order, then
-            # sequential compares)
-            srt = np.take(allr, pos, axis=0)
-            diff = np.zeros(n - 1, bool)
-            for j in range(k):
-                diff |= srt[1:, j] != srt[:-1, j]
-            d = np.flatnonzero(diff & ~new[1:]) + 1  # repeated hash, other row
-            if len(d):
-                # a few runs of equal (truncated) hashes hold different rows
-                # (about n^2 / 2^(64 - ibits) of them): resolve only those rows
-                # exactly, then renumber the ids densely
-                bad_run = np.zeros(nu, bool)
-                bad_run[gid[d]] = True
-                rows = pos[bad_run[gid]]
-                _, sub, cnt = T.unique_rows(allr[rows])
-                inv[rows] = nu + sub
-                used = np.zeros(nu + len(cnt), bool)
-                used[inv] = True
-                inv = (np.cumsum(used) - 1)[inv]
-                nu = int(used.sum())
-        if inv is None:
-            _, inv, _ = T.unique_rows(allr)
-            nu = int(inv.max()) + 1
+        _, inv, _ = T.unique_rows(allr)
+        nu = int(inv.max()) + 1
     out, o = [], 0
     for m in lens:
         out.append(inv[o : o + m])
@@ -387,24 +342,93 @@ def _ids(parts: list[np.ndarray]):
     return out, nu
 
 
+def _sorted_runs(packed: np.ndarray, ibits: int):
+    """Sort ``key << ibits | index`` (n,) int64 in place and number its runs of
+    equal keys: (pos, new, gid, inv, nu), the index of each sorted entry, (n,)
+    bool first of its run, (n,) int64 run of each sorted entry, (n,) int64 run
+    of each index, and the number of runs."""
+    n = len(packed)
+    packed.sort()
+    pos = packed & ((1 << ibits) - 1)
+    skey = packed >> ibits
+    new = np.empty(n, bool)
+    new[0] = True
+    np.not_equal(skey[1:], skey[:-1], out=new[1:])
+    gid = np.cumsum(new) - 1
+    inv = np.empty(n, np.int64)
+    inv[pos] = gid
+    return pos, new, gid, inv, int(gid[-1]) + 1
+
+
+def _ids_packed(allr: np.ndarray, hi: int, ibits: int):
+    """Ids of the rows of ``allr`` (n, k) with entries in [0, hi) whose packed
+    key ``sum allr[:, j] * hi**(k-1-j)`` and row index fit in 63 bits: (inv, nu)."""
+    key = allr[:, 0].copy()
+    for j in range(1, allr.shape[1]):
+        key *= hi
+        key += allr[:, j]
+    packed = (key << ibits) | np.arange(len(allr), dtype=np.int64)
+    _, _, _, inv, nu = _sorted_runs(packed, ibits)
+    return inv, nu
+
+
+def _ids_hashed(allr: np.ndarray, ibits: int):
+    """Ids of the rows of ``allr`` (n, k), k > 2: a hash of the (sorted) row,
+    packed with the index, and an exact check of every run of equal hashes,
+    ``unique_rows`` only on the colliding runs (a linear combination with odd
+    64-bit constants, then one splitmix finaliser; collisions cost time, never
+    exactness). Returns (inv, nu)."""
+    n, k = allr.shape
+    h = allr[:, 0].astype(np.uint64) * _HASH_K[0]
+    for j in range(1, k):
+        h += allr[:, j].astype(np.uint64) * _HASH_K[j]
+    h = _splitmix64(h)
+    hb = 63 - ibits
+    hk = (h >> np.uint64(64 - hb)).astype(np.int64)
+    packed = (hk << ibits) | np.arange(n, dtype=np.int64)
+    pos, new, gid, inv, nu = _sorted_runs(packed, ibits)
+    # every row that is not the first of its run must equal the row before it
+    # (one gather of whole rows in sorted order, then sequential compares)
+    srt = np.take(allr, pos, axis=0)
+    diff = np.zeros(n - 1, bool)
+    for j in range(k):
+        diff |= srt[1:, j] != srt[:-1, j]
+    d = np.flatnonzero(diff & ~new[1:]) + 1  # repeated hash, other row
+    if len(d):
+        # a few runs of equal (truncated) hashes hold different rows (about
+        # n^2 / 2^(64 - ibits) of them): resolve only those rows exactly, then
+        # renumber the ids densely
+        bad_run = np.zeros(nu, bool)
+        bad_run[gid[d]] = True
+        rows = pos[bad_run[gid]]
+        _, sub, cnt = T.unique_rows(allr[rows])
+        inv[rows] = nu + sub
+        used = np.zeros(nu + len(cnt), bool)
+        used[inv] = True
+        inv = (np.cumsum(used) - 1)[inv]
+        nu = int(used.sum())
+    return inv, nu
+
+
+def _as_index(a, name: str, n: int) -> np.ndarray:
+    """``a`` as a 1-D int64 array of point indices in [0, n), or ParameterError."""
+    a = np.asarray(a)
+    if a.ndim != 1:
+        raise ParameterError(f"{name} must be a 1-D array of point indices, got shape {a.shape}")
+    if a.size and not np.issubdtype(a.dtype, np.integer):
+        raise ParameterError(f"{name} must hold integers, got dtype {a.dtype}")
+    a = a.astype(np.int64)
+    bad = (a < 0) | (a >= n)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise ParameterError(f"{name}[{i}] = {int(a[i])} is not a point index in [0, {n})")
+    return a
+
+
 def _validate(mesh, remove, keep, group, priority, protect, min_quality, orientation, max_rounds):
     n = mesh.n_points
-
-    def as_index(a, name):
-        a = np.asarray(a)
-        if a.ndim != 1:
-            raise ParameterError(f"{name} must be a 1-D array of point indices, got shape {a.shape}")
-        if a.size and not np.issubdtype(a.dtype, np.integer):
-            raise ParameterError(f"{name} must hold integers, got dtype {a.dtype}")
-        a = a.astype(np.int64)
-        bad = (a < 0) | (a >= n)
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            raise ParameterError(f"{name}[{i}] = {int(a[i])} is not a point index in [0, {n})")
-        return a
-
-    remove = as_index(remove, "remove")
-    keep = as_index(keep, "keep")
+    remove = _as_index(remove, "remove", n)
+    keep = _as_index(keep, "keep", n)
     m = len(remove)
     if len(keep) != m:
         raise ParameterError(f"keep has {len(keep)} entries, remove has {m}")
@@ -443,6 +467,7 @@ def _validate(mesh, remove, keep, group, priority, protect, min_quality, orienta
         if orient not in (1.0, -1.0):
             raise ParameterError(f"orientation must be +1 or -1, got {orientation}")
     return remove, keep, gid, pri, prot, mq, orient
+
 
 
 # --------------------------------------------------------------------------- the engine
@@ -499,9 +524,7 @@ def _apply_table(conn, ctype, rows_idx, remap, kind_out, nk_out):
         tab = transition_table(t)
         if len(loc) >= _TABLE_KERNEL_MIN_ROWS and conn.dtype == np.int64 and ctype.dtype == np.int8:
             # one compiled pass: remap, partition code, binary search, new nodes
-            from ._collapse_jit import apply_table
-
-            apply_table(conn, ctype, rows_idx, remap, tab, _NN, k, kind_out, loc, nk_out)
+            _compiled().apply_table(conn, ctype, rows_idx, remap, tab, _NN, k, kind_out, loc, nk_out)
             continue
         ci = rows_idx[loc]
         r = remap[np.take(conn, ci, axis=0)[:, :k]]
@@ -567,9 +590,7 @@ def _independent_groups(nG, grank, pq, pc, cg, n_cells):
     follows from its higher-ranked neighbours').
     """
     if len(pq) >= _KERNEL_MIN_ROWS:
-        from ._collapse_jit import greedy_groups
-
-        return greedy_groups(nG, grank, pq, pc, cg, n_cells, 64)
+        return _compiled().greedy_groups(nG, grank, pq, pc, cg, n_cells, 64)
     ag, Cg = _local_ids(cg, nG)
     nA = len(ag)
     rk = grank[ag]
@@ -672,19 +693,184 @@ def collapse(
     remove, keep, gid, pri, prot, mq, orient = _validate(
         mesh, remove, keep, group, priority, protect, min_quality, orientation, max_rounds
     )
+    run = _start(mesh, remove, keep, gid, pri, mq, orient)
+    _reject_static(run, prot)
+    run.rules = _BoundaryRules(mesh, run.st)
+    rounds = 0
+    for rnd in range(int(max_rounds)):
+        undecided = np.flatnonzero(run.dec.reason < 0)
+        if not len(undecided):
+            break
+        rounds = rnd + 1
+        ci = _drop_conflicts(run, undecided)
+        if len(ci) == 0:
+            break
+        pc, which = _reject_cheap(run, ci, check_boundary, zone_rule)
+        live = _live_candidates(run, ci, pc, which)
+        if live is None:
+            continue
+        cand, cg, pc_l, pq, pg = live
+        selected = _independent_groups(run.nG, run.grank, pq, pc_l, cg, len(run.st.alive))
+        if not selected.any():
+            continue
+        sel = _apply_checked(run, selected, cand, cg, pc_l, pg)
+        if sel.any():
+            _commit(run, sel, cand, cg)
+    return _result(mesh, run, rounds)
+
+
+class _Decisions:
+    """Per-candidate reasons and per-group verdicts of one call (-1: undecided).
+
+    gid : (m,) int64 group of each candidate; reason : (m,) int16;
+    gfinal : (nG,) int16, the final reason of each group.
+    """
+
+    def __init__(self, gid: np.ndarray, nG: int):
+        self.gid = gid
+        self.reason = np.full(len(gid), -1, np.int16)
+        self.gfinal = np.full(nG, -1, np.int16)
+
+    def reject(self, idx: np.ndarray, r: int) -> None:
+        """Candidates idx (sorted distinct; the undecided ones) get reason r; their groups fail."""
+        cm = idx[self.reason[idx] < 0]
+        self.reason[cm] = r
+        g = np.unique(self.gid[cm])
+        g = g[self.gfinal[g] < 0]
+        self.gfinal[g] = r
+
+    def reject_where(self, cmask: np.ndarray, r: int) -> None:
+        """Candidates in cmask (m,) bool (the undecided ones) get reason r; their groups fail."""
+        self.reject(np.flatnonzero(cmask), r)
+
+    def open_among(self, idx: np.ndarray) -> np.ndarray:
+        """(q,) bool: the candidates idx are undecided and their groups have not failed."""
+        return (self.reason[idx] < 0) & (self.gfinal[self.gid[idx]] < 0)
+
+    def fail_groups(self, final_fail: np.ndarray) -> None:
+        """Groups with a reason in final_fail (nG,) (-1 none) get it, with their undecided candidates."""
+        ff = np.flatnonzero(final_fail >= 0)
+        for r_ in _codes(final_fail[ff]):
+            g = ff[final_fail[ff] == r_]
+            gm = np.zeros(len(self.gfinal), bool)
+            gm[g] = True
+            cm = gm[self.gid] & (self.reason < 0)
+            self.reason[cm] = r_
+            self.gfinal[g] = r_
+
+    def accept(self, csel: np.ndarray, sel: np.ndarray) -> None:
+        """The candidates csel and the groups sel (nG,) bool are accepted."""
+        self.reason[csel] = Reason.ACCEPTED
+        self.gfinal[sel] = Reason.ACCEPTED
+
+    def final_reasons(self) -> np.ndarray:
+        """(m,) int8 reasons at the end of the call: an undecided candidate takes
+        its group's reason, or else CONFLICT."""
+        reason = self.reason
+        und = reason < 0
+        g_r = self.gfinal[self.gid]
+        reason[und & (g_r >= 0)] = g_r[und & (g_r >= 0)]
+        reason[reason < 0] = Reason.CONFLICT
+        return reason.astype(np.int8)
+
+
+class _BoundaryRules:
+    """What the per-candidate boundary and zone rules read (module docstring, step 1).
+
+    bpt : (N + 1,) bool boundary points; bedge : sorted keys ``lo * (N + 1) +
+    hi`` of the boundary edges, in current point ids (:meth:`follow` after a
+    commit); zcz, zcp : sorted zone ids and their positions in ``mesh.zones``
+    (nz of them); z_indptr, z_indices : the point -> boundary zone CSR
+    (``topology.point_zones``), has_zone : (N + 1,) bool a point has one;
+    cz_pos : (n_cells,) zone position of every cell, nzc : cell zones.
+    """
+
+    def __init__(self, mesh: HybridMesh, st: _State):
+        N = st.N
+        self.N = N
+        bfaces = _boundary_faces(mesh, st, mesh.dim)
+        self.bpt = np.zeros(N + 1, bool)
+        for f in bfaces.values():
+            self.bpt[f.ravel()] = True
+        bl = []
+        for f in bfaces.values():
+            if len(f):
+                bl.append(np.sort(np.stack([f, np.roll(f, -1, axis=1)], axis=2).reshape(-1, 2), axis=1))
+        self.bedge = np.unique(np.concatenate(bl) @ np.array([N + 1, 1])) if bl else np.zeros(0, np.int64)
+        zpos = {z.id: j for j, z in enumerate(mesh.zones)}
+        self.nz = len(mesh.zones)
+        Z = T.point_zones(mesh)
+        self.zcz = np.array(sorted(zpos), np.int64)
+        self.zcp = np.array([zpos[i] for i in sorted(zpos)], np.int64)
+        self.cz_pos = self.zone_pos(st.czone) if len(st.czone) else st.czone
+        self.nzc = int(self.cz_pos.max()) + 1 if len(self.cz_pos) else 1
+        self.z_indptr = Z.indptr.astype(np.int64)
+        self.z_indices = Z.indices
+        self.has_zone = np.zeros(N + 1, bool)
+        self.has_zone[:N] = self.z_indptr[1:] > self.z_indptr[:-1]
+
+    def zone_pos(self, ids: np.ndarray) -> np.ndarray:
+        """Positions in ``mesh.zones`` of the zone ids ``ids``."""
+        if len(self.zcz) == 1 and len(ids) and (ids == self.zcz[0]).all():  # one zone: no search
+            return np.full(len(ids), self.zcp[0], np.int64)
+        return self.zcp[np.searchsorted(self.zcz, ids)]
+
+    def follow(self, st: _State) -> None:
+        """The boundary edges in the current point ids after a commit."""
+        if len(self.bedge):
+            N = self.N
+            a_, b_ = st.cur[self.bedge // (N + 1)], st.cur[self.bedge % (N + 1)]
+            ok_ = a_ != b_
+            self.bedge = np.unique(np.minimum(a_, b_)[ok_] * (N + 1) + np.maximum(a_, b_)[ok_])
+
+
+@dataclass(eq=False)
+class _Run:
+    """The state one call carries from stage to stage.
+
+    The call's inputs (mesh, points, remove, keep, gid, grank, mq, orient and
+    the shape of the mesh), the working connectivity ``st`` with its input
+    point -> cell CSR (indptr, indices), the decisions ``dec``, the boundary
+    rules and ``remap`` (N + 1,) int64, the identity outside an applied batch.
+    """
+
+    mesh: HybridMesh
+    points: np.ndarray
+    remove: np.ndarray
+    keep: np.ndarray
+    gid: np.ndarray
+    nG: int
+    grank: np.ndarray
+    mq: float
+    orient: float
+    N: int
+    dim: int
+    surface: bool
+    st: _State
+    indptr: np.ndarray
+    indices: np.ndarray
+    dec: _Decisions
+    remap: np.ndarray
+    rules: _BoundaryRules | None = None
+
+
+def _start(mesh, remove, keep, gid, pri, mq, orient) -> _Run:
+    """The working state of a call: connectivity, incidence, group ranks."""
     m = len(remove)
     N = mesh.n_points
-    dim = mesh.dim
-    surface = dim == 2 and mesh.gdim == 3
-    points = mesh.points
     st = _State(mesh)
     indptr, indices = _point_cells(mesh, st)
     nG = int(gid.max()) + 1 if m else 0
+    return _Run(mesh=mesh, points=mesh.points, remove=remove, keep=keep, gid=gid, nG=nG,
+                grank=_group_ranks(gid, pri, nG), mq=mq, orient=orient, N=N, dim=mesh.dim,
+                surface=mesh.dim == 2 and mesh.gdim == 3, st=st, indptr=indptr, indices=indices,
+                dec=_Decisions(gid, nG), remap=np.arange(N + 1, dtype=np.int64))
 
-    reason = np.full(m, -1, np.int16)  # -1 undecided
-    gfinal = np.full(nG, -1, np.int16)  # final reason per group (-1 undecided)
 
-    # group ranks: priority, then hash of the first candidate index
+def _group_ranks(gid: np.ndarray, pri: np.ndarray, nG: int) -> np.ndarray:
+    """(nG,) int64 distinct ranks (higher goes first): the group's priority
+    (its candidates' maximum), then a hash of its first candidate index."""
+    m = len(gid)
     first = np.full(nG, m, np.int64)
     np.minimum.at(first, gid, np.arange(m))
     gpri = np.full(nG, -np.inf)
@@ -692,212 +878,210 @@ def collapse(
     order = _rank_order(gpri, first)
     grank = np.empty(nG, np.int64)
     grank[order] = np.arange(nG)
+    return grank
 
-    def reject(cmask, r):
-        """Candidates in cmask (undecided) get reason r; their groups fail."""
-        reject_idx(np.flatnonzero(cmask), r)
 
-    def reject_idx(idx, r):
-        """Candidates idx (sorted distinct; the undecided ones) get reason r; their groups fail."""
-        cm = idx[reason[idx] < 0]
-        reason[cm] = r
-        g = np.unique(gid[cm])
-        g = g[gfinal[g] < 0]
-        gfinal[g] = r
+def _reject_static(run: _Run, prot: np.ndarray) -> None:
+    """Rejections that do not depend on the connectivity: ``remove == keep``,
+    protected points, bad groups."""
+    remove, keep, dec = run.remove, run.keep, run.dec
+    dec.reject_where(remove == keep, Reason.NOT_AN_EDGE)
+    dec.reject_where(prot[remove], Reason.PROTECTED)
+    if run.nG < len(remove):
+        dec.reject_where(_bad_group_mask(run.gid, remove, keep, run.N), Reason.BAD_GROUP)
 
-    # ---- static checks
-    reject(remove == keep, Reason.NOT_AN_EDGE)
-    reject(prot[remove], Reason.PROTECTED)
-    # bad groups: a point removed twice in one group, or removed and kept by
-    # one group (with one candidate per group that is remove == keep, which
-    # has its reason already: nothing to look for)
-    if nG < m:
-        kr = gid * (N + 1) + remove
-        kk = gid * (N + 1) + keep
-        srt = np.argsort(kr, kind="stable")
-        dup = np.zeros(m, bool)
-        d = kr[srt][1:] == kr[srt][:-1]
-        dup[srt[1:][d]] = True
-        dup[srt[:-1][d]] = True
-        # np.isin(kr, kk) by one sort and a binary search
-        skk = np.sort(kk)
-        p_ = np.minimum(np.searchsorted(skk, kr), m - 1)
-        dup |= skk[p_] == kr
-        reject(dup, Reason.BAD_GROUP)
 
-    bfaces = _boundary_faces(mesh, st, dim)
-    bpt = np.zeros(N + 1, bool)
-    for f in bfaces.values():
-        bpt[f.ravel()] = True
-    bl = []
-    for k, f in bfaces.items():
-        if len(f):
-            bl.append(np.sort(np.stack([f, np.roll(f, -1, axis=1)], axis=2).reshape(-1, 2), axis=1))
-    bedge = np.unique(np.concatenate(bl) @ np.array([N + 1, 1])) if bl else np.zeros(0, np.int64)
-    zpos = {z.id: j for j, z in enumerate(mesh.zones)}
-    nz = len(mesh.zones)
-    Z = T.point_zones(mesh)
-    zcz = np.array(sorted(zpos), np.int64)
-    zcp = np.array([zpos[i] for i in sorted(zpos)], np.int64)
+def _bad_group_mask(gid, remove, keep, N) -> np.ndarray:
+    """(m,) bool candidates of a point removed twice in one group, or removed
+    and kept by one group (with one candidate per group that is remove ==
+    keep, which has its reason already: the caller skips that case)."""
+    m = len(remove)
+    kr = gid * (N + 1) + remove
+    kk = gid * (N + 1) + keep
+    srt = np.argsort(kr, kind="stable")
+    dup = np.zeros(m, bool)
+    d = kr[srt][1:] == kr[srt][:-1]
+    dup[srt[1:][d]] = True
+    dup[srt[:-1][d]] = True
+    # np.isin(kr, kk) by one sort and a binary search
+    skk = np.sort(kk)
+    p_ = np.minimum(np.searchsorted(skk, kr), m - 1)
+    dup |= skk[p_] == kr
+    return dup
 
-    def zone_pos(ids):
-        if len(zcz) == 1 and len(ids) and (ids == zcz[0]).all():  # one zone: no search
-            return np.full(len(ids), zcp[0], np.int64)
-        return zcp[np.searchsorted(zcz, ids)]
 
-    cz_pos = zone_pos(st.czone) if len(st.czone) else st.czone
-    nzc = int(cz_pos.max()) + 1 if len(cz_pos) else 1  # cell zones
-    z_indptr = Z.indptr.astype(np.int64)
-    has_zone = np.zeros(N + 1, bool)
-    has_zone[:N] = z_indptr[1:] > z_indptr[:-1]
-    remap = np.arange(N + 1, dtype=np.int64)
-    rounds = 0
+def _drop_conflicts(run: _Run, und_i: np.ndarray) -> np.ndarray:
+    """The undecided candidates ``und_i`` of a round whose points were removed
+    (or whose removed point absorbed another) get CONFLICT; returns the
+    remaining candidates of groups not failed (sorted)."""
+    st, dec = run.st, run.dec
+    ru, rk = run.remove[und_i], run.keep[und_i]
+    dec.reject(und_i[st.removed[ru] | st.removed[rk] | st.absorbed[ru]], Reason.CONFLICT)
+    return und_i[dec.open_among(und_i)]
 
-    for rnd in range(int(max_rounds)):
-        und_i = np.flatnonzero(reason < 0)
-        if not len(und_i):
+
+def _reject_cheap(run: _Run, ci: np.ndarray, check_boundary: bool, zone_rule: bool):
+    """Per-candidate rejections of a round on the current connectivity: not an
+    edge, the boundary rule and the zone rules. Returns the (candidate, star
+    cell) pairs (pc, which) of the candidates ``ci``."""
+    rules, st = run.rules, run.st
+    u, v = run.remove[ci], run.keep[ci]
+    # the per-pair edge flags are read by the cell-zone rule only
+    cell_zones = check_boundary and zone_rule and rules.nzc > 1
+    pc, which, edge, has_edge = _star_pairs(run.indptr, run.indices, st, u, v, cell_zones)
+    run.dec.reject(ci[~has_edge], Reason.NOT_AN_EDGE)
+    if check_boundary:
+        bad = _boundary_rule(rules, u, v)
+        if zone_rule and rules.nz and st.falive.any():
+            bad |= _facet_zone_rule(rules, st, u, v)
+        if cell_zones:
+            bad |= _cell_zone_rule(rules, pc, which, edge, len(ci))
+        run.dec.reject(ci[bad], Reason.BOUNDARY)
+    return pc, which
+
+
+def _boundary_rule(rules: _BoundaryRules, u, v) -> np.ndarray:
+    """(q,) bool: a removed boundary point u does not move along a boundary edge (u, v)."""
+    N = rules.N
+    bad = np.zeros(len(u), bool)
+    onb = rules.bpt[u]
+    if onb.any():
+        bedge = rules.bedge
+        key = np.minimum(u, v) * (N + 1) + np.maximum(u, v)
+        p = np.searchsorted(bedge, key)
+        inb = (p < len(bedge)) & (bedge[np.minimum(p, len(bedge) - 1)] == key) if len(bedge) else np.zeros(len(u), bool)
+        bad |= onb & ~(rules.bpt[v] & inb)
+    return bad
+
+
+def _facet_zone_rule(rules: _BoundaryRules, st: _State, u, v) -> np.ndarray:
+    """(q,) bool: a boundary zone of the removed point u has no alive facet with
+    the edge (u, v)."""
+    N, nz = rules.N, rules.nz
+    bad = np.zeros(len(u), bool)
+    # (the rows of the candidates with boundary zones only: the same entries)
+    hz = np.flatnonzero(rules.has_zone[u])
+    zp_pos, zw = _expand_rows(rules.z_indptr, u[hz])
+    zw = hz[zw]
+    if not len(zp_pos):
+        return bad
+    # facet edges with their zone: key (edge, zone position), only of the
+    # alive facets containing a removed point with boundary zones (the only
+    # ones that can hold its edges)
+    inU = np.zeros(N + 1, bool)
+    inU[u[zw]] = True
+    fa = np.flatnonzero(st.falive)
+    fa = fa[_any_in(inU, st.fconn[fa])]
+    fk = [np.zeros(0, np.int64)]
+    for tc in _codes(st.ftype[fa]):
+        k = int(_NN[int(tc)])
+        rows = fa[st.ftype[fa] == tc]
+        f = st.fconn[rows, :k]
+        zp = rules.zone_pos(st.fzone[rows])
+        e = np.stack([f, np.roll(f, -1, axis=1)], axis=2)
+        lo, hi = e.min(axis=2), e.max(axis=2)
+        fk.append(((lo * (N + 1) + hi) * nz + zp[:, None]).ravel())
+    fkeys = np.unique(np.concatenate(fk))
+    zj = rules.z_indices[zp_pos].astype(np.int64)
+    uu, vv = u[zw], v[zw]
+    key = (np.minimum(uu, vv) * (N + 1) + np.maximum(uu, vv)) * nz + zj
+    hit = np.zeros(len(key), bool)
+    if len(fkeys):
+        p = np.searchsorted(fkeys, key)
+        hit = (p < len(fkeys)) & (fkeys[np.minimum(p, len(fkeys) - 1)] == key)
+    bad |= np.bincount(zw[~hit], minlength=len(u)) > 0
+    return bad
+
+
+def _cell_zone_rule(rules: _BoundaryRules, pc, which, edge, q: int) -> np.ndarray:
+    """(q,) bool: a cell zone around the removed point has no cell with the edge
+    (u, v) (only points on a cell-zone interface can fail)."""
+    nzc = rules.nzc
+    czp = rules.cz_pos[pc]
+    zmin = np.full(q, nzc, np.int64)
+    zmax = np.full(q, -1, np.int64)
+    np.minimum.at(zmin, which, czp)
+    np.maximum.at(zmax, which, czp)
+    multi = zmin != zmax  # only points on a cell-zone interface
+    pm_ = multi[which]
+    w_, z_, e_ = which[pm_], czp[pm_], edge[pm_]
+    k_all = np.unique(w_ * nzc + z_)
+    k_edge = np.unique(w_[e_] * nzc + z_[e_])
+    return np.bincount(k_all // nzc, minlength=q) != np.bincount(k_edge // nzc, minlength=q)
+
+
+def _live_candidates(run: _Run, ci, pc, which):
+    """The candidates of ``ci`` still open after the cheap rejections (groups with
+    a failing member are out) and their pairs: (cand, cg, pc_l, pq, pg), their
+    group, and the cell, candidate position in cand and group of each of
+    their (candidate, star cell) pairs; None when there is none."""
+    gci = run.gid[ci]
+    live_c = run.dec.open_among(ci)
+    cand = ci[live_c]
+    if len(cand) == 0:
+        return None
+    pc_l, pq, pg = _live_pairs(pc, which, live_c, gci)
+    return cand, run.gid[cand], pc_l, pq, pg
+
+
+def _apply_checked(run: _Run, selected, cand, cg, pc_l, pg) -> np.ndarray:
+    """Apply the groups ``selected`` (nG,) bool, check them, revert the failing
+    ones and re-check the applied groups next to them, until the batch
+    passes (at most 8 checks; then the whole batch is deferred). Failing
+    groups get their reasons. Returns (nG,) bool the groups left applied."""
+    st = run.st
+    sel = selected.copy()
+    rec = _apply(st, sel, run.gid, run.remove, run.keep, cand, cg, pc_l, pg, run.remap)
+    sub = sel.copy()
+    for _attempt in range(8):
+        final_fail, defer = _check(run, rec, sub)
+        bad = (final_fail >= 0) | defer
+        if not bad.any():
             break
-        rounds = rnd + 1
-        # ---- per-round state checks
-        ru, rk = remove[und_i], keep[und_i]
-        reject_idx(und_i[st.removed[ru] | st.removed[rk] | st.absorbed[ru]], Reason.CONFLICT)
-        # undecided candidates, without those whose group already failed
-        ci = und_i[(reason[und_i] < 0) & (gfinal[gid[und_i]] < 0)]
-        if len(ci) == 0:
+        run.dec.fail_groups(final_fail)
+        bad_rows = bad[rec.Aown]
+        R_bad = _region(st, rec.old_conn[bad_rows], run.indptr, run.indices)
+        _undo(st, rec, bad, run.remap)
+        sel &= ~bad
+        # only groups next to a reverted one can see a different neighbourhood
+        sub = np.zeros(run.nG, bool)
+        ow = rec.cown[R_bad]
+        sub[ow[ow >= 0]] = True
+        sub &= sel
+        if not sub.any():
             break
-        u, v = remove[ci], keep[ci]
-        # the per-pair edge flags are read by the cell-zone rule only
-        pc, which, edge, has_edge = _star_pairs(indptr, indices, st, u, v, check_boundary and zone_rule and nzc > 1)
-        reject_idx(ci[~has_edge], Reason.NOT_AN_EDGE)
-        if check_boundary:
-            bad = np.zeros(len(ci), bool)
-            onb = bpt[u]
-            if onb.any():
-                key = np.minimum(u, v) * (N + 1) + np.maximum(u, v)
-                p = np.searchsorted(bedge, key)
-                inb = (p < len(bedge)) & (bedge[np.minimum(p, len(bedge) - 1)] == key) if len(bedge) else np.zeros(len(u), bool)
-                bad |= onb & ~(bpt[v] & inb)
-            if zone_rule and nz and st.falive.any():
-                # (the rows of the candidates with boundary zones only: the same entries)
-                hz = np.flatnonzero(has_zone[u])
-                zp_pos, zw = _expand_rows(z_indptr, u[hz])
-                zw = hz[zw]
-                if len(zp_pos):
-                    # facet edges with their zone: key (edge, zone position),
-                    # only of the alive facets containing a removed point with
-                    # boundary zones (the only ones that can hold its edges)
-                    inU = np.zeros(N + 1, bool)
-                    inU[u[zw]] = True
-                    fa = np.flatnonzero(st.falive)
-                    fa = fa[_any_in(inU, st.fconn[fa])]
-                    fk = [np.zeros(0, np.int64)]
-                    for tc in _codes(st.ftype[fa]):
-                        k = int(_NN[int(tc)])
-                        rows = fa[st.ftype[fa] == tc]
-                        f = st.fconn[rows, :k]
-                        zp = zone_pos(st.fzone[rows])
-                        e = np.stack([f, np.roll(f, -1, axis=1)], axis=2)
-                        lo, hi = e.min(axis=2), e.max(axis=2)
-                        fk.append(((lo * (N + 1) + hi) * nz + zp[:, None]).ravel())
-                    fkeys = np.unique(np.concatenate(fk))
-                    zj = Z.indices[zp_pos].astype(np.int64)
-                    uu, vv = u[zw], v[zw]
-                    key = (np.minimum(uu, vv) * (N + 1) + np.maximum(uu, vv)) * nz + zj
-                    hit = np.zeros(len(key), bool)
-                    if len(fkeys):
-                        p = np.searchsorted(fkeys, key)
-                        hit = (p < len(fkeys)) & (fkeys[np.minimum(p, len(fkeys) - 1)] == key)
-                    bad |= np.bincount(zw[~hit], minlength=len(ci)) > 0
-            if zone_rule:
-                # cell zones around u must all contain a cell with the edge (u, v)
-                if nzc > 1:
-                    czp = cz_pos[pc]
-                    zmin = np.full(len(ci), nzc, np.int64)
-                    zmax = np.full(len(ci), -1, np.int64)
-                    np.minimum.at(zmin, which, czp)
-                    np.maximum.at(zmax, which, czp)
-                    multi = zmin != zmax  # only points on a cell-zone interface
-                    pm_ = multi[which]
-                    w_, z_, e_ = which[pm_], czp[pm_], edge[pm_]
-                    k_all = np.unique(w_ * nzc + z_)
-                    k_edge = np.unique(w_[e_] * nzc + z_[e_])
-                    bad |= np.bincount(k_all // nzc, minlength=len(ci)) != np.bincount(k_edge // nzc, minlength=len(ci))
-            reject_idx(ci[bad], Reason.BOUNDARY)
-        # ---- independent set of the remaining groups
-        gci = gid[ci]
-        live_c = (reason[ci] < 0) & (gfinal[gci] < 0)
-        cand = ci[live_c]
-        if len(cand) == 0:
-            continue
-        # candidates of groups with a failing member are out: the pairs of
-        # the live candidates, their position in cand and their group
-        pc_l, pq, pg = _live_pairs(pc, which, live_c, gci)
-        cg = gid[cand]
-        selected = _independent_groups(nG, grank, pq, pc_l, cg, len(st.alive))
-        if not selected.any():
-            continue
-        # ---- apply, check, revert the failures, re-check their neighbours
-        sel = selected.copy()
-        rec = _apply(st, sel, gid, remove, keep, cand, cg, pc_l, pg, remap)
-        sub = sel.copy()
-        for _attempt in range(8):
-            final_fail, defer = _check(st, mesh, points, rec, sub, remap, indptr, indices, dim, surface, orient, mq)
-            bad = (final_fail >= 0) | defer
-            if not bad.any():
-                break
-            ff = np.flatnonzero(final_fail >= 0)
-            for r_ in _codes(final_fail[ff]):
-                g = ff[final_fail[ff] == r_]
-                gm = np.zeros(nG, bool)
-                gm[g] = True
-                cm = gm[gid] & (reason < 0)
-                reason[cm] = r_
-                gfinal[g] = r_
-            bad_rows = bad[rec["Aown"]]
-            R_bad = _region(st, rec["old_conn"][bad_rows], indptr, indices)
-            _undo(st, rec, bad, remap)
-            sel &= ~bad
-            # only groups next to a reverted one can see a different neighbourhood
-            sub = np.zeros(nG, bool)
-            ow = rec["cown"][R_bad]
-            sub[ow[ow >= 0]] = True
-            sub &= sel
-            if not sub.any():
-                break
-        else:
-            _undo(st, rec, sel.copy(), remap)  # gave up for this round: everything deferred
-            sel[:] = False
-        remap[rec["us"]] = rec["us"]  # identity again for the next round
-        if not sel.any():
-            continue
-        # ---- commit
-        csel = cand[sel[cg]]
-        us, vs = remove[csel], keep[csel]
-        st.removed[us] = True
-        st.cur[us] = vs
-        st.absorbed[vs] = True
-        st.removed_ids = np.concatenate([st.removed_ids, us])
-        reason[csel] = Reason.ACCEPTED
-        gfinal[sel] = Reason.ACCEPTED
-        _merge_duplicate_facets(st)
-        if len(bedge):
-            a_, b_ = st.cur[bedge // (N + 1)], st.cur[bedge % (N + 1)]
-            ok_ = a_ != b_
-            bedge = np.unique(np.minimum(a_, b_)[ok_] * (N + 1) + np.maximum(a_, b_)[ok_])
+    else:
+        _undo(st, rec, sel.copy(), run.remap)  # gave up for this round: everything deferred
+        sel[:] = False
+    run.remap[rec.us] = rec.us  # identity again for the next round
+    return sel
 
-    # undecided -> CONFLICT; candidates of failed groups without own reason
-    und = reason < 0
-    g_r = gfinal[gid]
-    reason[und & (g_r >= 0)] = g_r[und & (g_r >= 0)]
-    reason[reason < 0] = Reason.CONFLICT
-    accepted = reason == Reason.ACCEPTED
-    out_mesh, f2c, parent, cpar, fpar = _compact(mesh, st)
+
+def _commit(run: _Run, sel, cand, cg) -> None:
+    """Make the applied groups ``sel`` (nG,) bool final: points removed and
+    absorbed, candidates accepted, facets merged, boundary edges renamed."""
+    st = run.st
+    csel = cand[sel[cg]]
+    us, vs = run.remove[csel], run.keep[csel]
+    st.removed[us] = True
+    st.cur[us] = vs
+    st.absorbed[vs] = True
+    st.removed_ids = np.concatenate([st.removed_ids, us])
+    run.dec.accept(csel, sel)
+    _merge_duplicate_facets(st)
+    run.rules.follow(st)
+
+
+def _result(mesh: HybridMesh, run: _Run, rounds: int) -> CollapseResult:
+    """The compacted mesh and the per-candidate outcome of a call."""
+    reason = run.dec.final_reasons()
+    out_mesh, f2c, parent, cpar, fpar = _compact(mesh, run.st)
     return CollapseResult(
         mesh=out_mesh,
         fine_to_coarse=f2c,
         point_parent=parent,
-        accepted=accepted,
-        reason=reason.astype(np.int8),
+        accepted=reason == Reason.ACCEPTED,
+        reason=reason,
         cell_parent=cpar,
         facet_parent=fpar,
         rounds=rounds,
@@ -908,12 +1092,10 @@ def _point_cells(mesh, st):
     """(indptr (N + 1,), indices) int32 or int64 of the input's point -> cell
     CSR (``topology.point_cells``): the cached matrix when the mesh has one,
     else from ``_KERNEL_MIN_ROWS`` cells on one compiled counting sort of the
-    packed connectivity (``_collapse_jit.point_cell_csr``: the same arrays, in
-    about a fifth of the time; not stored in the mesh's cache)."""
+    packed connectivity (``_collapse_jit.point_cell_csr``: the same arrays
+    without a sort; not stored in the mesh's cache)."""
     if "point_cells" not in mesh.cache and len(st.conn) >= _KERNEL_MIN_ROWS and st.conn.dtype == np.int64:
-        from ._collapse_jit import point_cell_csr
-
-        return point_cell_csr(st.conn, st.ctype, _NN, st.N)
+        return _compiled().point_cell_csr(st.conn, st.ctype, _NN, st.N)
     A = T.point_cells(mesh)
     return _index_array(A.indptr), _index_array(A.indices)  # int32 or int64, no copy
 
@@ -926,9 +1108,7 @@ def _star_pairs(indptr, indices, st, u, v, need_edge=True):
     compiled pass (``_collapse_jit.star_pairs``), where ``need_edge`` False
     leaves edge empty (only has_edge is read then)."""
     if len(u) >= _CHECK_KERNEL_MIN_CELLS:
-        from ._collapse_jit import star_pairs
-
-        return star_pairs(indptr, indices, st.alive, st.conn, st.ctype, _ADJ, u, v, need_edge)
+        return _compiled().star_pairs(indptr, indices, st.alive, st.conn, st.ctype, _ADJ, u, v, need_edge)
     pc, which, edge = _star_pairs_np(indptr, indices, st, u, v)
     return pc, which, edge, np.bincount(which[edge], minlength=len(u)) > 0
 
@@ -954,9 +1134,7 @@ def _live_pairs(pc, which, live_c, gci):
     gci : (q,) int64 group of each candidate. From ``_KERNEL_MIN_ROWS`` pairs
     on, one compiled pass (``_collapse_jit.live_pairs``)."""
     if len(pc) >= _KERNEL_MIN_ROWS:
-        from ._collapse_jit import live_pairs
-
-        return live_pairs(pc, which, live_c, gci)
+        return _compiled().live_pairs(pc, which, live_c, gci)
     keepc = live_c[which]
     which_l = which[keepc]
     return pc[keepc], (np.cumsum(live_c) - 1)[which_l], gci[which_l]
@@ -972,9 +1150,7 @@ def _boundary_faces(mesh, st, dim):
     if dim == 2 and "edge_index" in mesh.cache:
         ei = T.edge_index(mesh)
         if len(st.conn) >= _KERNEL_MIN_ROWS:
-            from ._collapse_jit import id_counts
-
-            cnt = id_counts(ei.cell_edges, len(ei.edges))  # the bincount, no concatenation
+            cnt = _compiled().id_counts(ei.cell_edges, len(ei.edges))  # the bincount, no concatenation
             return {2: np.take(ei.edges, np.flatnonzero(cnt == 1), axis=0)}
         ce = np.concatenate([c.ravel() for c in ei.cell_edges])
         cnt = np.bincount(ce, minlength=len(ei.edges))
@@ -1010,9 +1186,38 @@ def _merge_duplicate_facets(st: _State):
             st.falive[rows[dupl]] = False
 
 
+@dataclass(eq=False)
+class _Batch:
+    """Record of an applied batch (:func:`_apply`), what checking and undoing it read.
+
+    us, ug : (u,) int64 removed points and their groups; cown : (n_cells,)
+    int64 owner group of every cell of a star, -1 elsewhere (reverted cells
+    go back to -1); Acells : (a,) int64 the changed cells (sorted), Aown their
+    owners, old_conn (a, W) / old_type (a,) their rows before, kind (a,) int8
+    their transition kinds; fa : (f,) int64 the facets touching a removed
+    point, fold_conn / fold_type their rows before, fkind their kinds, fown
+    their owner groups.
+    """
+
+    us: np.ndarray
+    ug: np.ndarray
+    cown: np.ndarray
+    Acells: np.ndarray
+    Aown: np.ndarray
+    old_conn: np.ndarray
+    old_type: np.ndarray
+    kind: np.ndarray
+    fa: np.ndarray
+    fold_conn: np.ndarray
+    fold_type: np.ndarray
+    fkind: np.ndarray
+    fown: np.ndarray
+
+
 def _apply(st, sel, gid, remove, keep, cand, cg, pc_l, pg, remap):
     """Apply the groups ``sel`` (nG,) bool to ``st``; returns the record needed
-    to check and to undo them (remap is left set for the removed points)."""
+    to check and to undo them (a :class:`_Batch`; remap is left set for the
+    removed points)."""
     N = st.N
     csel = cand[sel[cg]]
     us, vs = remove[csel], keep[csel]
@@ -1035,9 +1240,9 @@ def _apply(st, sel, gid, remove, keep, cand, cg, pc_l, pg, remap):
         _apply_table(st.fconn, st.ftype, fa, remap, fkind, N)
         st.falive[fa[fkind == VANISH]] = False
     fown = owner_pt[fold_conn].max(axis=1) if len(fa) else np.zeros(0, np.int64)
-    return dict(us=us, ug=gid[csel], cown=cown, Acells=Acells, Aown=Aown, old_conn=old_conn,
-                old_type=old_type, kind=kind, fa=fa, fold_conn=fold_conn, fold_type=fold_type,
-                fkind=fkind, fown=fown)
+    return _Batch(us=us, ug=gid[csel], cown=cown, Acells=Acells, Aown=Aown, old_conn=old_conn,
+                  old_type=old_type, kind=kind, fa=fa, fold_conn=fold_conn, fold_type=fold_type,
+                  fkind=fkind, fown=fown)
 
 
 def _star_cells(sel, pg, pc_l, st):
@@ -1047,9 +1252,7 @@ def _star_cells(sel, pg, pc_l, st):
     compiled pass (``_collapse_jit.star_cells``)."""
     nc = len(st.alive)
     if len(pg) >= _KERNEL_MIN_ROWS and st.conn.dtype == np.int64 and st.ctype.dtype == np.int8:
-        from ._collapse_jit import star_cells
-
-        return star_cells(sel, pg, pc_l, nc, st.conn, st.ctype)
+        return _compiled().star_cells(sel, pg, pc_l, nc, st.conn, st.ctype)
     pm = sel[pg]
     cown = np.full(nc, -1, np.int64)
     cown[pc_l[pm]] = pg[pm]  # stars of different selected groups are disjoint
@@ -1064,18 +1267,18 @@ def _undo(st, rec, groups, remap):
     out of the batch for good, and every later reader of the record picks
     the rows of groups still in it (``_check`` through ``sub``, a later
     ``_undo`` through ``groups``, both subsets of the batch)."""
-    a = groups[rec["Aown"]]
-    c = rec["Acells"][a]
-    st.conn[c] = rec["old_conn"][a]
-    st.ctype[c] = rec["old_type"][a]
+    a = groups[rec.Aown]
+    c = rec.Acells[a]
+    st.conn[c] = rec.old_conn[a]
+    st.ctype[c] = rec.old_type[a]
     st.alive[c] = True
-    rec["cown"][c] = -1
-    f = groups[rec["fown"]] if len(rec["fa"]) else np.zeros(0, bool)
+    rec.cown[c] = -1
+    f = groups[rec.fown] if len(rec.fa) else np.zeros(0, bool)
     if f.any():
-        st.fconn[rec["fa"][f]] = rec["fold_conn"][f]
-        st.ftype[rec["fa"][f]] = rec["fold_type"][f]
-        st.falive[rec["fa"][f]] = True
-    u = rec["us"][groups[rec["ug"]]]
+        st.fconn[rec.fa[f]] = rec.fold_conn[f]
+        st.ftype[rec.fa[f]] = rec.fold_type[f]
+        st.falive[rec.fa[f]] = True
+    u = rec.us[groups[rec.ug]]
     remap[u] = u
 
 
@@ -1083,9 +1286,7 @@ def _region(st, old_conn, indptr, indices):
     """Current cells containing a point of the given old cells (sorted global ids)."""
     N = st.N
     if len(old_conn) >= _CHECK_KERNEL_MIN_CELLS:
-        from ._collapse_jit import region
-
-        return region(old_conn, N, indptr, indices, st.cur, st.removed_ids, len(st.alive))
+        return _compiled().region(old_conn, N, indptr, indices, st.cur, st.removed_ids, len(st.alive))
     P = _uniq_idx(old_conn.ravel(), N + 1)
     P = P[P < N]
     inP = np.zeros(N + 1, bool)
@@ -1101,14 +1302,13 @@ def _rest(st, old_conn, Acells, indptr, indices):
     ``_CHECK_KERNEL_MIN_CELLS`` old cells on, one compiled pass
     (``_collapse_jit.region`` with the exclusions)."""
     if len(old_conn) >= _CHECK_KERNEL_MIN_CELLS:
-        from ._collapse_jit import region
-
-        return region(old_conn, st.N, indptr, indices, st.cur, st.removed_ids, len(st.alive),
+        return _compiled().region(old_conn, st.N, indptr, indices, st.cur, st.removed_ids, len(st.alive),
                       exclude=Acells, alive=st.alive)
     R = _region(st, old_conn, indptr, indices)
     inA = np.zeros(len(st.alive), bool)
     inA[Acells] = True
     return R[~inA[R] & st.alive[R]]
+
 
 
 def _all_in(mask: np.ndarray, a: np.ndarray) -> np.ndarray:
@@ -1140,31 +1340,25 @@ def _count_in(mask: np.ndarray, a: np.ndarray) -> np.ndarray:
     return r
 
 
-def _check(st, mesh, points, rec, sub, remap, indptr, indices, dim, surface, orient, mq):
-    """Check the applied groups ``sub`` (nG,) bool of ``rec`` against the current state.
+class _Verdicts:
+    """Outcome of one check of a batch: final (nG,) int16 reason of each group
+    (-1 none) and defer (nG,) bool, groups put off to the next round."""
 
-    Returns (final_fail (nG,) int16 reason or -1, defer (nG,) bool).
-    """
-    N = st.N
-    nG = len(sub)
-    a = sub[rec["Aown"]]
-    # (the whole record, the first check of a round: no copies)
-    pick = (lambda x: x) if a.all() else (lambda x: x[a])  # noqa: E731
-    Acells, Aown = pick(rec["Acells"]), pick(rec["Aown"])
-    old_conn, old_type, kind = pick(rec["old_conn"]), pick(rec["old_type"]), pick(rec["kind"])
-    van = kind == VANISH
-    f = sub[rec["fown"]] if len(rec["fa"]) else np.zeros(0, bool)
-    fa, fkind, fown = rec["fa"][f], rec["fkind"][f], rec["fown"][f]
-    final = np.full(nG, -1, np.int16)
-    defer = np.zeros(nG, bool)
+    def __init__(self, nG: int):
+        self.final = np.full(nG, -1, np.int16)
+        self.defer = np.zeros(nG, bool)
 
-    def fail(groups, r):
+    def fail(self, groups: np.ndarray, r: int) -> None:
+        """The groups ``groups`` (owner ids, -1 for none) without a reason get r."""
         g = np.unique(groups)
-        g = g[(g >= 0) & (final[g] < 0)]
-        final[g] = r
+        g = g[(g >= 0) & (self.final[g] < 0)]
+        self.final[g] = r
 
-    def fail_ids(bad_ids, id_lists, r):
-        """Attribute bad face/cell ids: one group involved -> final, several -> defer."""
+    def fail_ids(self, bad_ids: np.ndarray, id_lists, r: int) -> None:
+        """Attribute bad face/cell ids: one group involved -> final, several -> defer.
+
+        bad_ids : (b,) int64 distinct ids; id_lists : list of ((n_i,) ids,
+        (n_i,) owner group or -1), the entries that involve a group in an id."""
         if not len(bad_ids):
             return
         nu = int(max(int(x[0].max()) if len(x[0]) else 0 for x in id_lists) + 1)
@@ -1178,114 +1372,139 @@ def _check(st, mesh, points, rec, sub, remap, indptr, indices, dim, surface, ori
         bmin, bmax = gmin[bad_ids], gmax[bad_ids]
         has = bmax >= 0
         single = has & (bmin == bmax)
-        fail(bmin[single], r)
+        self.fail(bmin[single], r)
         multi = has & (bmin != bmax)
         if multi.any():
             bm = np.zeros(nu, bool)
             bm[bad_ids[multi]] = True
             for ids, own in id_lists:
                 hit = bm[ids] & (own >= 0)
-                defer[own[hit]] = True
+                self.defer[own[hit]] = True
 
+
+@dataclass(eq=False)
+class _Checked:
+    """The rows of a :class:`_Batch` that one check reads (those of the groups
+    checked): Acells, Aown, old_conn, old_type, kind of the changed cells,
+    newA_ok (a,) bool the new cell is alive and legal, and fa, fkind, fown of
+    the touched facets."""
+
+    Acells: np.ndarray
+    Aown: np.ndarray
+    old_conn: np.ndarray
+    old_type: np.ndarray
+    kind: np.ndarray
+    newA_ok: np.ndarray
+    fa: np.ndarray
+    fkind: np.ndarray
+    fown: np.ndarray
+
+    @classmethod
+    def of(cls, rec: _Batch, sub: np.ndarray) -> "_Checked":
+        a = sub[rec.Aown]
+        # (the whole record, the first check of a round: no copies)
+        pick = (lambda x: x) if a.all() else (lambda x: x[a])  # noqa: E731
+        kind = pick(rec.kind)
+        f = sub[rec.fown] if len(rec.fa) else np.zeros(0, bool)
+        return cls(Acells=pick(rec.Acells), Aown=pick(rec.Aown), old_conn=pick(rec.old_conn),
+                   old_type=pick(rec.old_type), kind=kind, newA_ok=(kind != VANISH) & (kind != ILLEGAL),
+                   fa=rec.fa[f], fkind=rec.fkind[f], fown=rec.fown[f])
+
+
+def _check(run: _Run, rec: _Batch, sub: np.ndarray):
+    """Check the applied groups ``sub`` (nG,) bool of ``rec`` against the current
+    state (module docstring, step 4), cheap first: illegal transitions, then
+    duplicate cells and faces in the neighbourhood, then the geometry of the
+    cells of the groups still passing.
+
+    Returns (final_fail (nG,) int16 reason or -1, defer (nG,) bool).
+    """
+    ch = _Checked.of(rec, sub)
+    vd = _Verdicts(len(sub))
     # 1. illegal transitions
-    fail(Aown[kind == ILLEGAL], Reason.ILLEGAL_TRANSITION)
-    if len(fa):
-        fail(fown[fkind == ILLEGAL], Reason.BOUNDARY)
-    # 2. neighbourhood R: current cells containing a point of the old stars
-    rest = _rest(st, old_conn, Acells, indptr, indices)
-    # faces: old A, rest, new A (alive, non-illegal), remapped old A faces
-    newA_ok = ~van & (kind != ILLEGAL)
-    Aown_new = Aown[newA_ok]
-    # 3a. duplicate cells (before the face checks: cheaper, more specific)
-    conn_new = np.take(st.conn, Acells[newA_ok], axis=0)
-    conn_rest = np.take(st.conn, rest, axis=0)
-    # What the checks below can still change is the outcome of the groups not
-    # failed yet (step 1 settled the others: a later reason or deferral of a
-    # failed group changes nothing). A cell, face or facet matters only if it
-    # is one of theirs or equals one of theirs, so it has all its nodes among
-    # P = the old nodes of their changed cells (which include their kept
-    # points) and the nodes of their touched facets. Every list below keeps
-    # exactly its rows inside P: the counts and owners of every id that can
-    # affect an open group are unchanged, the rest is never built.
-    open_ = final[Aown] < 0
-    inP = np.zeros(N + 1, bool)
-    inP[(old_conn if open_.all() else old_conn[open_]).ravel()] = True
-    if len(fa):
-        inP[st.fconn[fa[final[fown] < 0]].ravel()] = True
-    inP[N] = True  # the padding sentinel
-    if len(Acells) + len(rest) >= _CHECK_KERNEL_MIN_CELLS:
-        # the same checks in two compiled passes (_collapse_jit.dup_check /
-        # face_check: rows identified through a table chained by their first
-        # node, every face size at once, the same reasons and deferrals)
-        from ._collapse_jit import dup_check, face_check
+    vd.fail(ch.Aown[ch.kind == ILLEGAL], Reason.ILLEGAL_TRANSITION)
+    if len(ch.fa):
+        vd.fail(ch.fown[ch.fkind == ILLEGAL], Reason.BOUNDARY)
+    # 2., 3. the neighbourhood: duplicate cells, faces
+    _check_topology(run, rec, ch, vd)
+    # 4. geometry, on the cells of groups that passed so far
+    _check_geometry(run, ch, vd)
+    return vd.final, vd.defer
 
-        dup_check(N, conn_new, Aown_new, conn_rest, inP, final, defer, Reason.DUPLICATE_CELL)
-        moved_pt = np.zeros(N + 1, bool)
-        us_ = rec["us"]
-        moved_pt[us_[remap[us_] != us_]] = True
-        if len(fa):
-            alive_f = st.falive[fa] & (fkind != ILLEGAL)
-            frows = fa[alive_f]
-            fc, ft, fo_ = st.fconn[frows], st.ftype[frows], fown[alive_f]
+
+def _open_points(run: _Run, ch: _Checked, final: np.ndarray):
+    """(open_ (a,) bool the owner of each changed cell has no reason yet,
+    inP (N + 1,) bool the points P that the topology checks look at).
+
+    What the checks can still change is the outcome of the groups not failed
+    yet (step 1 settled the others: a later reason or deferral of a failed
+    group changes nothing). A cell, face or facet matters only if it is one
+    of theirs or equals one of theirs, so it has all its nodes among P = the
+    old nodes of their changed cells (which include their kept points) and
+    the nodes of their touched facets. Every list of the checks keeps
+    exactly its rows inside P: the counts and owners of every id that can
+    affect an open group are unchanged, the rest is never built."""
+    N = run.N
+    open_ = final[ch.Aown] < 0
+    inP = np.zeros(N + 1, bool)
+    inP[(ch.old_conn if open_.all() else ch.old_conn[open_]).ravel()] = True
+    if len(ch.fa):
+        inP[run.st.fconn[ch.fa[final[ch.fown] < 0]].ravel()] = True
+    inP[N] = True  # the padding sentinel
+    return open_, inP
+
+
+def _check_topology(run: _Run, rec: _Batch, ch: _Checked, vd: _Verdicts) -> None:
+    """Steps 3a / 3b of :func:`_check`: duplicate cells (before the face
+    checks: cheaper, more specific) and faces, among the changed cells and
+    the neighbourhood R (the current cells containing a point of the old
+    stars). From ``_CHECK_KERNEL_MIN_CELLS`` cells on, two compiled passes
+    (``_collapse_jit.dup_check`` / ``face_check``: rows identified through a
+    table chained by their first node, every face size at once, the same
+    reasons and deferrals); below it :func:`_dup_check_np` and
+    :func:`_face_check_np`."""
+    st, N, dim, remap = run.st, run.N, run.dim, run.remap
+    rest = _rest(st, ch.old_conn, ch.Acells, run.indptr, run.indices)
+    Aown_new = ch.Aown[ch.newA_ok]
+    conn_new = np.take(st.conn, ch.Acells[ch.newA_ok], axis=0)
+    conn_rest = np.take(st.conn, rest, axis=0)
+    open_, inP = _open_points(run, ch, vd.final)
+    moved_pt = np.zeros(N + 1, bool)  # points moved by the applied groups
+    us_ = rec.us
+    moved_pt[us_[remap[us_] != us_]] = True
+    if len(ch.Acells) + len(rest) >= _CHECK_KERNEL_MIN_CELLS:
+        jit = _compiled()
+        jit.dup_check(N, conn_new, Aown_new, conn_rest, inP, vd.final, vd.defer, Reason.DUPLICATE_CELL)
+        if len(ch.fa):
+            alive_f = st.falive[ch.fa] & (ch.fkind != ILLEGAL)
+            frows = ch.fa[alive_f]
+            fc, ft, fo_ = st.fconn[frows], st.ftype[frows], ch.fown[alive_f]
         else:
             fc = np.zeros((0, st.fconn.shape[1]), np.int64)
             ft = fo_ = np.zeros(0, np.int64)
-        newrow = np.full(len(Acells), -1, np.int64)
-        newrow[newA_ok] = np.arange(len(conn_new))
-        face_check(N, dim, old_conn, old_type, Aown, open_, newrow, conn_new, st.ctype[Acells[newA_ok]], Aown_new,
-                   conn_rest, st.ctype[rest], fc, ft, fo_, inP, moved_pt, remap, final, defer,
-                   Reason.NONMANIFOLD_FACE, Reason.BOUNDARY)
-    else:
-        _check_faces_np(st, rec, remap, dim, N, inP, old_conn, old_type, Aown, Acells, newA_ok,
-                        Aown_new, conn_new, conn_rest, rest, open_, fa, fkind, fown, final, fail_ids)
-    # 4. geometry, on the cells of groups that passed so far
-    chk = np.flatnonzero(newA_ok & (final[Aown] < 0) & ~defer[Aown])
-    ca = Acells[chk]
-    if len(ca):
-        ot = old_type[chk]  # the old cells: old_conn[chk], read where needed only
-        ntype = st.ctype[ca]
-        inv = np.zeros(len(ca), bool)
-        low = np.zeros(len(ca), bool)
-        sgn = orient if mesh.gdim == 2 else 1.0
-        for tc in _codes(ntype):
-            t = _TYPES[int(tc)]
-            k = C.NUM_NODES[t]
-            loc = np.flatnonzero(ntype == tc)
-            if surface:
-                conn = st.conn[ca[loc], :k]
-                inv_t, sj = _inverted_and_sj(points, t, conn, orient)
-            else:  # the rows of st.conn, gathered only by the numpy path
-                inv_t, sj = _inverted_and_sj_rows(points, t, st.conn, ca[loc], orient)
-            sj = sj * sgn
-            inv[loc] = inv_t
-            if surface:
-                nrm_new = _mean_normal(points, conn)
-            # the old cell's value only matters where the new one is below the floor
-            need = (sj < mq) | surface
-            for to in _codes(ot[loc[need]]):
-                t0 = _TYPES[int(to)]
-                k0 = C.NUM_NODES[t0]
-                j = np.flatnonzero(need & (ot[loc] == to))
-                c0 = old_conn[chk[loc[j]], :k0]
-                sj0 = G.scaled_jacobian(points, t0, c0) * sgn
-                low[loc[j]] = sj[j] < np.minimum(mq, sj0)
-                if surface:
-                    n0 = _mean_normal(points, c0)
-                    inv[loc[j]] |= (nrm_new[j] * n0).sum(axis=1) <= 0
-        fail(Aown[chk][inv], Reason.INVERTED)
-        fail(Aown[chk][low & ~inv], Reason.LOW_QUALITY)
-    return final, defer
-
-
-def _check_faces_np(st, rec, remap, dim, N, inP, old_conn, old_type, Aown, Acells, newA_ok,
-                    Aown_new, conn_new, conn_rest, rest, open_, fa, fkind, fown, final, fail_ids):
-    """Steps 3a / 3b of :func:`_check` (duplicate cells, faces) in numpy; the
-    reference formulation of _collapse_jit.dup_check / face_check (small inputs)."""
+        newrow = np.full(len(ch.Acells), -1, np.int64)
+        newrow[ch.newA_ok] = np.arange(len(conn_new))
+        jit.face_check(N, dim, ch.old_conn, ch.old_type, ch.Aown, open_, newrow, conn_new,
+                       st.ctype[ch.Acells[ch.newA_ok]], Aown_new, conn_rest, st.ctype[rest], fc, ft, fo_,
+                       inP, moved_pt, remap, vd.final, vd.defer, Reason.NONMANIFOLD_FACE, Reason.BOUNDARY)
+        return
     isn = np.ones(N + 1, bool)
     isn[N] = False
-    nn_new = _count_in(isn, conn_new)
     nn_rest = _count_in(isn, conn_rest)
     n_in = _count_in(inP, conn_rest) - (conn_rest.shape[1] - nn_rest)  # padding is in P
+    _dup_check_np(N, inP, isn, conn_new, Aown_new, conn_rest, nn_rest, n_in, vd)
+    near = n_in >= dim  # rest cells that can have a face inside P
+    _face_check_np(st, ch, remap, dim, inP, moved_pt, open_, conn_new, Aown_new,
+                   conn_rest[near], rest[near], vd)
+
+
+def _dup_check_np(N, inP, isn, conn_new, Aown_new, conn_rest, nn_rest, n_in, vd: _Verdicts) -> None:
+    """Step 3a of :func:`_check` (duplicate cells) in numpy, the reference
+    formulation of ``_collapse_jit.dup_check`` (small inputs): a new cell
+    inside P whose sorted nodes occur more than once among the new and the
+    rest cells inside P. isn : (N + 1,) bool, not the sentinel; nn_rest, n_in
+    : (b,) int64 nodes of each rest cell and those in P."""
+    nn_new = _count_in(isn, conn_new)
     new_in = _all_in(inP, conn_new)
     for k in _codes(nn_new[new_in]):
         a = np.flatnonzero((nn_new == k) & new_in)
@@ -1295,45 +1514,66 @@ def _check_faces_np(st, rec, remap, dim, N, inP, old_conn, old_type, Aown, Acell
         (ia_, ib_), nu = _ids([sa, sb])
         cnt = np.bincount(np.r_[ia_, ib_], minlength=nu)
         bad = np.unique(ia_[cnt[ia_] > 1])
-        fail_ids(bad, [(ia_, Aown_new[a])], Reason.DUPLICATE_CELL)
-    def inside(faces):
-        out = {}
-        for k, (a_, r_) in faces.items():
-            keep_ = _all_in(inP, a_)
-            out[k] = (a_[keep_], r_[keep_])
-        return out
+        vd.fail_ids(bad, [(ia_, Aown_new[a])], Reason.DUPLICATE_CELL)
 
-    fo = inside(_faces_of(old_conn, old_type, dim))
-    near = n_in >= dim  # rest cells that can have a face inside P
-    fr = inside(_faces_of(conn_rest[near], st.ctype[rest[near]], dim))
-    # Cells of open groups that only move (same type, new nodes = the remapped
-    # old nodes in the same order) have exactly their remapped old faces as new
-    # faces, and an old face without a removed point is its own image: those
-    # rows are not built and identified again, they take the id of the old
-    # face or of its image (all their faces are inside P). Only the other new
-    # cells get their faces built.
-    mvn = open_[newA_ok] & (st.ctype[Acells[newA_ok]] == old_type[newA_ok])
+
+def _inside(inP: np.ndarray, faces: dict) -> dict:
+    """The faces of a :func:`_faces_of` dict with every node in P."""
+    out = {}
+    for k, (a_, r_) in faces.items():
+        keep_ = _all_in(inP, a_)
+        out[k] = (a_[keep_], r_[keep_])
+    return out
+
+
+def _face_check_np(st, ch: _Checked, remap, dim, inP, moved_pt, open_, conn_new, Aown_new, conn_near, rest_near,
+                   vd: _Verdicts) -> None:
+    """Step 3b of :func:`_check` (faces) in numpy, the reference formulation of
+    ``_collapse_jit.face_check`` (small inputs). conn_near, rest_near : the
+    rest cells with at least dim nodes in P and their cell ids."""
+    fo = _inside(inP, _faces_of(ch.old_conn, ch.old_type, dim))
+    fr = _inside(inP, _faces_of(conn_near, st.ctype[rest_near], dim))
+    mv, fn, own_nm = _new_faces_np(st, ch, remap, dim, inP, open_, conn_new, Aown_new)
+    fm, fixed = _remapped_faces_np(fo, moved_pt, remap, dim)
+    ffac = _touched_facets_np(st, ch, inP)
+    _face_verdicts_np(ch, fo, fr, fn, fm, fixed, ffac, mv, own_nm, vd)
+
+
+def _new_faces_np(st, ch: _Checked, remap, dim, inP, open_, conn_new, Aown_new):
+    """The faces of the new cells that do more than move: (mv (a,) bool the
+    changed cells that only move, their faces dict, (a_n,) owners of the
+    new cells that are built).
+
+    Cells of open groups that only move (same type, new nodes = the remapped
+    old nodes in the same order) have exactly their remapped old faces as new
+    faces, and an old face without a removed point is its own image: those
+    rows are not built and identified again, they take the id of the old face
+    or of its image (all their faces are inside P). Only the other new cells
+    get their faces built."""
+    newA_ok = ch.newA_ok
+    new_cells = ch.Acells[newA_ok]
+    mvn = open_[newA_ok] & (st.ctype[new_cells] == ch.old_type[newA_ok])
     if mvn.any():
-        mvn[mvn] = (conn_new[mvn] == remap[old_conn[newA_ok][mvn]]).all(axis=1)
-    mv = np.zeros(len(Acells), bool)
+        mvn[mvn] = (conn_new[mvn] == remap[ch.old_conn[newA_ok][mvn]]).all(axis=1)
+    mv = np.zeros(len(ch.Acells), bool)
     mv[newA_ok] = mvn
     nm = ~mvn
-    fn = inside(_faces_of(conn_new[nm], st.ctype[Acells[newA_ok][nm]], dim))
-    own_nm = Aown_new[nm]
-    # points moved by the applied groups
-    moved_pt = np.zeros(N + 1, bool)
-    us_ = rec["us"]
-    moved_pt[us_[remap[us_] != us_]] = True
-    # remapped old faces that contain a moved point (may shrink: a quad face
-    # with a merged edge is a triangle); per image size, pieces
-    # (sorted rows, origin size, rows of fo[origin])
+    fn = _inside(inP, _faces_of(conn_new[nm], st.ctype[new_cells[nm]], dim))
+    return mv, fn, Aown_new[nm]
+
+
+def _remapped_faces_np(fo: dict, moved_pt, remap, dim):
+    """Images of the old faces that contain a moved point (they may shrink: a
+    quad face with a merged edge is a triangle): (fm, fixed), per image size a
+    list of pieces (sorted rows, origin size, rows of fo[origin]), and per
+    old face size (F_k,) bool the faces without a moved point."""
     fm: dict[int, list] = {}
-    fixed: dict[int, np.ndarray] = {}  # per old face size: (F_k,) bool, no moved point
+    fixed: dict[int, np.ndarray] = {}
     for k, (s, r) in fo.items():
         fx = ~_any_in(moved_pt, s)
         fixed[k] = fx
-        ch = np.flatnonzero(~fx)
-        sc = s[ch]
+        moved_rows = np.flatnonzero(~fx)
+        sc = s[moved_rows]
         if k == 2:  # edges (2D): a merged edge becomes a point and is no face
             lo, hi = np.minimum(remap[sc[:, 0]], remap[sc[:, 1]]), np.maximum(remap[sc[:, 0]], remap[sc[:, 1]])
             ne = np.flatnonzero(lo != hi)
@@ -1342,28 +1582,47 @@ def _check_faces_np(st, rec, remap, dim, N, inP, old_conn, old_type, Aown, Acell
             dd = _dedup_sorted(np.sort(remap[sc], axis=1))
         for k2, (s2, rows) in dd.items():
             if k2 >= dim:
-                fm.setdefault(k2, []).append((s2, k, ch[rows]))
-    # touched facets after the remap
+                fm.setdefault(k2, []).append((s2, k, moved_rows[rows]))
+    return fm, fixed
+
+
+def _touched_facets_np(st, ch: _Checked, inP) -> dict:
+    """The touched facets after the remap (alive, legal, inside P): dict size
+    -> (sorted rows, owner groups)."""
     ffac: dict[int, tuple] = {}
+    fa = ch.fa
     if len(fa):
-        alive_f = st.falive[fa] & (fkind != ILLEGAL)
+        alive_f = st.falive[fa] & (ch.fkind != ILLEGAL)
         for tc in _codes(st.ftype[fa[alive_f]]):
             k = int(_NN[int(tc)])
             rows = np.flatnonzero(alive_f & (st.ftype[fa] == tc))
             sf_ = np.sort(st.fconn[fa[rows], :k], axis=1)
             keep_ = _all_in(inP, sf_)
-            ffac[k] = (sf_[keep_], fown[rows[keep_]])
+            ffac[k] = (sf_[keep_], ch.fown[rows[keep_]])
+    return ffac
+
+
+def _empty_rows(k: int):
+    return np.zeros((0, k), np.int64), np.zeros(0, np.int64)
+
+
+def _face_verdicts_np(ch: _Checked, fo, fr, fn, fm, fixed, ffac, mv, own_nm, vd: _Verdicts) -> None:
+    """Counts and reasons of the face rows of :func:`_face_check_np`, per face
+    size in descending order (remapped faces only shrink, so their origin is
+    known first): non-manifold (a new face in more than two cells), then
+    boundary topology (a new boundary face that is no image of an old one, an
+    image of an old boundary face that is no boundary face, a tagged facet
+    that is not a face of exactly one cell)."""
+    Aown = ch.Aown
     sizes = set(fo) | set(fr) | set(fn) | set(fm) | set(ffac)
-    empty = lambda k: (np.zeros((0, k), np.int64), np.zeros(0, np.int64))  # noqa: E731
     old_is_bnd: dict[int, np.ndarray] = {}  # per old face size: (F_k,) was a boundary face
-    # descending sizes: remapped faces only shrink, so their origin is known first
     for k in sorted(sizes, reverse=True):
-        so, ro = fo.get(k, empty(k))
-        sr, _ = fr.get(k, empty(k))
-        sn, rn = fn.get(k, empty(k))
+        so, ro = fo.get(k, _empty_rows(k))
+        sr, _ = fr.get(k, _empty_rows(k))
+        sn, rn = fn.get(k, _empty_rows(k))
         pieces = fm.get(k, [])
         sm = np.concatenate([p_[0] for p_ in pieces]) if pieces else np.zeros((0, k), np.int64)
-        sf, of_ = ffac.get(k, empty(k))
+        sf, of_ = ffac.get(k, _empty_rows(k))
         (io, ir, inn, im, iff), nu = _ids([so, sr, sn, sm, sf])
         cnt_old = np.bincount(np.r_[io, ir], minlength=nu)
         old_is_bnd[k] = cnt_old[io] == 1
@@ -1401,74 +1660,129 @@ def _check_faces_np(st, rec, remap, dim, N, inP, old_conn, old_type, Aown, Acell
         lists = [(io, own_o), (inn, own_n), (bi, m_own[is_b]), (iff, of_)]
         # non-manifold: a new face in more than two cells
         bad = np.unique(inn[cnt_new[inn] > 2])
-        fail_ids(bad, lists, Reason.NONMANIFOLD_FACE)
+        vd.fail_ids(bad, lists, Reason.NONMANIFOLD_FACE)
         # boundary topology: new boundary faces must be images of old boundary faces ...
         bad = np.unique(inn[(cnt_new[inn] == 1) & ~inB[inn]])
-        fail_ids(bad, lists, Reason.BOUNDARY)
+        vd.fail_ids(bad, lists, Reason.BOUNDARY)
         # ... and images of old boundary faces must stay boundary faces
         bad = np.unique(bi[cnt_new[bi] != 1])
-        fail_ids(bad, lists, Reason.BOUNDARY)
+        vd.fail_ids(bad, lists, Reason.BOUNDARY)
         # tagged facets: a face of exactly one cell
         bad = np.unique(iff[cnt_new[iff] != 1])
-        fail_ids(bad, lists, Reason.BOUNDARY)
+        vd.fail_ids(bad, lists, Reason.BOUNDARY)
 
 
+def _check_geometry(run: _Run, ch: _Checked, vd: _Verdicts) -> None:
+    """Step 4 of :func:`_check`: inverted and low-quality cells among the new
+    cells of the groups that passed so far (each cell belongs to one group)."""
+    chk = np.flatnonzero(ch.newA_ok & (vd.final[ch.Aown] < 0) & ~vd.defer[ch.Aown])
+    ca = ch.Acells[chk]
+    if not len(ca):
+        return
+    ot = ch.old_type[chk]  # the old cells: old_conn[chk], read where needed only
+    ntype = run.st.ctype[ca]
+    inv = np.zeros(len(ca), bool)
+    low = np.zeros(len(ca), bool)
+    sgn = run.orient if run.mesh.gdim == 2 else 1.0
+    for tc in _codes(ntype):
+        loc = np.flatnonzero(ntype == tc)
+        inv[loc], low[loc] = _geometry_of_type(run, _TYPES[int(tc)], ca[loc], ch.old_conn, chk[loc], ot[loc], sgn)
+    vd.fail(ch.Aown[chk][inv], Reason.INVERTED)
+    vd.fail(ch.Aown[chk][low & ~inv], Reason.LOW_QUALITY)
+
+
+def _geometry_of_type(run: _Run, t: str, cells, old_conn, old_rows, ot, sgn: float):
+    """(inverted (n,) bool, low quality (n,) bool) of the changed cells
+    ``cells`` (n,), all of type t; their old cells are ``old_conn[old_rows]``
+    of types ``ot`` (n,) codes. Low quality: the scaled Jacobian (times sgn)
+    is below ``min(mq, the old cell's)``; on surfaces a cell is also inverted
+    when its normal turns against the old cell's."""
+    points, orient, mq, surface = run.points, run.orient, run.mq, run.surface
+    k = C.NUM_NODES[t]
+    if surface:
+        conn = run.st.conn[cells, :k]
+        inv, sj = _inverted_and_sj(points, t, conn, orient)
+    else:  # the rows of st.conn, gathered only by the numpy path
+        inv, sj = _inverted_and_sj_rows(points, t, run.st.conn, cells, orient)
+    sj = sj * sgn
+    low = np.zeros(len(cells), bool)
+    if surface:
+        nrm_new = _mean_normal(points, conn)
+    # the old cell's value only matters where the new one is below the floor
+    need = (sj < mq) | surface
+    for to in _codes(ot[need]):
+        t0 = _TYPES[int(to)]
+        k0 = C.NUM_NODES[t0]
+        j = np.flatnonzero(need & (ot == to))
+        c0 = old_conn[old_rows[j], :k0]
+        sj0 = G.scaled_jacobian(points, t0, c0) * sgn
+        low[j] = sj[j] < np.minimum(mq, sj0)
+        if surface:
+            n0 = _mean_normal(points, c0)
+            inv[j] |= (nrm_new[j] * n0).sum(axis=1) <= 0
+    return inv, low
 
 
 def _inverted_and_sj(points, cell_type, conn, orient):
     """(inverted (n,) bool, scaled Jacobian (n,)) with one corner-determinant pass;
-    the same definitions as geometry.inverted_mask / geometry.scaled_jacobian."""
-    if C.CELL_DIM[cell_type] == 3 and points.shape[1] == 3:
-        if len(conn) >= _GEOM_KERNEL_MIN_CELLS:
-            from ._collapse_jit import inverted_and_sj_3d
+    the same definitions as geometry.inverted_mask / geometry.scaled_jacobian.
 
-            faces = () if cell_type == "tetra" else C.FACES[cell_type]
-            return inverted_and_sj_3d(points, conn, C.CORNERS[cell_type], faces, orient)
+    points : (N, g) float64; conn : (n, k) int64 cells of ``cell_type``;
+    orient : +1 / -1. 3D cells and planar 2D cells: :func:`_inverted_and_sj_3d`
+    / :func:`_inverted_and_sj_2d`, from ``_GEOM_KERNEL_MIN_CELLS`` cells on
+    their compiled passes; surface cells: :func:`_inverted_and_sj_surface`."""
+    if len(conn) >= _GEOM_KERNEL_MIN_CELLS:
+        out = _inverted_and_sj_compiled(points, cell_type, conn, orient)
+        if out is not None:
+            return out
+    if C.CELL_DIM[cell_type] == 3 and points.shape[1] == 3:
         return _inverted_and_sj_3d(points, cell_type, conn, orient)
     if C.CELL_DIM[cell_type] == 2 and points.shape[1] == 2:
-        if len(conn) >= _GEOM_KERNEL_MIN_CELLS:
-            from ._collapse_jit import inverted_and_sj_2d
-
-            return inverted_and_sj_2d(points, conn, C.CORNERS[cell_type], cell_type == "triangle", orient)
         return _inverted_and_sj_2d(points, cell_type, conn, orient)
+    return _inverted_and_sj_surface(points, cell_type, conn, orient)
+
+
+def _inverted_and_sj_rows(points, cell_type, conn, rows, orient):
+    """:func:`_inverted_and_sj` of the cells ``conn[rows, :k]`` (conn padded,
+    k the type's nodes); the compiled passes read the rows in place."""
+    if len(rows) >= _GEOM_KERNEL_MIN_CELLS and conn.dtype == np.int64 and conn.flags.c_contiguous:
+        out = _inverted_and_sj_compiled(points, cell_type, conn, orient, rows=rows)
+        if out is not None:
+            return out
+    return _inverted_and_sj(points, cell_type, conn[rows, :C.NUM_NODES[cell_type]], orient)
+
+
+def _inverted_and_sj_compiled(points, cell_type, conn, orient, rows=None):
+    """The compiled pass of :func:`_inverted_and_sj` for 3D and planar 2D cells
+    (``_collapse_jit.inverted_and_sj_3d`` / ``inverted_and_sj_2d``: bit for bit
+    the same values); with ``rows`` the cells ``conn[rows, :k]``, read in
+    place. None for other cells (surfaces)."""
+    if C.CELL_DIM[cell_type] == 3 and points.shape[1] == 3:
+        faces = () if cell_type == "tetra" else C.FACES[cell_type]
+        k = None if rows is None else C.NUM_NODES[cell_type]
+        return _compiled().inverted_and_sj_3d(points, conn, C.CORNERS[cell_type], faces, orient, rows=rows, k=k)
+    if C.CELL_DIM[cell_type] == 2 and points.shape[1] == 2:
+        return _compiled().inverted_and_sj_2d(points, conn, C.CORNERS[cell_type], cell_type == "triangle", orient,
+                                              rows=rows)
+    return None
+
+
+def _inverted_and_sj_surface(points, cell_type, conn, orient):
+    """2D cells in 3D of :func:`_inverted_and_sj`: the (n, c, 3) corner vectors,
+    ``geometry.corner_dets`` for the determinants."""
     cn = C.CORNERS[cell_type]
     p = points[conn]
     kk = p[:, cn[:, 0]]
     vecs = [p[:, cn[:, j]] - kk for j in range(1, cn.shape[1])]
-    if C.CELL_DIM[cell_type] == 2 and points.shape[1] == 2:
-        d = vecs[0][..., 0] * vecs[1][..., 1] - vecs[0][..., 1] * vecs[1][..., 0]
-    else:
-        d = G.corner_dets(points, cell_type, conn)
+    d = G.corner_dets(points, cell_type, conn)
     inv = (d * orient <= 0).any(axis=1)
-    if C.CELL_DIM[cell_type] == 3 and cell_type != "tetra":
-        inv |= (G.sub_tet_volumes(points, cell_type, conn) <= 0).any(axis=1)
     den = np.ones(d.shape)
     for w in vecs:
         den = den * np.sqrt((w * w).sum(-1))
     sj = d / np.maximum(den, 1e-300)
     if cell_type == "triangle":
         sj = sj * (2.0 / np.sqrt(3.0))
-    elif cell_type == "tetra":
-        sj = sj * np.sqrt(2.0)
     return inv, sj.min(axis=1)
-
-
-def _inverted_and_sj_rows(points, cell_type, conn, rows, orient):
-    """:func:`_inverted_and_sj` of the cells ``conn[rows, :k]`` (conn padded,
-    k the type's nodes); the compiled passes read the rows in place."""
-    k = C.NUM_NODES[cell_type]
-    if len(rows) >= _GEOM_KERNEL_MIN_CELLS and conn.dtype == np.int64 and conn.flags.c_contiguous:
-        if C.CELL_DIM[cell_type] == 3 and points.shape[1] == 3:
-            from ._collapse_jit import inverted_and_sj_3d
-
-            faces = () if cell_type == "tetra" else C.FACES[cell_type]
-            return inverted_and_sj_3d(points, conn, C.CORNERS[cell_type], faces, orient, rows=rows, k=k)
-        if C.CELL_DIM[cell_type] == 2 and points.shape[1] == 2:
-            from ._collapse_jit import inverted_and_sj_2d
-
-            return inverted_and_sj_2d(points, conn, C.CORNERS[cell_type], cell_type == "triangle", orient,
-                                      rows=rows)
-    return _inverted_and_sj(points, cell_type, conn[rows, :k], orient)
 
 
 def _inverted_and_sj_2d(points, cell_type, conn, orient):
@@ -1549,9 +1863,7 @@ def _compact_blocks(conn, ctype, alive, zone, coarse_ext):
     (``_collapse_jit.compact_blocks``)."""
     blocks, zones, rows = [], [], []
     if len(conn) >= _TABLE_KERNEL_MIN_ROWS and conn.dtype == np.int64:
-        from ._collapse_jit import compact_blocks
-
-        for tc, idx, data in compact_blocks(conn, ctype, alive, _NN, coarse_ext):
+        for tc, idx, data in _compiled().compact_blocks(conn, ctype, alive, _NN, coarse_ext):
             blocks.append(CellBlock(_TYPES[tc], _readonly(data)))
             zones.append(_readonly(np.take(zone, idx)))
             rows.append(idx)

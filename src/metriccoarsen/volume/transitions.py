@@ -19,10 +19,10 @@ two nodes of a cell move onto a common point outside it. ``edge_mask`` (bit
 every row for documentation; for edge-connected partitions it determines the
 partition.
 
-Derivation (plain Python over at most Bell(8) = 4140 partitions, about
-0.15 s for the hexahedron; the tables are cached per process and on disk next
-to numba's cache, keyed by a hash of this module's and cells.py's sources, so
-a process's first call reads a file): apply the partition to every outward face of the cell, drop
+Derivation (plain Python over at most Bell(8) = 4140 partitions; the tables
+are cached per process and on disk next to numba's cache, keyed by a hash of
+this module's and cells.py's sources, so a process's first call reads a
+file): apply the partition to every outward face of the cell, drop
 consecutive repeated nodes; faces with fewer than ``dim`` distinct nodes are
 gone. Then
 
@@ -196,11 +196,22 @@ def _standard_face_sets(cell_type: str):
 
 
 def classify(cell_type: str, labels) -> tuple[int, str | None, tuple[int, ...], str]:
-    """Classify one partition of a cell's local nodes.
+    """Classify one partition of a cell's local nodes (the derivation in the
+    module docstring).
 
-    labels : sequence of k ints, label[i] = smallest local node merged with i.
-    Returns (kind, new_type or None, order, note): ``order[j]`` is the local
-    node of the old cell whose (remapped) point becomes node j of the new cell.
+    Parameters
+    ----------
+    cell_type : str, a type of ``cells.TYPE_ORDER``.
+    labels : sequence of k ints (k nodes of the type), label[i] = smallest
+        local node merged with i.
+
+    Returns
+    -------
+    kind : int, STANDARD / VANISH / ILLEGAL.
+    new_type : str or None, the new type of a STANDARD row.
+    order : tuple of ints, ``order[j]`` the local node of the old cell whose
+        (remapped) point becomes node j of the new cell (empty unless STANDARD).
+    note : str, why.
     """
     labels = tuple(int(x) for x in labels)
     k = len(labels)
@@ -269,19 +280,16 @@ class TransitionTable:
     edge_mask: np.ndarray
     notes: tuple
 
-    def row_of_labels(self, labels) -> int:
-        """Row index of one partition given as a label sequence."""
-        code = int(sum(int(l) * MAX_NODES**i for i, l in enumerate(labels)))
-        r = int(np.searchsorted(self.codes, code))
-        if r >= len(self.codes) or self.codes[r] != code:
-            raise KeyError(f"{self.cell_type}: {tuple(labels)} is not a canonical partition")
-        return r
-
     def lookup(self, conn: np.ndarray) -> np.ndarray:
         """Row index of each cell's partition.
 
+        Parameters
+        ----------
         conn : (n, k) int64 *remapped* node ids of n cells of this type.
-        Returns (n,) int64 rows into this table.
+
+        Returns
+        -------
+        (n,) int64 rows into this table.
         """
         conn = np.asarray(conn)
         n, k = conn.shape
@@ -292,7 +300,16 @@ class TransitionTable:
 
 
 def edge_mask_of(cell_type: str, labels) -> int:
-    """Bitmask of the local edges whose two ends carry the same label."""
+    """Bitmask of the local edges whose two ends carry the same label.
+
+    Parameters
+    ----------
+    cell_type : str; labels : sequence of k ints, a partition as in :func:`classify`.
+
+    Returns
+    -------
+    int, bit e set when local edge e of ``cells.EDGES[cell_type]`` is degenerate.
+    """
     m = 0
     for e, (a, b) in enumerate(_edges(cell_type)):
         if labels[a] == labels[b]:
@@ -374,7 +391,17 @@ def _table(cell_type: str, arrs: dict, notes: tuple) -> "TransitionTable":
 
 def build_table(cell_type: str) -> "TransitionTable":
     """Classify every partition of a type's nodes (``classify``; no cache).
-    At most Bell(8) = 4140 partitions (hexahedron, about 0.15 s)."""
+    At most Bell(8) = 4140 partitions (hexahedron).
+
+    Parameters
+    ----------
+    cell_type : str, a type of ``cells.TYPE_ORDER``.
+
+    Returns
+    -------
+    TransitionTable, P rows (one per set partition of the type's k nodes),
+    sorted by packed partition code.
+    """
     C.check_type(cell_type)
     k = C.NUM_NODES[cell_type]
     parts = _set_partitions(k)
@@ -411,30 +438,20 @@ def transition_table(cell_type: str) -> TransitionTable:
 
     Cached per process and on disk (``_CACHE_DIR``, one .npz per type named
     by a hash of this module's and cells.py's sources, so an edit of either
-    rebuilds it): the first call of a process reads the file (about 1 ms)
-    instead of classifying the partitions (``build_table``)."""
+    rebuilds it): the first call of a process reads the file instead of
+    classifying the partitions (``build_table``).
+
+    Parameters
+    ----------
+    cell_type : str, a type of ``cells.TYPE_ORDER``.
+
+    Returns
+    -------
+    TransitionTable, read-only arrays.
+    """
     C.check_type(cell_type)
     tab = _load_cached(cell_type)
     if tab is None:
         tab = build_table(cell_type)
         _store_cached(tab)
     return tab
-
-
-def labels_from_edges(cell_type: str, edge_ids) -> tuple[int, ...]:
-    """Canonical partition produced by collapsing the given local edges
-    (indices into ``cells.EDGES[cell_type]``)."""
-    k = C.NUM_NODES[cell_type]
-    parent = list(range(k))
-
-    def find(a):
-        while parent[a] != a:
-            a = parent[a]
-        return a
-
-    E = _edges(cell_type)
-    for e in edge_ids:
-        a, b = find(E[e][0]), find(E[e][1])
-        if a != b:
-            parent[max(a, b)] = min(a, b)
-    return tuple(find(i) for i in range(k))
