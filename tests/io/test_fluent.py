@@ -8,7 +8,7 @@ import re
 import numpy as np
 import pytest
 
-from clihelp import assert_cli_error, run_cli
+from helpers import assert_cli_error, run_cli
 from conftest import shared_mesh
 
 from metriccoarsen import io as mio

@@ -9,7 +9,7 @@ import metriccoarsen as mc
 from metriccoarsen.model import geometry as G
 
 from conftest import shared_mesh
-from engine_checks import check_level
+from helpers import check_level
 
 dm = pytest.importorskip("metriccoarsen.volume.default_mesh")
 

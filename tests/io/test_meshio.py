@@ -12,7 +12,7 @@ import metriccoarsen as mc
 from metriccoarsen.io.medit import read_sol
 from metriccoarsen.model.mesh import HybridMesh, Zone
 
-from clihelp import assert_cli_error
+from helpers import assert_cli_error
 from conftest import shared_mesh
 
 

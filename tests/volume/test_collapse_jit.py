@@ -1,9 +1,11 @@
 """Compiled paths of the collapse mechanism give the same answers as the numpy
-paths they replace (the engine switches to them on large inputs only)."""
+paths they replace (the engine switches to them on large inputs only), the
+row-id kernel among them."""
 
 import numpy as np
 import pytest
 
+from metriccoarsen.model import topology as T
 from metriccoarsen.volume import collapse as CO
 
 
@@ -427,3 +429,77 @@ def test_id_counts_is_the_bincount():
     assert got.dtype == ref.dtype and np.array_equal(got, ref)
     with pytest.raises(ValueError):
         id_counts([np.array([[600]])], 600)
+
+
+# ------------------------------------------------------------- row ids
+def _same_partition(ids, ref):
+    """Two id arrays split the rows into the same classes."""
+    return len(np.unique(np.c_[ids, ref], axis=0)) == len(np.unique(ref)) == len(np.unique(ids))
+
+
+@pytest.mark.parametrize("k", [1, 2, 3, 4])
+def test_row_ids_kernel_matches_unique_rows(k):
+    from metriccoarsen.volume._collapse_jit import row_ids
+
+    rng = np.random.default_rng(k)
+    base = np.sort(rng.integers(0, 10**12, (700, k)), axis=1)
+    rows = base[rng.integers(0, 700, 5000)]
+    ids, nu = row_ids(rows)
+    _, inv, _ = T.unique_rows(rows)
+    assert nu == len(np.unique(inv))
+    assert ids.min() == 0 and ids.max() == nu - 1
+    assert _same_partition(ids, inv)
+    # numbered by first occurrence
+    first = np.unique(ids, return_index=True)[1]
+    assert (np.diff(first) > 0).all()
+
+
+def test_row_ids_kernel_edge_cases():
+    from metriccoarsen.volume._collapse_jit import row_ids
+
+    ids, nu = row_ids(np.zeros((0, 3), np.int64))
+    assert nu == 0 and len(ids) == 0
+    ids, nu = row_ids(np.array([[5, 5, 5]] * 4, np.int32))
+    assert nu == 1 and ids.tolist() == [0, 0, 0, 0]
+    # rows that differ in the last column only
+    r = np.array([[1, 2, 3], [1, 2, 4], [1, 2, 3], [1, 2, 4]])
+    ids, nu = row_ids(r)
+    assert nu == 2 and ids.tolist() == [0, 1, 0, 1]
+
+
+@pytest.mark.parametrize("k", [3, 4])
+def test_ids_kernel_path_matches_numpy_path(monkeypatch, k):
+    from metriccoarsen.volume import collapse as CM
+
+    rng = np.random.default_rng(10 + k)
+    base = np.sort(rng.integers(0, 10**9, (400, k)), axis=1)  # no packed key
+    rows = base[rng.integers(0, 400, 3000)]
+    parts = [rows[:1000], rows[1000:2500], rows[2500:]]
+    monkeypatch.setattr(CM, "_KERNEL_MIN_ROWS", 1 << 62)
+    ref, nu_ref = CM._ids(parts)
+    monkeypatch.setattr(CM, "_KERNEL_MIN_ROWS", 0)
+    got, nu = CM._ids(parts)
+    assert nu == nu_ref == 400 or nu == nu_ref
+    assert [len(g) for g in got] == [1000, 1500, 500]
+    assert _same_partition(np.concatenate(got), np.concatenate(ref))
+
+
+def test_collapse_same_result_with_kernel_ids(monkeypatch):
+    """A 3D sheet collapse gives the same mesh with either _ids path."""
+    import metriccoarsen as mc
+    from metriccoarsen.volume import collapse as CM
+    from metriccoarsen.volume.default_mesh import structured_hybrid
+
+    mesh = structured_hybrid(3000, dim=3)
+    out = []
+    for thr in (1 << 62, 0):
+        monkeypatch.setattr(CM, "_KERNEL_MIN_ROWS", thr)
+        res = mc.coarsen(mesh, levels=1)
+        out.append(res)
+    a, b = out
+    assert a.meshes[0].n_cells < mesh.n_cells
+    np.testing.assert_array_equal(a.meshes[0].points, b.meshes[0].points)
+    assert [x.type for x in a.meshes[0].cells] == [x.type for x in b.meshes[0].cells]
+    for x, y in zip(a.meshes[0].cells, b.meshes[0].cells):
+        np.testing.assert_array_equal(x.data, y.data)
+    np.testing.assert_array_equal(a.fine_to_coarse[0], b.fine_to_coarse[0])

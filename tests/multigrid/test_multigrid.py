@@ -20,7 +20,7 @@ from metriccoarsen.multigrid import operators as O
 from metriccoarsen.multigrid import shape as S
 from metriccoarsen.multigrid.prolongation import mesh_coords, prolongation
 
-from clihelp import assert_cli_error, run_cli
+from helpers import assert_cli_error, run_cli
 from conftest import shared_mesh
 
 

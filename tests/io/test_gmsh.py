@@ -16,7 +16,7 @@ from metriccoarsen.model.geometry import inverted_mask
 from metriccoarsen.io import gmsh as G
 from metriccoarsen.model.mesh import HybridMesh, Zone
 
-from clihelp import assert_cli_error, run_cli
+from helpers import assert_cli_error, run_cli
 from conftest import shared_mesh
 
 gmsh = pytest.importorskip("gmsh")

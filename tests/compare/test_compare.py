@@ -13,8 +13,8 @@ import metriccoarsen as mc
 from metriccoarsen.compare import REQUIRED_KEYS, TOOLS, compare_files, run_compare, targets
 from metriccoarsen.compare import measures as Ms
 
-from clihelp import assert_cli_error, run_cli
-from meshgen import icosphere
+from helpers import assert_cli_error, run_cli
+from builders import icosphere
 
 
 # ------------------------------------------------------------------ test meshes

@@ -723,3 +723,22 @@ def test_plan_sheets_matches_reference_real(rel):
     rng = np.random.default_rng(2)
     for opts in _options(mesh, rng):
         _same_plan(SH.plan_sheets(mesh, **opts), ref_plan_sheets(mesh, **opts))
+
+
+# ------------------------------------------------------------- sheet rules cache
+def test_sheet_rules_cached_and_protect_added():
+    from metriccoarsen.volume import sheets as SH
+    from metriccoarsen.volume.default_mesh import structured_hybrid
+
+    mesh = structured_hybrid(2000, dim=3)
+    R0 = SH._rules(mesh, protect=None, feature_angle=45.0, turning_angle=30.0)
+    assert SH._rules(mesh, protect=None, feature_angle=45.0, turning_angle=30.0) is R0
+    fresh = SH._build_rules(mesh, feature_angle=45.0, turning_angle=30.0)
+    for name in ("hard", "curve", "bnd", "bedge", "fedge", "pz", "ez", "pcz", "ecz"):
+        np.testing.assert_array_equal(getattr(R0, name), getattr(fresh, name))
+    prot = np.zeros(mesh.n_points, bool)
+    prot[::7] = True
+    R1 = SH._rules(mesh, protect=prot, feature_angle=45.0, turning_angle=30.0)
+    np.testing.assert_array_equal(R1.hard, R0.hard | prot)
+    assert not R0.hard[::7].all() or R0.hard.all()  # the cached rules are not changed
+    np.testing.assert_array_equal(SH.sheet_protect(mesh), R0.hard)

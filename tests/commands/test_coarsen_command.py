@@ -8,7 +8,7 @@ import json
 import pytest
 
 import metriccoarsen as mc
-from clihelp import assert_cli_error, run_cli
+from helpers import assert_cli_error, run_cli
 
 dm = pytest.importorskip("metriccoarsen.volume.default_mesh")
 

@@ -301,3 +301,43 @@ def test_smoothing_weight_matrix_is_the_coo_matrix():
     W2 = SM._weight_matrix(e2, w2, n)
     R2 = sp.csr_matrix((np.r_[w2, w2], (np.r_[e2[:, 0], e2[:, 1]], np.r_[e2[:, 1], e2[:, 0]])), shape=(n, n))
     assert np.array_equal(W2.toarray(), R2.toarray())
+
+
+# ------------------------------------------------------------- candidate pruning
+def test_prune_candidates_matches_geometry_reference():
+    """prune_candidates drops exactly the candidates whose moved cells fold or
+    fall below the floor, computed here with geometry.inverted_mask / scaled_jacobian."""
+    from metriccoarsen.model import geometry as G
+    from metriccoarsen.volume import selection as S
+    from metriccoarsen.volume.default_mesh import naca0012
+
+    mesh = naca0012()
+    e = T.edges(mesh)
+    rng = np.random.default_rng(3)
+    pick = rng.choice(len(e), 400, replace=False)
+    rem, kp = e[pick, 0], e[pick, 1]
+    c = S.Candidates(rem, kp, np.arange(len(rem)), np.ones(len(rem)), np.ones(len(rem), np.int8))
+    orient = G.mesh_orientation(mesh)
+    for mq in (0.0, 0.3):
+        got = S.prune_candidates(mesh, c, orientation=orient, min_quality=mq, sweeps=1)
+        # reference: one dry run
+        remap = np.arange(mesh.n_points)
+        remap[rem] = kp
+        isr = np.zeros(mesh.n_points, bool)
+        isr[rem] = True
+        bad = np.zeros(mesh.n_points, bool)
+        for b in mesh.cells:
+            t = isr[b.data].any(axis=1)
+            old = b.data[t]
+            new = remap[old]
+            s = np.sort(new, axis=1)
+            full = (s[:, 1:] != s[:, :-1]).all(axis=1)
+            old, new = old[full], new[full]
+            inv = G.inverted_mask(mesh.points, b.type, new, orient)
+            low = G.scaled_jacobian(mesh.points, b.type, new) * orient < np.minimum(
+                mq, G.scaled_jacobian(mesh.points, b.type, old) * orient)
+            bad[old[inv | low].ravel()] = True
+        exp = ~bad[rem]
+        assert 0 < len(got) < len(c) or mq == 0.0
+        np.testing.assert_array_equal(got.remove, rem[exp])
+        np.testing.assert_array_equal(got.keep, kp[exp])

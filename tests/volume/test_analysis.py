@@ -145,7 +145,7 @@ def test_default_airfoil_hshock_keeps_bl_anisotropy():
 def test_cli_metric_writes_point_data_and_plot(tmp_path):
     import meshio
 
-    from clihelp import run_cli
+    from helpers import run_cli
 
     src = shared_mesh("su2_testcases/naca0012__mesh_NACA0012_lam_hybrid_v1.su2")
     out = tmp_path / "m.vtu"
@@ -168,7 +168,7 @@ def test_cli_metric_writes_point_data_and_plot(tmp_path):
 @pytest.mark.parametrize("opt,val,word", [("--cf", "0", "--cf"), ("--hshock", "0.5", "--hshock"),
                                           ("--aniso-threshold", "1", "--aniso-threshold")])
 def test_cli_metric_bad_options_exit_2(tmp_path, opt, val, word):
-    from clihelp import assert_cli_error
+    from helpers import assert_cli_error
 
     src = shared_mesh("su2_testcases/naca0012__mesh_NACA0012_lam_hybrid_v1.su2")
     out = tmp_path / "m.vtu"
@@ -177,7 +177,7 @@ def test_cli_metric_bad_options_exit_2(tmp_path, opt, val, word):
 
 
 def test_cli_metric_bad_output_extension(tmp_path):
-    from clihelp import assert_cli_error
+    from helpers import assert_cli_error
 
     src = shared_mesh("su2_testcases/naca0012__mesh_NACA0012_lam_hybrid_v1.su2")
     assert_cli_error("metric", src, tmp_path / "m.txt", contains=".vtu")

@@ -18,7 +18,7 @@ from metriccoarsen.model.geometry import inverted_mask, mesh_orientation, signed
 from metriccoarsen.io import su2
 from metriccoarsen.model.mesh import HybridMesh, Zone
 
-from clihelp import run_cli
+from helpers import run_cli
 from conftest import shared_mesh
 
 REAL = [

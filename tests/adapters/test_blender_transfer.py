@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 
 spec = importlib.util.spec_from_file_location(
-    "mc_blender_transfer", Path(__file__).resolve().parents[1] / "blender_addon" / "transfer.py")
+    "mc_blender_transfer", Path(__file__).resolve().parents[2] / "blender_addon" / "transfer.py")
 T = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(T)
 

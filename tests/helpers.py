@@ -1,6 +1,11 @@
-"""Invariant checks shared by the engine tests (not a test module)."""
+"""Shared checks of the tests (not a test module): the real console entry point
+run in a subprocess for the CLI tests, and the invariants every coarse level of
+the engine tests must satisfy."""
 
 from __future__ import annotations
+
+import subprocess
+import sys
 
 import numpy as np
 
@@ -8,6 +13,31 @@ from metriccoarsen.model import geometry as G
 from metriccoarsen.model import topology as T
 
 
+def run_cli(*args, timeout=300):
+    """Run ``python -m metriccoarsen ARGS``; returns CompletedProcess (text)."""
+    return subprocess.run(
+        [sys.executable, "-m", "metriccoarsen", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+def assert_cli_error(*args, contains: str | None = None):
+    """Assert exit code 2, exactly one stderr line starting with
+    ``metriccoarsen: error:``, no traceback; returns the message line."""
+    r = run_cli(*args)
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip() and not ln.startswith("metriccoarsen: warning:")]
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    assert "Traceback" not in r.stderr, r.stderr
+    assert len(lines) == 1, r.stderr
+    assert lines[0].startswith("metriccoarsen: error:"), lines[0]
+    if contains is not None:
+        assert contains in lines[0], lines[0]
+    return lines[0]
+
+
+# ----------------------------------------------------------------- engine levels
 def check_level(fine, coarse, f2c, pp, *, orientation):
     """Assert the invariants every level must satisfy; returns the coarse quality dict."""
     q = G.quality_summary(coarse, orientation=orientation)
@@ -62,8 +92,6 @@ def structural_layers(mesh, wall: str) -> int:
     the trailing edge does not count)."""
     import scipy.sparse as sp
     from scipy.sparse.csgraph import shortest_path
-
-    from metriccoarsen.model import topology as T
 
     q = mesh.block("quad")
     inq = np.zeros(mesh.n_points, bool)

@@ -8,7 +8,7 @@ import pytest
 from metriccoarsen.model.errors import InvalidMeshError, MeshFormatError
 from metriccoarsen.io import su2
 
-from clihelp import assert_cli_error
+from helpers import assert_cli_error
 
 GOOD = [
     "NDIME= 2",          # 1

@@ -12,7 +12,7 @@ from metriccoarsen.model import geometry as G
 from metriccoarsen.volume.analysis import analyse
 
 from conftest import shared_mesh
-from engine_checks import bl_quads, check_level, structural_layers
+from helpers import bl_quads, check_level, structural_layers
 
 dm = pytest.importorskip("metriccoarsen.volume.default_mesh")
 

@@ -10,7 +10,7 @@ from metriccoarsen.model.errors import InvalidMeshError, ParameterError
 from metriccoarsen.surface import coarsen_surface, normalize_faces
 from metriccoarsen.surface._topo import dihedral_feature_edges, edge_table
 from metriccoarsen.surface.quality import flipped_faces, nonmanifold_edges, polygon_edges, triangulate
-from meshgen import icosphere
+from builders import icosphere
 
 
 def grid(n=30, quads=False):

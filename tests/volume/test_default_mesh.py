@@ -8,7 +8,7 @@ import pytest
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, shortest_path
 
-from clihelp import run_cli
+from helpers import run_cli
 from metriccoarsen.model import topology as T
 from metriccoarsen.volume.default_mesh import extrude, naca0012, naca0012_wall, structured_hybrid
 from metriccoarsen.model.errors import ParameterError

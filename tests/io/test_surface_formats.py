@@ -11,7 +11,7 @@ import pytest
 import metriccoarsen as mc
 from metriccoarsen.model.mesh import HybridMesh
 
-from clihelp import assert_cli_error, run_cli
+from helpers import assert_cli_error, run_cli
 from conftest import shared_mesh
 
 
