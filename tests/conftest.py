@@ -1,4 +1,13 @@
-"""Shared fixtures: the folder of real meshes (skip when absent)."""
+"""Shared fixtures: the folder of real meshes (skip when absent).
+
+The test folders mirror the package (model/, volume/, surface/, io/, commands/,
+compare/, multigrid/, adapters/ for the MeshLab and Blender adapters; blender/
+runs in Blender's environment); test files are named for the module they test
+and their names are unique across folders (pytest's default import mode).
+Shared code: ``builders`` (test meshes), ``helpers`` (CLI runs, level checks),
+``reference`` (reference forms the kernels are pinned against), importable
+from any folder since pyproject puts tests/ on the path.
+"""
 
 from __future__ import annotations
 

@@ -10,6 +10,8 @@ import metriccoarsen as mc
 from metriccoarsen.model import geometry as G
 from metriccoarsen.model import topology as T
 
+from builders import quad_lattice
+
 
 def test_numpy_version_is_reported():
     major = int(np.__version__.split(".")[0])
@@ -17,10 +19,7 @@ def test_numpy_version_is_reported():
 
 
 def test_topology_and_geometry_on_this_numpy():
-    x, y = np.meshgrid(np.arange(4.0), np.arange(3.0), indexing="ij")
-    pts = np.c_[x.ravel(), y.ravel()]
-    idx = np.arange(12).reshape(4, 3)
-    q = np.c_[idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()]
+    pts, _, q = quad_lattice(np.arange(4.0), np.arange(3.0))
     m = mc.HybridMesh(points=pts, cells=[("quad", q)])
     assert len(T.edges(m)) == 3 * 3 + 4 * 2
     assert G.signed_measure(m.points, "quad", q).sum() == pytest.approx(6.0)

@@ -16,6 +16,7 @@ from metriccoarsen.model.geometry import inverted_mask
 from metriccoarsen.io import gmsh as G
 from metriccoarsen.model.mesh import HybridMesh, Zone
 
+from builders import hex_lattice
 from helpers import assert_cli_error, run_cli
 from conftest import shared_mesh
 
@@ -278,13 +279,8 @@ def test_large_file_reads_fast(tmp_path):
     import time
 
     n = 60  # 216k hexes + boundary
-    g = np.arange((n + 1) ** 3).reshape(n + 1, n + 1, n + 1)
-    a = g[:-1, :-1, :-1].ravel()
-    hexes = np.column_stack([a, a + (n + 1) ** 2, a + (n + 1) ** 2 + n + 1, a + n + 1])
-    hexes = np.column_stack([hexes, hexes + 1])
     x = np.linspace(0, 1, n + 1)
-    X, Y, Z = np.meshgrid(x, x, x, indexing="ij")
-    pts = np.column_stack([X.ravel(), Y.ravel(), Z.ravel()])
+    pts, _, hexes = hex_lattice(x, x, x)
     m = HybridMesh(points=pts, cells=[("hexahedron", hexes)])
     out = tmp_path / "big.msh"
     mc.write(m, out)

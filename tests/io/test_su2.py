@@ -18,6 +18,7 @@ from metriccoarsen.model.geometry import inverted_mask, mesh_orientation, signed
 from metriccoarsen.io import su2
 from metriccoarsen.model.mesh import HybridMesh, Zone
 
+from builders import hex_lattice
 from helpers import run_cli
 from conftest import shared_mesh
 
@@ -476,12 +477,7 @@ def test_read_speed_synthetic(tmp_path):
     # 60^3 = 216k hexes, 227k points (~27 MB); 1M hexes read in ~3.3 s on this machine
     n = 60
     x = np.linspace(0, 1, n + 1)
-    P = np.stack(np.meshgrid(x, x, x, indexing="ij"), -1).reshape(-1, 3)
-    I = np.arange((n + 1) ** 3).reshape(n + 1, n + 1, n + 1)
-    c = I[:-1, :-1, :-1].ravel()
-    dj, dk = n + 1, 1
-    di = (n + 1) ** 2
-    hexes = np.column_stack([c, c + di, c + di + dj, c + dj, c + dk, c + di + dk, c + di + dj + dk, c + dj + dk])
+    P, _, hexes = hex_lattice(x, x, x)
     m = HybridMesh(points=P, cells=[("hexahedron", hexes)])
     p = tmp_path / "big.su2"
     su2.write(m, p)

@@ -131,9 +131,7 @@ def test_truncated_real_file(tmp_path):
 
 
 def test_extra_lines_after_a_section_warn(tmp_path):
-    from test_su2_broken import _edit as edit
-
-    text = edit(l2="NELEM= 1")  # the second triangle (line 4) is outside the section
+    text = _edit(l2="NELEM= 1")  # the second triangle (line 4) is outside the section
     p = tmp_path / "extra.su2"
     p.write_text(text)
     with pytest.warns(UserWarning, match=r"extra\.su2:4: data line '5 0 2 3 1' after the 1 lines of the NELEM"):

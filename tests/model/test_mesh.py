@@ -5,9 +5,11 @@ import metriccoarsen as mc
 from metriccoarsen.model import geometry as G
 from metriccoarsen.model.mesh import HybridMesh
 
+from builders import unit_hex_points
+
 
 def unit_cells():
-    hexp = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], float)
+    hexp = unit_hex_points()
     wed = np.array([[0, 0, 0], [0, 1, 0], [1, 0, 0], [0, 0, 1], [0, 1, 1], [1, 0, 1]], float)
     pyr = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0.5, 0.5, 1]], float)
     tet = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)

@@ -12,17 +12,11 @@ from metriccoarsen.model import topology as T
 from metriccoarsen.volume.default_mesh import structured_hybrid
 from metriccoarsen.model.mesh import CellBlock, HybridMesh
 
-
-def grid_quads(nx, ny):
-    x, y = np.meshgrid(np.arange(nx + 1.0), np.arange(ny + 1.0), indexing="ij")
-    pts = np.c_[x.ravel(), y.ravel()]
-    idx = np.arange((nx + 1) * (ny + 1)).reshape(nx + 1, ny + 1)
-    q = np.c_[idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()]
-    return pts, q
+from builders import quad_lattice
 
 
 def test_grid_edges_faces_boundary():
-    pts, q = grid_quads(3, 2)
+    pts, _, q = quad_lattice(np.arange(4.0), np.arange(3.0))
     m = HybridMesh(points=pts, cells=[("quad", q)])
     e = T.edges(m)
     assert len(e) == 3 * 3 + 4 * 2  # horizontal + vertical edges

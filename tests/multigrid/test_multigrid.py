@@ -20,6 +20,7 @@ from metriccoarsen.multigrid import operators as O
 from metriccoarsen.multigrid import shape as S
 from metriccoarsen.multigrid.prolongation import mesh_coords, prolongation
 
+import builders
 from helpers import assert_cli_error, run_cli
 from conftest import shared_mesh
 
@@ -54,7 +55,7 @@ def gmsh_box(h, dim, *, disc=False):
     ren = np.full(len(pts), -1)
     ren[used] = np.arange(len(used))
     t = "triangle" if dim == 2 else "tetra"
-    return G._with_boundary(pts[used], [(t, G._orient(pts[used], t, ren[conn]))])
+    return G._with_boundary(pts[used], [(t, builders.orient(pts[used], t, ren[conn]))])
 
 
 def grid_parent(fine_shape, coarse_shape):
@@ -71,12 +72,14 @@ def _linear(x):
 
 PAIRS = {
     "quad": lambda: (G.quad_grid(8, 6, stretch=(1.0, 1.2)), G.quad_grid(4, 3, stretch=(1.0, 1.44))),
-    "hexahedron": lambda: (G.hex_grid(6, 4, 4, stretch=(1.1, 1.0, 1.0)), G.hex_grid(3, 2, 2, stretch=(1.21, 1.0, 1.0))),
+    "hexahedron": lambda: (builders.hex_grid(6, 4, 4, stretch=(1.1, 1.0, 1.0)),
+                           builders.hex_grid(3, 2, 2, stretch=(1.21, 1.0, 1.0))),
     "triangle": lambda: (gmsh_box(0.06, 2), gmsh_box(0.15, 2)),
     "tetra": lambda: (gmsh_box(0.12, 3), gmsh_box(0.3, 3)),
-    "tri+quad": lambda: (G.tri_quad_grid(12), G.tri_quad_grid(6)),
-    "wedge+hex": lambda: (G.extruded_hex_wedge(10, 6, stretch=1.3), G.extruded_hex_wedge(5, 3, stretch=1.69)),
-    "hex+wedge+pyramid+tet": lambda: (G.hybrid_3d(12), G.hybrid_3d(6)),
+    "tri+quad": lambda: (builders.tri_quad_grid(12), builders.tri_quad_grid(6)),
+    "wedge+hex": lambda: (builders.extruded_hex_wedge(10, 6, stretch=1.3),
+                          builders.extruded_hex_wedge(5, 3, stretch=1.69)),
+    "hex+wedge+pyramid+tet": lambda: (builders.hybrid_3d(12), builders.hybrid_3d(6)),
 }
 
 
@@ -120,7 +123,7 @@ def test_prolongation_reproduces_linear_functions(kind):
 
 
 def test_prolongation_hosts_every_cell_type_of_the_hybrid_pair():
-    fine, coarse = G.hybrid_3d(12), G.hybrid_3d(6)
+    fine, coarse = builders.hybrid_3d(12), builders.hybrid_3d(6)
     from metriccoarsen.multigrid.prolongation import cell_table, locate
 
     loc = locate(coarse, mesh_coords(fine))
@@ -137,7 +140,7 @@ def test_prolongation_identity_rows_for_surviving_points(dim):
         fine, coarse = G.quad_grid(*fs), G.quad_grid(*cs)
     else:
         fs, cs = (4, 4, 2), (2, 2, 1)
-        fine, coarse = G.hex_grid(*fs), G.hex_grid(*cs)
+        fine, coarse = builders.hex_grid(*fs), builders.hex_grid(*cs)
     parent = grid_parent(fs, cs)
     np.testing.assert_allclose(fine.points[parent], coarse.points)
     P = prolongation(fine, coarse, point_parent=parent)
@@ -182,11 +185,11 @@ def test_prolongation_rejects_bad_parent():
 OP_MESHES = {
     "quad": lambda: G.quad_grid(6, 5, stretch=(1.2, 1.0)),
     "triangle": lambda: gmsh_box(0.2, 2),
-    "tri+quad": lambda: G.tri_quad_grid(6),
-    "hexahedron": lambda: G.hex_grid(3, 4, 3, stretch=(1.3, 1.0, 1.0)),
+    "tri+quad": lambda: builders.tri_quad_grid(6),
+    "hexahedron": lambda: builders.hex_grid(3, 4, 3, stretch=(1.3, 1.0, 1.0)),
     "tetra": lambda: gmsh_box(0.4, 3),
-    "wedge+hex": lambda: G.extruded_hex_wedge(4, 3, stretch=1.5),
-    "hex+wedge+pyramid+tet": lambda: G.hybrid_3d(3),
+    "wedge+hex": lambda: builders.extruded_hex_wedge(4, 3, stretch=1.5),
+    "hex+wedge+pyramid+tet": lambda: builders.hybrid_3d(3),
 }
 
 
@@ -232,8 +235,8 @@ def test_fe_operator_converges_at_second_order(kind):
     build = {
         "triangle": [lambda: gmsh_box(0.2, 2), lambda: gmsh_box(0.1, 2), lambda: gmsh_box(0.05, 2)],
         "tetra": [lambda: gmsh_box(0.4, 3), lambda: gmsh_box(0.2, 3), lambda: gmsh_box(0.1, 3)],
-        "tri+quad": [lambda n=n: G.tri_quad_grid(n) for n in (6, 12, 24)],
-        "hex+wedge+pyramid+tet": [lambda n=n: G.hybrid_3d(n) for n in (3, 6, 12)],
+        "tri+quad": [lambda n=n: builders.tri_quad_grid(n) for n in (6, 12, 24)],
+        "hex+wedge+pyramid+tet": [lambda n=n: builders.hybrid_3d(n) for n in (3, 6, 12)],
     }[kind]
     # structured tensor regions are exact for quadratics (nodal superconvergence), so
     # the structured hybrids use a smooth non-polynomial solution
@@ -285,12 +288,12 @@ def test_vcycle_poisson_quad_hierarchy_factor_below_0_3():
 
 
 def test_vcycle_poisson_hex_and_hybrid_hierarchy():
-    ms = [G.hex_grid(2**k, 2**k, 2**k) for k in (4, 3, 2)]
+    ms = [builders.hex_grid(2**k, 2**k, 2**k) for k in (4, 3, 2)]
     prob, Ps = Cy.hierarchy_operators(ms, parents=[grid_parent((16,) * 3, (8,) * 3), grid_parent((8,) * 3, (4,) * 3)])
     r = Cy.multigrid_solver(prob.A, Ps).solve(prob.b)
     assert r.converged and r.factor < 0.3, r.factor
     # non-nested unstructured hierarchy (hybrid, interpolated between independent meshes)
-    hs = [G.hybrid_3d(n) for n in (12, 6, 3)]
+    hs = [builders.hybrid_3d(n) for n in (12, 6, 3)]
     prob, Ps = Cy.hierarchy_operators(hs)
     r = Cy.multigrid_solver(prob.A, Ps).solve(prob.b)
     assert r.converged and r.factor < 0.5, r.factor  # measured 0.43: the hierarchy is not nested
@@ -316,8 +319,9 @@ def test_semicoarsening_beats_full_coarsening_on_stretched_grid():
     assert factors["semi_cg"] < factors["full_cg"] / 4
     # the same in 3D: a thin slab coarsened only across its thickness
     f3 = {}
-    for kind, ms in (("full", [G.hex_grid(16 // 2**k, 16 // 2**k, 16 // 2**k, lengths=(1, 1, 0.01)) for k in range(3)]),
-                     ("semi", [G.hex_grid(16, 16, 16 // 2**k, lengths=(1, 1, 0.01)) for k in range(4)])):
+    for kind, ms in (("full", [builders.hex_grid(16 // 2**k, 16 // 2**k, 16 // 2**k, lengths=(1, 1, 0.01))
+                               for k in range(3)]),
+                     ("semi", [builders.hex_grid(16, 16, 16 // 2**k, lengths=(1, 1, 0.01)) for k in range(4)])):
         prob, Ps = Cy.hierarchy_operators(ms)
         f3[kind] = Cy.multigrid_solver(prob.A, Ps).solve(prob.b, maxiter=40).factor
     assert f3["semi"] < 0.5 < 0.8 < f3["full"], f3
@@ -478,7 +482,7 @@ def test_cli_solve_bench_json(tmp_path):
     import metriccoarsen as mc
 
     path = tmp_path / "grid.su2"
-    mc.write(G.tri_quad_grid(24), path)
+    mc.write(builders.tri_quad_grid(24), path)
     r = run_cli("solve-bench", path, "--levels", "2", "--json")
     assert r.returncode == 0, r.stderr
     d = json.loads(r.stdout)

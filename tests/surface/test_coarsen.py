@@ -10,15 +10,13 @@ from metriccoarsen.model.errors import InvalidMeshError, ParameterError
 from metriccoarsen.surface import coarsen_surface, normalize_faces
 from metriccoarsen.surface._topo import dihedral_feature_edges, edge_table
 from metriccoarsen.surface.quality import flipped_faces, nonmanifold_edges, polygon_edges, triangulate
-from builders import icosphere
+from builders import icosphere, quad_lattice
 
 
 def grid(n=30, quads=False):
-    x, y = np.meshgrid(np.linspace(0, 1, n + 1), np.linspace(0, 1, n + 1))
-    P = np.stack([x.ravel(), y.ravel(), 0.05 * np.sin(3 * x.ravel()) * np.cos(2 * y.ravel())], 1)
-    i, j = np.meshgrid(np.arange(n), np.arange(n))
-    v0 = (j * (n + 1) + i).ravel()
-    q = np.stack([v0, v0 + 1, v0 + n + 2, v0 + n + 1], 1)
+    xy, _, q = quad_lattice(np.linspace(0, 1, n + 1), np.linspace(0, 1, n + 1), order="xy")
+    x, y = np.ascontiguousarray(xy.T)
+    P = np.c_[xy, 0.05 * np.sin(3 * x) * np.cos(2 * y)]
     if quads:
         return P, q
     return P, np.concatenate([q[:, [0, 1, 2]], q[:, [0, 2, 3]]])

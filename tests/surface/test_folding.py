@@ -7,17 +7,15 @@ import pytest
 
 from metriccoarsen.surface.folding import _Reference, folded_faces, unfold
 
+from builders import quad_lattice
+
 
 def _quad_grid(n):
     """Flat (n x n)-quad grid on [0, 1]^2 at z = 0: points ((n+1)^2, 3), quads (n^2, 4)
     counter-clockwise seen from +z."""
     x = np.linspace(0.0, 1.0, n + 1)
-    X, Y = np.meshgrid(x, x, indexing="ij")
-    P = np.stack([X.ravel(), Y.ravel(), np.zeros(X.size)], axis=1)
-    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-    a = (i * (n + 1) + j).ravel()
-    Q = np.stack([a, a + n + 1, a + n + 2, a + 1], axis=1)
-    return P, Q
+    xy, _, Q = quad_lattice(x, x)
+    return np.c_[xy, np.zeros(len(xy))], Q
 
 
 def _normals_z(P, T):

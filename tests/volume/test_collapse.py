@@ -10,6 +10,8 @@ from metriccoarsen.volume.collapse import Reason, collapse
 from metriccoarsen.model.errors import ParameterError
 from metriccoarsen.model.mesh import HybridMesh, Zone
 
+from builders import quad_lattice, side_zoned
+
 
 @pytest.fixture(autouse=True, params=["numpy", "kernel"])
 def check_path(request, monkeypatch):
@@ -27,28 +29,14 @@ def check_path(request, monkeypatch):
 def grid2d(nx, ny, *, tri_frac=0.0, seed=0, zones=True):
     """Structured nx x ny quad grid, a fraction of the quads split into two
     triangles, with line facets in four boundary zones. Returns (mesh, idx)."""
-    x, y = np.meshgrid(np.arange(nx + 1.0), np.arange(ny + 1.0), indexing="ij")
-    pts = np.c_[x.ravel(), y.ravel()]
-    idx = np.arange((nx + 1) * (ny + 1)).reshape(nx + 1, ny + 1)
-    q = np.c_[idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()]
+    pts, idx, q = quad_lattice(np.arange(nx + 1.0), np.arange(ny + 1.0))
     rng = np.random.default_rng(seed)
     split = rng.random(len(q)) < tri_frac
     tris = np.r_[q[split][:, [0, 1, 2]], q[split][:, [0, 2, 3]]]
     cells = [("triangle", tris), ("quad", q[~split])] if split.any() else [("quad", q)]
     if not zones:
         return HybridMesh(points=pts, cells=cells), idx
-    lines = {
-        "bottom": np.c_[idx[:-1, 0], idx[1:, 0]],
-        "right": np.c_[idx[-1, :-1], idx[-1, 1:]],
-        "top": np.c_[idx[1:, -1], idx[:-1, -1]],
-        "left": np.c_[idx[0, 1:], idx[0, :-1]],
-    }
-    zl = [Zone("fluid", "cell", 0)] + [Zone(n, "boundary", i + 1) for i, n in enumerate(lines)]
-    fac = np.concatenate(list(lines.values()))
-    fz = np.concatenate([np.full(len(v), i + 1) for i, v in enumerate(lines.values())])
-    cz = tuple(np.zeros(len(c[1]), np.int64) for c in cells)
-    m = HybridMesh(points=pts, cells=cells, facets=[("line", fac)], cell_zone=cz, facet_zone=(fz,), zones=zl)
-    return m, idx
+    return side_zoned(pts, cells, idx), idx
 
 
 def extrude(m2, nz):

@@ -8,6 +8,8 @@ import pytest
 from metriccoarsen.model import topology as T
 from metriccoarsen.volume import collapse as CO
 
+from builders import quad_lattice
+
 
 def _pairs(rng, nG, n_cells, Q):
     cg = rng.integers(0, nG, Q)
@@ -246,12 +248,9 @@ def _perturbed_grid_2d(n, seed):
     from metriccoarsen.model.mesh import HybridMesh
 
     rng = np.random.default_rng(seed)
-    x, y = np.meshgrid(np.arange(n + 1.0), np.arange(n + 1.0), indexing="ij")
-    idx = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
-    q = np.c_[idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()]
+    pts, idx, q = quad_lattice(np.arange(n + 1.0), np.arange(n + 1.0))
     split = rng.random(len(q)) < 0.4
     tris = np.r_[q[split][:, [0, 1, 2]], q[split][:, [0, 2, 3]]]
-    pts = np.c_[x.ravel(), y.ravel()]
     inner = np.ones(idx.shape, bool)
     inner[[0, -1], :] = inner[:, [0, -1]] = False
     pts[inner.ravel()] += rng.uniform(-0.35, 0.35, (int(inner.sum()), 2))

@@ -9,6 +9,8 @@ from metriccoarsen.model.errors import ParameterError
 from metriccoarsen.volume.layering import aniso_classes
 from metriccoarsen.model.mesh import HybridMesh, Zone
 
+from builders import quad_lattice
+
 NX, DX, H1, G, NL = 20, 0.1, 1e-3, 1.2, 12
 
 
@@ -32,12 +34,8 @@ def plate(*, split=False, walls=("bottom",), n_iso=6):
         ys = np.r_[ys, H - y_bl[::-1]]
         rows = np.r_[rows, np.arange(NL + 1)[::-1]]
     nx = NX + 1
-    x = np.arange(nx) * DX
-    X, Y = np.meshgrid(x, ys, indexing="xy")
-    pts = np.c_[X.ravel(), Y.ravel()]
+    pts, idx, quads = quad_lattice(np.arange(nx) * DX, ys, order="xy")
     row = np.repeat(rows, nx)
-    idx = np.arange(len(ys) * nx).reshape(len(ys), nx)
-    quads = np.c_[idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, 1:].ravel(), idx[1:, :-1].ravel()]
     # which row of cells is boundary layer (both points anisotropic rows)
     r0 = np.repeat(rows[:-1], NX)
     r1 = np.repeat(rows[1:], NX)
@@ -167,10 +165,7 @@ def test_isotropic_mesh_has_no_layers():
     m, _ = plate()
     pts = m.points.copy()
     # a uniform triangle grid (no stretching)
-    x, y = np.meshgrid(np.arange(11.0), np.arange(11.0))
-    pts = np.c_[x.ravel(), y.ravel()]
-    idx = np.arange(121).reshape(11, 11)
-    q = np.c_[idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, 1:].ravel(), idx[1:, :-1].ravel()]
+    pts, idx, q = quad_lattice(np.arange(11.0), np.arange(11.0), order="xy")
     tri = np.r_[q[:, [0, 1, 2]], q[:, [0, 2, 3]]]
     mm = HybridMesh(points=pts, cells=[("triangle", tri)], facets=[("line", np.c_[idx[0, :-1], idx[0, 1:]])])
     a = analyse(mm)

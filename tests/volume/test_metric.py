@@ -11,6 +11,8 @@ from metriccoarsen.model.errors import ParameterError
 from metriccoarsen.model.mesh import HybridMesh
 from metriccoarsen.model.topology import boundary_points
 
+from builders import hex_lattice, quad_lattice
+
 
 def rot2(a):
     c, s = np.cos(a), np.sin(a)
@@ -18,20 +20,13 @@ def rot2(a):
 
 
 def quad_grid(nx, ny, hx, hy, angle=0.0):
-    x, y = np.meshgrid(np.arange(nx + 1.0) * hx, np.arange(ny + 1.0) * hy, indexing="ij")
-    pts = np.c_[x.ravel(), y.ravel()] @ rot2(angle).T
-    idx = np.arange((nx + 1) * (ny + 1)).reshape(nx + 1, ny + 1)
-    q = np.c_[idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()]
-    return HybridMesh(points=pts, cells=[("quad", q)])
+    pts, _, q = quad_lattice(np.arange(nx + 1.0) * hx, np.arange(ny + 1.0) * hy)
+    return HybridMesh(points=pts @ rot2(angle).T, cells=[("quad", q)])
 
 
 def hex_grid(n, h, R=np.eye(3)):
-    g = [np.arange(k + 1.0) * s for k, s in zip(n, h)]
-    X = np.stack(np.meshgrid(*g, indexing="ij"), -1).reshape(-1, 3) @ R.T
-    idx = np.arange(np.prod([k + 1 for k in n])).reshape([k + 1 for k in n])
-    c = [idx[:-1, :-1, :-1], idx[1:, :-1, :-1], idx[1:, 1:, :-1], idx[:-1, 1:, :-1],
-         idx[:-1, :-1, 1:], idx[1:, :-1, 1:], idx[1:, 1:, 1:], idx[:-1, 1:, 1:]]
-    return HybridMesh(points=X, cells=[("hexahedron", np.stack([a.ravel() for a in c], 1))])
+    X, _, hexes = hex_lattice(*(np.arange(k + 1.0) * s for k, s in zip(n, h)))
+    return HybridMesh(points=X @ R.T, cells=[("hexahedron", hexes)])
 
 
 def rotation3(seed=0):

@@ -21,6 +21,8 @@ from metriccoarsen.volume.analysis import analyse
 from metriccoarsen.volume.default_mesh import structured_hybrid
 from metriccoarsen.model.mesh import HybridMesh
 
+from builders import unit_hex_points
+
 
 def _rel(a, b):
     """(n,) Frobenius distance of matrices relative to the norm of a."""
@@ -66,7 +68,7 @@ def test_eigh3_small_eigenvalue_relative_accuracy(c):
 
 def _thin_hex(aspect, R):
     """One hexahedron 1 x 1 x 1/aspect rotated by R."""
-    P = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], float)
+    P = unit_hex_points()
     P[:, 2] /= aspect
     return HybridMesh(points=P @ R.T, cells=[("hexahedron", np.arange(8)[None])])
 

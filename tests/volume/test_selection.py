@@ -4,16 +4,13 @@ from metriccoarsen.volume import selection as S
 from metriccoarsen.model import topology as T
 from metriccoarsen.model.mesh import HybridMesh
 
+from builders import lattice_sides, quad_lattice
+
 
 def grid(nx, ny, hy=1.0):
-    x, y = np.meshgrid(np.arange(nx + 1.0), np.arange(ny + 1.0) * hy, indexing="ij")
-    pts = np.c_[x.ravel(), y.ravel()]
-    idx = np.arange((nx + 1) * (ny + 1)).reshape(nx + 1, ny + 1)
-    q = np.c_[idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()]
-    bottom = np.c_[idx[:-1, 0], idx[1:, 0]]
-    top = np.c_[idx[1:, -1], idx[:-1, -1]]
-    left = np.c_[idx[0, 1:], idx[0, :-1]]
-    right = np.c_[idx[-1, :-1], idx[-1, 1:]]
+    pts, idx, q = quad_lattice(np.arange(nx + 1.0), np.arange(ny + 1.0) * hy)
+    side = lattice_sides(idx)
+    bottom, right, top, left = side["bottom"], side["right"], side["top"], side["left"]
     lines = np.r_[bottom, right, top, left]
     zf = np.r_[np.full(len(bottom), 1), np.full(len(right) + len(top) + len(left), 2)]
     from metriccoarsen.model.mesh import Zone

@@ -13,6 +13,7 @@ from metriccoarsen.volume.default_mesh import extrude
 from metriccoarsen.model.errors import ParameterError
 from metriccoarsen.model.mesh import HybridMesh, Zone
 
+from builders import hex_lattice, quad_lattice, side_zoned
 from conftest import shared_mesh
 
 # ----------------------------------------------------------------------------- builders
@@ -21,15 +22,7 @@ from conftest import shared_mesh
 def block(nx, ny, nz, *, x_zone=None, h=(1.0, 1.0, 1.0)):
     """Structured nx x ny x nz hex block, outward quad facets in six boundary
     zones (xmin..zmax), cell zone 1 for x >= x_zone (else 0). Returns (mesh, idx)."""
-    x, y, z = np.meshgrid(np.arange(nx + 1.0) * h[0], np.arange(ny + 1.0) * h[1], np.arange(nz + 1.0) * h[2],
-                          indexing="ij")
-    pts = np.c_[x.ravel(), y.ravel(), z.ravel()]
-    idx = np.arange(len(pts)).reshape(nx + 1, ny + 1, nz + 1)
-
-    def c(a, b, d):
-        return idx[a:nx + a, b:ny + b, d:nz + d].ravel()
-
-    hexes = np.c_[c(0, 0, 0), c(1, 0, 0), c(1, 1, 0), c(0, 1, 0), c(0, 0, 1), c(1, 0, 1), c(1, 1, 1), c(0, 1, 1)]
+    pts, idx, hexes = hex_lattice(np.arange(nx + 1.0) * h[0], np.arange(ny + 1.0) * h[1], np.arange(nz + 1.0) * h[2])
     # boundary quads: the hex faces lying on the box faces (outward, cells.FACES order)
     faces = {"zmin": (0, 3, 2, 1), "zmax": (4, 5, 6, 7), "ymin": (0, 1, 5, 4), "xmax": (1, 2, 6, 5),
              "ymax": (2, 3, 7, 6), "xmin": (3, 0, 4, 7)}
@@ -50,22 +43,12 @@ def block(nx, ny, nz, *, x_zone=None, h=(1.0, 1.0, 1.0)):
 def grid2d(nx, ny, *, tri_cols=0):
     """nx x ny quad grid with line facets in four zones; the last ``tri_cols``
     columns of quads split into two triangles each."""
-    x, y = np.meshgrid(np.arange(nx + 1.0), np.arange(ny + 1.0), indexing="ij")
-    pts = np.c_[x.ravel(), y.ravel()]
-    idx = np.arange((nx + 1) * (ny + 1)).reshape(nx + 1, ny + 1)
-    q = np.c_[idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()]
+    pts, idx, q = quad_lattice(np.arange(nx + 1.0), np.arange(ny + 1.0))
     col = np.repeat(np.arange(nx), ny)
     split = col >= nx - tri_cols
     tris = np.r_[q[split][:, [0, 1, 2]], q[split][:, [0, 2, 3]]]
     cells = [("quad", q[~split])] + ([("triangle", tris)] if len(tris) else [])
-    lines = [np.c_[idx[:-1, 0], idx[1:, 0]], np.c_[idx[-1, :-1], idx[-1, 1:]],
-             np.c_[idx[1:, -1], idx[:-1, -1]], np.c_[idx[0, 1:], idx[0, :-1]]]
-    zl = [Zone("fluid", "cell", 0)] + [Zone(nm, "boundary", i + 1) for i, nm in enumerate(["bottom", "right", "top", "left"])]
-    fz = np.concatenate([np.full(len(v), i + 1) for i, v in enumerate(lines)])
-    cz = tuple(np.zeros(len(c[1]), np.int64) for c in cells)
-    m = HybridMesh(points=pts, cells=cells, facets=[("line", np.concatenate(lines))], cell_zone=cz,
-                   facet_zone=(fz,), zones=zl)
-    return m, idx
+    return side_zoned(pts, cells, idx), idx
 
 
 def volume(m):

@@ -24,6 +24,7 @@ from metriccoarsen.volume.default_mesh import naca0012, structured_hybrid
 from metriccoarsen.model.mesh import HybridMesh, Zone
 from metriccoarsen.volume.selection import Candidates, hash_priority, luby_mis, metric_edge_length
 
+from builders import hex_lattice
 from conftest import shared_mesh
 
 
@@ -428,23 +429,11 @@ def ref_build_rules(mesh, *, feature_angle=45.0, turning_angle=30.0):
 
 
 # ----------------------------------------------------------------------------- meshes
-def hex_block(nx, ny, nz):
-    x, y, z = np.meshgrid(np.arange(nx + 1.0), np.arange(ny + 1.0), np.arange(nz + 1.0), indexing="ij")
-    pts = np.c_[x.ravel(), y.ravel(), z.ravel()]
-    idx = np.arange(len(pts)).reshape(nx + 1, ny + 1, nz + 1)
-
-    def c(a, b, d):
-        return idx[a:nx + a, b:ny + b, d:nz + d].ravel()
-
-    hexes = np.c_[c(0, 0, 0), c(1, 0, 0), c(1, 1, 0), c(0, 1, 0), c(0, 0, 1), c(1, 0, 1), c(1, 1, 1), c(0, 1, 1)]
-    return pts, hexes
-
-
 def slotted_block():
     """4 x 4 x 3 hex block: an inner hexahedron split into six pyramids around
     its centre (a pyramid slot), a corner one into five tetrahedra (an
     unstructured spot); the boundary faces tagged in two zones."""
-    pts, hexes = hex_block(4, 4, 3)
+    pts, _, hexes = hex_lattice(np.arange(5.0), np.arange(5.0), np.arange(4.0))
     n0 = len(pts)
     slot, tet_hex = 1 * 12 + 1 * 3 + 1, 0  # hexahedron (i, j, k) = (1, 1, 1); (0, 0, 0)
     h = hexes[slot]

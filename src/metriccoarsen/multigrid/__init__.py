@@ -5,7 +5,7 @@
 * :mod:`.operators` P1/Q1 finite-element diffusion operator, Dirichlet elimination;
 * :mod:`.cycle` Galerkin V-cycle, as a solver and as a CG preconditioner;
 * :mod:`.bench` the ``solve-bench`` comparison with PyAMG;
-* :mod:`.grids` small structured and hybrid meshes for tests and benchmarks.
+* :mod:`.grids` structured quad grids for the benchmark (semi- vs full coarsening).
 """
 
 from .cycle import MultigridSolver, SolveResult, convergence_factor, hierarchy_operators, multigrid_solver
