@@ -8,8 +8,9 @@ import pytest
 from conftest import shared_mesh
 from metriccoarsen.model.errors import InvalidMeshError, ParameterError
 from metriccoarsen.surface import coarsen_surface, normalize_faces
-from metriccoarsen.surface._topo import dihedral_feature_edges, edge_table
+from metriccoarsen.surface._topo import edge_table
 from metriccoarsen.surface.quality import flipped_faces, nonmanifold_edges, polygon_edges, triangulate
+from reference.surface_topo import dihedral_feature_edges
 from meshgen import icosphere
 
 
@@ -325,7 +326,8 @@ def test_relax_creases_drops_only_weak_creases():
 
 def test_quad_engine_row_helpers_match_numpy():
     # the comparison / sorting-network helpers of the quad engine against np.sort / np.unique
-    from metriccoarsen.surface.chords import _distinct, _sorted_cols, _quadrics_area, quadrics
+    from metriccoarsen.surface.chords import _distinct, _sorted_cols, _quadrics_area
+    from reference.surface_chords import quadrics
 
     rng = np.random.default_rng(3)
     for k in (3, 4):

@@ -4,37 +4,53 @@
 >>> res = coarsen_surface(points, faces, target_ratio=0.5)      # doctest: +SKIP
 >>> res.points, res.faces['triangle'], res.faces['quad']         # doctest: +SKIP
 
-Method (see :mod:`.coarsen` for the engine, :mod:`._coarsen_jit` for the metric and the kernels):
+Method (see :mod:`.coarsen` for the triangle engine, :mod:`._coarsen_jit` for the metric and the kernels):
 
 * target metric = tangent-plane mesh metric (scaled by the coarsening factor)
   intersected with the curvature metric ``h_i <= sqrt(8 tol / |kappa_i|)``,
   ``tol = geom_tol x bounding-box diagonal``;
-* batched independent edge collapses (Luby rounds, deterministic priorities),
+* triangles: cheapest-first edge collapses from a bucket priority queue (a
+  compiled sequential sweep; the edges of each new star are pushed again),
   placement and cost from per-vertex quadrics (QEM) plus the metric length of the
   edge (face shape); checks: link condition, normal turn < 60 deg, no degenerate
-  face, smallest angle not below ``min(before, 10 deg)``;
+  face, smallest angle not below ``min(before, 10 deg)``; then a repair of the
+  faces left below the angle floor, tangential smoothing around them and edge
+  flips;
 * borders, edges with dihedral angle > ``feature_angle`` and user ``feature_edges``
   are curves: their points move only along them (collapse onto a neighbour on the
   same curve), corners (1 or >= 3 curve edges, non-manifold points) never move;
 * quads (``keep_quads=True``): poly-chord, quad-diagonal and triangle-pair edge
-  collapses (:mod:`.chords`), relaxing the weakest creases when they stall; only
-  when those still stop above 105 % of the target: split into triangle pairs,
-  coarsen the triangles, recombine into quads by a maximal matching on the dual
-  graph (:mod:`.quads`), the triangle target adjusted until the *face* count
-  lands on the target. Then faces that fold against the input (normal more than
-  90 deg from the 4 input faces nearest their centroid, under both diagonal
-  splits of every quad, since the host picks one) are repaired (:mod:`.folding`):
-  their free points relax, and a quad folding under one split becomes the two
-  triangles of the other.
+  collapses (:mod:`.chords`, batched: independent sets by Luby rounds), relaxing
+  the weakest creases when they stall; only when those still stop above 105 % of
+  the target: split into triangle pairs, coarsen the triangles, recombine into
+  quads by a maximal matching on the dual graph (:mod:`.quads`), the triangle
+  target adjusted until the *face* count lands on the target. Then faces that
+  fold against the input (normal more than 90 deg from the 4 input faces nearest
+  their centroid, under both diagonal splits of every quad, since the host picks
+  one) are repaired (:mod:`.folding`): their free points relax, and a quad
+  folding under one split becomes the two triangles of the other.
 * exactly doubled input faces (same point set) are dropped (with a warning).
 * point data: mean over the merged fine points (:mod:`.attributes`).
+
+Modules, in pipeline order:
+
+* ``__init__`` -- input checks, the triangle or the quad path, result and stats
+* :mod:`.chords` -- quad engine: poly-chord, quad-diagonal and triangle-edge collapses
+* :mod:`.coarsen` -- triangle engine: analysis, queue sweep, repair, smoothing, flips
+* :mod:`._coarsen_jit` -- compiled kernels of the triangle engine (fields, queue, collapses)
+* :mod:`._coarsen_flips_jit` -- compiled edge flips of the triangle engine's clean-up
+* :mod:`.quads` -- quads split into triangle pairs and recombined (the quad path's fallback)
+* :mod:`.folding` -- repair of faces folding against the input (quad path)
+* :mod:`.attributes` -- point data carried to the coarse points
+* :mod:`.quality` -- measures: angles, non-manifold edges, folded faces, summary
+* :mod:`._topo` -- small vectorised helpers: edge table, packed keys, normals
 """
 
 from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -137,9 +153,10 @@ def normalize_faces(faces, n_points: int) -> dict:
     return out
 
 
-def _finish_on_triangles(P, Q4, T3, Ft, fedges, locked, opts, progress):
+def _finish_on_triangles(P, Q4, T3, Ft, fedges, locked, opts: TriOptions, progress):
     """Triangulate -> coarsen triangles -> recombine (the fallback when quad operators
-    stall); the triangle target is raised until the face count lands on ``Ft``."""
+    stall); the triangle target (``opts`` with another target_faces) is raised until
+    the face count lands on ``Ft``."""
     cur_P = P
     cur_T = np.concatenate([T3, split_quads(P, Q4)]) if len(Q4) else T3
     cur_fe, cur_lock = fedges, locked
@@ -153,7 +170,7 @@ def _finish_on_triangles(P, Q4, T3, Ft, fedges, locked, opts, progress):
         prog = None
         if progress is not None:
             prog = lambda x, s=step: progress(min(1.0, 0.9 + 0.1 * (s + x) / (s + 2)))  # noqa: E731
-        Pn, Tn, m, par, info = coarsen_triangles(cur_P, cur_T, options=opts(tri_target),
+        Pn, Tn, m, par, info = coarsen_triangles(cur_P, cur_T, options=replace(opts, target_faces=int(tri_target)),
                                                  extra_feature_edges=cur_fe, locked=cur_lock, progress=prog)
         m_all = np.where(m_all >= 0, m[np.maximum(m_all, 0)], -1)
         par_all = par_all[par]
@@ -190,7 +207,7 @@ def _drop_doubled_faces(fd: dict) -> dict:
         out[name] = f[~rep] if rep.any() else f
     if dropped:
         warnings.warn(f"dropped {dropped} doubled face(s) (same points as another face)", RuntimeWarning,
-                      stacklevel=3)
+                      stacklevel=4)  # the caller of coarsen_surface
     return out
 
 
@@ -199,6 +216,132 @@ def _check(name, value, lo, hi, *, lo_open=False):
     if not ok:
         lb = "(" if lo_open else "["
         raise ParameterError(f"{name} must be in {lb}{lo}, {hi}], got {value!r}")
+
+
+def _checked_input(points, faces, *, target_ratio, target_faces, geom_tol, feature_angle, feature_edges, smooth_iter,
+                   progress):
+    """Validated inputs of :func:`coarsen_surface`: (P (N, 3) float64, faces dict,
+    input face count, target face count, feature edges (K, 2) int64 or None)."""
+    P = np.asarray(points, dtype=np.float64)
+    if P.ndim != 2 or P.shape[1] != 3:
+        raise InvalidMeshError(f"points must have shape (N, 3), got {P.shape}")
+    if not np.isfinite(P).all():
+        i = int(np.flatnonzero(~np.isfinite(P).all(1))[0])
+        raise InvalidMeshError(f"point {i} has a non-finite coordinate {P[i].tolist()}")
+    fd = normalize_faces(faces, len(P))
+    F0 = len(fd["triangle"]) + len(fd["quad"])
+    if len(fd["quad"]):
+        fd = _drop_doubled_faces(fd)  # (triangle-only input: the engine drops them)
+    if target_faces is not None:
+        if isinstance(target_faces, bool) or not isinstance(target_faces, (int, np.integer)):
+            raise ParameterError(f"target_faces must be an int, got {target_faces!r}")
+        _check("target_faces", int(target_faces), 1, F0)
+        Ft = int(target_faces)
+    else:
+        _check("target_ratio", float(target_ratio), 0.0, 1.0, lo_open=True)
+        Ft = max(1, int(round(target_ratio * F0)))
+    _check("geom_tol", float(geom_tol), 0.0, 1.0, lo_open=True)
+    _check("feature_angle", float(feature_angle), 0.0, 180.0)
+    if isinstance(smooth_iter, bool) or not isinstance(smooth_iter, (int, np.integer)) or smooth_iter < 0:
+        raise ParameterError(f"smooth_iter must be an int >= 0, got {smooth_iter!r}")
+    fe = None
+    if feature_edges is not None:
+        fe = np.asarray(feature_edges, np.int64)
+        if fe.size and (fe.ndim != 2 or fe.shape[1] != 2):
+            raise ParameterError(f"feature_edges must have shape (K, 2), got {fe.shape}")
+        fe = fe.reshape(-1, 2)
+        if fe.size and (fe.min() < 0 or fe.max() >= len(P)):
+            raise ParameterError(f"feature_edges has a point index out of range [0, {len(P)})")
+    if progress is not None and not callable(progress):
+        raise ParameterError(f"progress must be callable, got {progress!r}")
+    return P, fd, F0, Ft, fe
+
+
+@dataclass
+class _Coarse:
+    """What either path of :func:`coarsen_surface` leaves: points (n, 3), faces
+    dict, fine_to_coarse (N,), point_parent (n,), feature_edges (K, 2), the
+    engine's info dict, passes, collapses, stalled, and the fold repair's info."""
+
+    points: np.ndarray
+    faces: dict
+    fine_to_coarse: np.ndarray
+    point_parent: np.ndarray
+    feature_edges: np.ndarray
+    info: dict
+    passes: int
+    collapses: int
+    stalled: bool
+    unfold: dict = field(default_factory=lambda: {"moved": 0, "split": 0, "folded_after": -1, "paired": 0})
+
+
+def _quad_path(P, fd, Ft, fe, opts: TriOptions, progress) -> _Coarse:
+    """Quads kept: the quad engine, the triangle fallback when it stalls above 105 %
+    of the target, then the repair of the faces folding against the input."""
+    Pc, Q4, T3, f2c, parent, info = coarsen_quads(
+        P, fd["quad"], fd["triangle"], target_faces=Ft, tol=opts.tol, preserve_boundary=opts.preserve_boundary,
+        preserve_features=opts.preserve_features, feature_angle=opts.feature_angle, extra_feature_edges=fe,
+        progress=(lambda x: progress(0.9 * x)) if progress is not None else None)
+    passes, collapses = info["passes"], info["collapses"]
+    faces_out = {"triangle": T3, "quad": Q4}
+    feat_out = info["feature_edges"]
+    locked_out = info["locked"]
+    if len(Q4) + len(T3) > 1.05 * Ft:
+        # the quad operators stalled (features): finish on triangles, then recombine
+        with warnings.catch_warnings():  # its triangle counts are not the user's: warned below
+            warnings.filterwarnings("ignore", message="surface coarsening stopped at", category=RuntimeWarning)
+            Pc, faces_out, m2, par2, feat_out, inf2 = _finish_on_triangles(
+                Pc, Q4, T3, Ft, feat_out, info["locked"], opts, progress)
+        f2c = np.where(f2c >= 0, m2[np.maximum(f2c, 0)], -1)
+        parent = parent[par2]
+        passes += inf2["passes"]
+        collapses += inf2["collapses"]
+        info = dict(info, stalled=inf2["stalled"])
+        locked_out = inf2["locked"]
+    # faces folding against the input (checked under both splits of every quad, output
+    # and input): relax their free points, then split quads folding under one split.
+    # Quad path only: the triangle engine checks every step against the faces before
+    # it, and is measured (tests) to leave none folded; on large triangle meshes the
+    # input normals and the screen would be a noticeable part of the run.
+    fv = np.bincount(np.asarray(feat_out, np.int64).ravel(), minlength=len(Pc))
+    movable = (fv == 0) & ~np.asarray(locked_out, bool)
+    Pc, q4, t3, uinfo = unfold(Pc, faces_out["quad"], faces_out["triangle"], P, fd["triangle"], fd["quad"],
+                               movable, parent, target_faces=Ft, feature_edges=feat_out)
+    nf = len(q4) + len(t3)
+    stalled = nf > 1.05 * Ft
+    if stalled:
+        warnings.warn(f"surface coarsening stopped at {nf} faces (target {Ft}): no further valid collapse"
+                      + (f" ({uinfo['split']} folding quads split into triangle pairs)" if uinfo["split"] else ""),
+                      RuntimeWarning, stacklevel=3)
+    return _Coarse(Pc, {"triangle": t3, "quad": q4}, f2c, parent, feat_out, info, passes, collapses, stalled, uinfo)
+
+
+def _stats(c: _Coarse, F0, Ft, t0) -> dict:
+    """The ``stats`` dict of :class:`SurfaceResult`."""
+    st = summary(c.points, c.faces)
+    return {
+        "faces_before": int(F0),
+        "target_faces": int(Ft),
+        "faces_after": st["faces"],
+        "triangles": int(len(c.faces["triangle"])),
+        "quads": int(len(c.faces["quad"])),
+        "quad_fraction": st["quad_fraction"],
+        "min_angle_deg": st["min_angle_deg"],
+        "frac_angle_below_10": st["frac_angle_below_10"],
+        "nonmanifold_edges": st["nonmanifold_edges"],
+        "passes": int(c.passes),
+        "collapses": int(c.collapses),
+        "repair_collapses": int(c.info.get("repaired", 0)),
+        "flips": int(c.info.get("flips", 0)),
+        "feature_edges_in": int(c.info["feature_edges_in"]),
+        "feature_edges_out": int(len(c.feature_edges)),
+        "stalled": bool(c.stalled),
+        "unfold_moved": int(c.unfold["moved"]),
+        "unfold_split": int(c.unfold["split"]),
+        "unfold_paired": int(c.unfold.get("paired", 0)),
+        "folded_faces": int(c.unfold["folded_after"]),
+        "time_s": time.perf_counter() - t0,
+    }
 
 
 def coarsen_surface(points, faces, *, target_ratio=0.5, target_faces=None, geom_tol=1e-3,
@@ -228,130 +371,29 @@ def coarsen_surface(points, faces, *, target_ratio=0.5, target_faces=None, geom_
     SurfaceResult
     """
     t0 = time.perf_counter()
-    P = np.asarray(points, dtype=np.float64)
-    if P.ndim != 2 or P.shape[1] != 3:
-        raise InvalidMeshError(f"points must have shape (N, 3), got {P.shape}")
-    if not np.isfinite(P).all():
-        i = int(np.flatnonzero(~np.isfinite(P).all(1))[0])
-        raise InvalidMeshError(f"point {i} has a non-finite coordinate {P[i].tolist()}")
-    fd = normalize_faces(faces, len(P))
-    F0 = len(fd["triangle"]) + len(fd["quad"])
-    if len(fd["quad"]):
-        fd = _drop_doubled_faces(fd)  # (triangle-only input: the engine drops them)
-    if target_faces is not None:
-        if isinstance(target_faces, bool) or not isinstance(target_faces, (int, np.integer)):
-            raise ParameterError(f"target_faces must be an int, got {target_faces!r}")
-        _check("target_faces", int(target_faces), 1, F0)
-        Ft = int(target_faces)
+    P, fd, F0, Ft, fe = _checked_input(points, faces, target_ratio=target_ratio, target_faces=target_faces,
+                                       geom_tol=geom_tol, feature_angle=feature_angle, feature_edges=feature_edges,
+                                       smooth_iter=smooth_iter, progress=progress)
+    tol = float(geom_tol) * max(_diagonal(P), 1e-300)
+    opts = TriOptions(target_faces=int(Ft), tol=tol, preserve_boundary=preserve_boundary,
+                      preserve_features=preserve_features, feature_angle=float(feature_angle),
+                      smooth_iter=int(smooth_iter))
+    if len(fd["quad"]) and keep_quads:
+        c = _quad_path(P, fd, Ft, fe, opts, progress)
     else:
-        _check("target_ratio", float(target_ratio), 0.0, 1.0, lo_open=True)
-        Ft = max(1, int(round(target_ratio * F0)))
-    _check("geom_tol", float(geom_tol), 0.0, 1.0, lo_open=True)
-    _check("feature_angle", float(feature_angle), 0.0, 180.0)
-    if isinstance(smooth_iter, bool) or not isinstance(smooth_iter, (int, np.integer)) or smooth_iter < 0:
-        raise ParameterError(f"smooth_iter must be an int >= 0, got {smooth_iter!r}")
-    if feature_edges is not None:
-        fe = np.asarray(feature_edges, np.int64)
-        if fe.size and (fe.ndim != 2 or fe.shape[1] != 2):
-            raise ParameterError(f"feature_edges must have shape (K, 2), got {fe.shape}")
-        fe = fe.reshape(-1, 2)
-        if fe.size and (fe.min() < 0 or fe.max() >= len(P)):
-            raise ParameterError(f"feature_edges has a point index out of range [0, {len(P)})")
-    else:
-        fe = None
-    if progress is not None and not callable(progress):
-        raise ParameterError(f"progress must be callable, got {progress!r}")
-
-    bbox = _diagonal(P)
-    tol = float(geom_tol) * max(bbox, 1e-300)
-    has_quads = len(fd["quad"]) > 0
-    tris = fd["triangle"]
-    if has_quads and not keep_quads:
-        tris = np.concatenate([tris, split_quads(P, fd["quad"])])
-
-    def opts(target):
-        return TriOptions(target_faces=int(target), tol=tol, preserve_boundary=preserve_boundary,
-                          preserve_features=preserve_features, feature_angle=float(feature_angle),
-                          smooth_iter=int(smooth_iter))
-
-    N0 = len(P)
-    f2c = np.arange(N0)
-    parent = np.arange(N0)
-    passes = collapses = 0
-    stalled = False
-    uinfo = {"moved": 0, "split": 0, "folded_after": -1, "paired": 0}  # -1: not measured (triangle path)
-    if has_quads and keep_quads:
-        Pc, Q4, T3, f2c, parent, info = coarsen_quads(
-            P, fd["quad"], fd["triangle"], target_faces=Ft, tol=tol, preserve_boundary=preserve_boundary,
-            preserve_features=preserve_features, feature_angle=float(feature_angle), extra_feature_edges=fe,
-            progress=(lambda x: progress(0.9 * x)) if progress is not None else None)
-        passes, collapses = info["passes"], info["collapses"]
-        faces_out = {"triangle": T3, "quad": Q4}
-        feat_out = info["feature_edges"]
-        locked_out = info["locked"]
-        if len(Q4) + len(T3) > 1.05 * Ft:
-            # the quad operators stalled (features): finish on triangles, then recombine
-            with warnings.catch_warnings():  # its triangle counts are not the user's: warned below
-                warnings.filterwarnings("ignore", message="surface coarsening stopped at", category=RuntimeWarning)
-                Pc, faces_out, m2, par2, feat_out, inf2 = _finish_on_triangles(
-                    Pc, Q4, T3, Ft, feat_out, info["locked"], opts, progress)
-            f2c = np.where(f2c >= 0, m2[np.maximum(f2c, 0)], -1)
-            parent = parent[par2]
-            passes += inf2["passes"]
-            collapses += inf2["collapses"]
-            info = dict(info, stalled=inf2["stalled"])
-            locked_out = inf2["locked"]
-        # faces folding against the input (checked under both splits of every quad, output
-        # and input): relax their free points, then split quads folding under one split.
-        # Quad path only: the triangle engine checks every step against the faces before
-        # it, and is measured (tests) to leave none folded; its 500k-face benchmark would
-        # pay the input normals and the screen (~0.1 s of ~0.65 s).
-        fv = np.bincount(np.asarray(feat_out, np.int64).ravel(), minlength=len(Pc))
-        movable = (fv == 0) & ~np.asarray(locked_out, bool)
-        Pc, q4, t3, uinfo = unfold(Pc, faces_out["quad"], faces_out["triangle"], P, fd["triangle"], fd["quad"],
-                                   movable, parent, target_faces=Ft, feature_edges=feat_out)
-        faces_out = {"triangle": t3, "quad": q4}
-        nf = len(q4) + len(t3)
-        stalled = nf > 1.05 * Ft
-        if stalled:
-            warnings.warn(f"surface coarsening stopped at {nf} faces (target {Ft}): no further valid collapse"
-                          + (f" ({uinfo['split']} folding quads split into triangle pairs)" if uinfo["split"] else ""),
-                          RuntimeWarning, stacklevel=2)
-    else:
-        Pc, Tc, f2c, parent, info = coarsen_triangles(P, tris, options=opts(Ft), extra_feature_edges=fe,
+        tris = fd["triangle"]
+        if len(fd["quad"]):
+            tris = np.concatenate([tris, split_quads(P, fd["quad"])])
+        Pc, Tc, f2c, parent, info = coarsen_triangles(P, tris, options=opts, extra_feature_edges=fe,
                                                       progress=progress)
-        passes, collapses, stalled = info["passes"], info["collapses"], info["stalled"]
-        faces_out = {"triangle": Tc, "quad": np.zeros((0, 4), np.int64)}
-        feat_out = info["feature_edges"]
-    pdata = transfer_point_data(point_data, f2c, len(Pc)) if point_data else {}
-    st = summary(Pc, faces_out)
-    stats = {
-        "faces_before": int(F0),
-        "target_faces": int(Ft),
-        "faces_after": st["faces"],
-        "triangles": int(len(faces_out["triangle"])),
-        "quads": int(len(faces_out["quad"])),
-        "quad_fraction": st["quad_fraction"],
-        "min_angle_deg": st["min_angle_deg"],
-        "frac_angle_below_10": st["frac_angle_below_10"],
-        "nonmanifold_edges": st["nonmanifold_edges"],
-        "passes": int(passes),
-        "collapses": int(collapses),
-        "repair_collapses": int(info.get("repaired", 0)),
-        "flips": int(info.get("flips", 0)),
-        "feature_edges_in": int(info["feature_edges_in"]),
-        "feature_edges_out": int(len(feat_out)),
-        "stalled": bool(stalled),
-        "unfold_moved": int(uinfo["moved"]),
-        "unfold_split": int(uinfo["split"]),
-        "unfold_paired": int(uinfo.get("paired", 0)),
-        "folded_faces": int(uinfo["folded_after"]),
-        "time_s": time.perf_counter() - t0,
-    }
+        c = _Coarse(Pc, {"triangle": Tc, "quad": np.zeros((0, 4), np.int64)}, f2c, parent, info["feature_edges"],
+                    info, info["passes"], info["collapses"], info["stalled"])
+    pdata = transfer_point_data(point_data, c.fine_to_coarse, len(c.points)) if point_data else {}
+    stats = _stats(c, F0, Ft, t0)
     if progress is not None:
         progress(1.0)
-    return SurfaceResult(points=Pc, faces=faces_out, fine_to_coarse=f2c, point_parent=parent,
-                         feature_edges=np.asarray(feat_out, np.int64).reshape(-1, 2), point_data=pdata,
+    return SurfaceResult(points=c.points, faces=c.faces, fine_to_coarse=c.fine_to_coarse, point_parent=c.point_parent,
+                         feature_edges=np.asarray(c.feature_edges, np.int64).reshape(-1, 2), point_data=pdata,
                          stats=stats)
 
 

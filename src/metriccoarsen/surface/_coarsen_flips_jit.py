@@ -38,6 +38,10 @@ import numpy as np
 from ..model._shared_jit import INLINE, JIT
 from ..model.errors import InvalidMeshError, ParameterError
 
+# the triangle measures of the collapse kernels (numba caches this module's kernels
+# by this file: after an edit of tri_squared, clear __pycache__ as for _shared_jit)
+from ._coarsen_jit import tri_squared
+
 __all__ = ["improve_by_flips"]
 
 _GOLD = np.int64(-7046029254386353131)  # 0x9E3779B97F4A7C15 as a signed 64-bit integer
@@ -115,19 +119,7 @@ def _build_hash(keys, bits):
 @numba.njit(**INLINE)
 def _tri(px, py, pz, qx, qy, qz, rx, ry, rz):
     """(smallest angle in radians, n0, n1, n2, |n|) of triangle (p, q, r), n = (q-p) x (r-p)."""
-    ax, ay, az = qx - px, qy - py, qz - pz
-    bx, by, bz = rx - px, ry - py, rz - pz
-    cx, cy, cz = rx - qx, ry - qy, rz - qz
-    n0 = ay * bz - az * by
-    n1 = az * bx - ax * bz
-    n2 = ax * by - ay * bx
-    l0 = ax * ax + ay * ay + az * az
-    l1 = cx * cx + cy * cy + cz * cz
-    l2 = bx * bx + by * by + bz * bz
-    nn = n0 * n0 + n1 * n1 + n2 * n2
-    lmin = min(l0, min(l1, l2))
-    den = l0 * l1 * l2
-    s2 = nn * lmin / den if den > 1e-300 else 0.0
+    s2, nn, n0, n1, n2, _ = tri_squared(px, py, pz, qx, qy, qz, rx, ry, rz)
     # the smallest angle is opposite the shortest edge and is <= 60 deg: asin is monotone there
     ang = math.asin(math.sqrt(min(s2, 1.0)))
     return ang, n0, n1, n2, math.sqrt(nn)

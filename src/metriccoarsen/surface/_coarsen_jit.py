@@ -2,13 +2,14 @@
 
 Why compiled: the cheapest-first order of edge collapses is a sequential
 process (each collapse changes the costs and the validity of its neighbours).
-The vectorised engine approximated it with batches of star-disjoint collapses:
-~24 passes of O(E) array work for 500k -> 50k faces, 15-21 s where
-fast-simplification takes 0.5-0.9 s. A priority queue over the edges, with the
-same cost, placement and checks, does the same work in one sweep (see
+Vectorised array code can only approximate it with batches of star-disjoint
+collapses, each batch a pass of O(E) array work over the whole surface; a
+priority queue over the edges, with the same cost, placement and checks, does
+the work in one sweep that touches only the stars it changes (timings in
 ``benchmarks/README.md``, "surfaces").
 
-Two kernels:
+The two main kernels (the others prepare the input, fill and compact the
+queue and the point -> faces lists):
 
 * :func:`surface_fields` -- per-vertex quadrics (Garland-Heckbert, area
   weighted, plus constraint planes through feature edges) and the target
@@ -24,6 +25,10 @@ Two kernels:
   moves only along its curve onto its neighbour; a closed curve that shrinks
   to two points leaves them locked), no normal of a surviving face turning by more than ``maxn`` degrees,
   no degenerate face, no smallest angle falling below ``min(before, floor)``.
+
+State: the sweep kernels and their caller share one int64 vector ``st``
+(queue scalars, counters, why a kernel returned), its slots named by the
+``ST_*`` constants below.
 
 Point classes ``cls``: 0 free, 1 curve (exactly two feature edges, neighbours
 in ``fnb``), 2 locked (corner, non-manifold, user-locked).
@@ -50,9 +55,10 @@ def _qerr(C, x0, x1, x2):
 
 
 @numba.njit(**INLINE)
-def _tri2(px, py, pz, qx, qy, qz, rx, ry, rz):
+def tri_squared(px, py, pz, qx, qy, qz, rx, ry, rz):
     """Squared measures of triangle (p, q, r), no square roots: (sin^2 of the
-    smallest angle, |n|^2, n0, n1, n2, sum of squared edges), n = (q-p) x (r-p)."""
+    smallest angle, |n|^2, n0, n1, n2, sum of squared edges), n = (q-p) x (r-p).
+    Also the base of the flip kernel's measures (:mod:`._coarsen_flips_jit`)."""
     ax, ay, az = qx - px, qy - py, qz - pz
     bx, by, bz = rx - px, ry - py, rz - pz
     cx, cy, cz = rx - qx, ry - qy, rz - qz
@@ -435,8 +441,8 @@ def dihedral_cos(fn, ef0, ef1, count, smin, sliver):
 def _edge_cost(a, b, P, QM, cls, fnb, qscale, sw, X):
     """Best allowed collapse of edge (a, b): returns (cost, u removed, v kept) and
     writes the new position of v into X (3,); cost = inf when not allowed.
-    Placement among {a, b, midpoint, QEM optimum} (first minimum), as the
-    vectorised engine's ``_edge_costs``."""
+    Placement among {a, b, midpoint, QEM optimum} (first minimum; the optimum
+    only closer to the midpoint than the edge length)."""
     ca, cb = cls[a], cls[b]
     feat = (ca == 1 and (fnb[a, 0] == b or fnb[a, 1] == b)) or (cb == 1 and (fnb[b, 0] == a or fnb[b, 1] == a))
     both_free = ca == 0 and cb == 0
@@ -501,6 +507,31 @@ def _edge_cost(a, b, P, QM, cls, fnb, qscale, sw, X):
     return best / qscale + sw * ml2, u, v
 
 
+# --------------------------------------------------------------------------- state vector
+# The sweep kernels share one (ST_SIZE,) int64 state vector ``st`` with the
+# caller (:func:`.coarsen._new_state`); its slots (numba reads these globals as
+# compile-time constants, so ``st[ST_FACES]`` compiles as ``st[2]`` would):
+ST_ENTRIES = 0  # live and stale entries in the queue
+ST_REFS_END = 1  # end of the used part of ``refs``
+ST_FACES = 2  # live faces
+ST_COLLAPSES = 3  # collapses done
+ST_REJECTED = 4  # pops rejected by a check
+ST_LINK_STAMP = 5  # stamp counter of the link-condition marks
+ST_POPS = 6  # queue pops
+ST_PUSHES = 7  # queue pushes
+ST_LOW_BIN = 8  # lowest possibly non-empty bin
+ST_FREE_HEAD = 9  # head of the list of free blocks (-1: none)
+ST_STATUS = 10  # why the last kernel call returned (STATUS_*)
+ST_FREE_BLOCKS = 11  # free blocks
+ST_REFS_CAP = 12  # end of the part of ``refs`` this sweep may append to
+ST_SIZE = 13
+# values of st[ST_STATUS]
+STATUS_OK = 0  # target reached or queue empty
+STATUS_COMPACT_QUEUE = 1  # fewer than RESERVE free blocks: compact the queue (:func:`compact_queue`)
+STATUS_COMPACT_REFS = 2  # fewer than REFS_RESERVE free refs slots: compact refs (:func:`compact_refs`)
+STATUS_NO_BLOCKS = 3  # a push or a merge ran out of blocks
+
+
 # --------------------------------------------------------------------------- queue
 # Bucket priority queue: costs are binned by log2 with RES bins per octave
 # (RES = 2: bin width 2^(1/2) - 1 = 41 %); each bin is a stack of blocks of BLOCK
@@ -508,26 +539,22 @@ def _edge_cost(a, b, P, QM, cls, fnb, qscale, sw, X):
 # push time), so pushes and pops walk memory sequentially. Within a bin the
 # order is the reverse push order, deterministic. A removed point's version is
 # bumped, so a stale entry is one whose stamp differs (dead ends included).
-# Measured for the 2.2M pops / 2.3M pushes of 500k -> 50k faces: binary heap
-# 2.3 s, bins as linked lists of single entries 0.7 s (a cache miss per pop).
-# Queue arrays: head (NBINS,) top block of each bin (-1: empty), gocc
-# (NGROUPS,) non-empty bins per group of 64 (the search for the cheapest bin
-# skips empty groups: costs pushed below the current bin made it scan hundreds
-# of empty bins back up, a third of the sweep), blocks
-# (nb, BLOCK, 2) int64, bnext (nb,) block below, bcount (nb,) entries used.
+# Blocks rather than a binary heap or bins of single linked entries: those pay
+# a cache miss per pop. Queue arrays: head (NBINS,) top block of each bin (-1:
+# empty), gocc (NGROUPS,) non-empty bins per group of 64 (the search for the
+# cheapest bin skips empty groups: costs pushed below the current bin would
+# make it scan hundreds of empty bins back up), blocks (nb, BLOCK, 2) int64,
+# bnext (nb,) block below, bcount (nb,) entries used.
 # All queue and cost helpers are inlined: a call passing arrays costs an atomic
-# incref/decref of each (measured with perf: 30 % of the sweep before).
-# Queue scalars in the state array: st[0] entries, st[8] lowest possibly
-# non-empty bin, st[9] head of the list of free blocks, st[11] free blocks.
+# incref/decref of each.
+# Queue scalars in the state vector: ST_ENTRIES, ST_LOW_BIN, ST_FREE_HEAD, ST_FREE_BLOCKS.
 # Why wide bins: the sweep is bound by cache misses on the records of the
 # points it visits (perf: the hot loads are refs, T, P, QM and ver). Within a
 # bin the newest entries come first, and they are the edges just pushed around
 # the last collapse, or the initial fill in Z-order: the wider the bin, the more
-# the sweep stays where its data is in cache. Measured at 500k -> 50k faces on
-# one thread (CPU time, same run as fast-simplification): 16 bins per octave
-# 2.9-3.1x fast-simplification, 4 bins 2.6-2.7x, 2 bins 2.1x, 1 bin 1.9-2.0x;
-# Hausdorff max 1.08e-4, 1.02e-4, 1.04e-4, 1.18e-4 of the diagonal; 1 bin per
-# octave doubled bunny's max at 50 % (1.4e-3 against 4.3e-4), 2 bins did not.
+# the sweep stays where its data is in cache. Two bins per octave: wider bins
+# are faster but one bin per octave orders the collapses too coarsely (a larger
+# Hausdorff distance on the bunny), two keep the error of finer binning.
 
 RES = 2
 LOG2_CMIN = -60.0
@@ -561,18 +588,18 @@ def init_queue(head, gocc, blocks, bnext, bcount, st):
         bnext[i] = i + 1
     bnext[m - 1] = -1
     bcount[:] = 0
-    st[0] = 0
-    st[8] = NBINS
-    st[9] = 0
-    st[11] = m
+    st[ST_ENTRIES] = 0
+    st[ST_LOW_BIN] = NBINS
+    st[ST_FREE_HEAD] = 0
+    st[ST_FREE_BLOCKS] = m
 
 
 @numba.njit(**JIT)
 def compact_queue(head, gocc, blocks, bnext, bcount, st, ver, n):
     """Drop the stale entries: every bin is rewritten into as few blocks as it
     needs, in the same order."""
-    tmp = np.empty((st[0], 2), np.int64)
-    lo = st[8]
+    tmp = np.empty((st[ST_ENTRIES], 2), np.int64)
+    lo = st[ST_LOW_BIN]
     for k in range(NBINS):
         if head[k] < 0:
             continue
@@ -597,32 +624,32 @@ def compact_queue(head, gocc, blocks, bnext, bcount, st, ver, n):
                     tmp[cnt, 1] = blocks[b, j, 1]
                     cnt += 1
             bcount[b] = 0
-            bnext[b] = st[9]
-            st[9] = b
-            st[11] += 1
+            bnext[b] = st[ST_FREE_HEAD]
+            st[ST_FREE_HEAD] = b
+            st[ST_FREE_BLOCKS] += 1
         head[k] = -1
         gocc[k >> 6] -= 1
         for j in range(cnt):
             _append(head, gocc, blocks, bnext, bcount, st, k, tmp[j, 0], tmp[j, 1])
-    st[8] = lo
+    st[ST_LOW_BIN] = lo
     total = 0
     for k in range(NBINS):
         b = head[k]
         while b >= 0:
             total += bcount[b]
             b = bnext[b]
-    st[0] = total
+    st[ST_ENTRIES] = total
 
 
 @numba.njit(**INLINE)
 def _append(head, gocc, blocks, bnext, bcount, st, k, key, stamp):
     b = head[k]
     if b < 0 or bcount[b] == BLOCK:
-        nb = st[9]
+        nb = st[ST_FREE_HEAD]
         if nb < 0:
             return False
-        st[9] = bnext[nb]
-        st[11] -= 1
+        st[ST_FREE_HEAD] = bnext[nb]
+        st[ST_FREE_BLOCKS] -= 1
         bnext[nb] = b
         bcount[nb] = 0
         if b < 0:
@@ -640,18 +667,18 @@ def _append(head, gocc, blocks, bnext, bcount, st, k, key, stamp):
 def _push(head, gocc, blocks, bnext, bcount, st, cost, a, b, ver, n):
     k = _bin(cost)
     if not _append(head, gocc, blocks, bnext, bcount, st, k, (a << 32) | b, _stamp(ver, a, b)):
-        st[10] = 3  # pragma: no cover - callers keep >= RESERVE free blocks
+        st[ST_STATUS] = STATUS_NO_BLOCKS  # pragma: no cover - callers keep >= RESERVE free blocks
         return
-    if k < st[8]:
-        st[8] = k
-    st[0] += 1
-    st[7] += 1
+    if k < st[ST_LOW_BIN]:
+        st[ST_LOW_BIN] = k
+    st[ST_ENTRIES] += 1
+    st[ST_PUSHES] += 1
 
 
 @numba.njit(**INLINE)
 def _pop(head, gocc, blocks, bnext, bcount, st):
     """(key, stamp) of the newest entry of the cheapest bin; (-1, 0) when empty."""
-    k = st[8]
+    k = st[ST_LOW_BIN]
     while k < NBINS and head[k] < 0:
         if gocc[k >> 6] == 0:
             k = ((k >> 6) + 1) << 6
@@ -659,7 +686,7 @@ def _pop(head, gocc, blocks, bnext, bcount, st):
             k += 1
     if k > NBINS:
         k = NBINS
-    st[8] = k
+    st[ST_LOW_BIN] = k
     if k == NBINS:
         return -1, 0
     b = head[k]
@@ -670,11 +697,11 @@ def _pop(head, gocc, blocks, bnext, bcount, st):
         head[k] = bnext[b]
         if head[k] < 0:
             gocc[k >> 6] -= 1
-        bnext[b] = st[9]
-        st[9] = b
-        st[11] += 1
-    st[0] -= 1
-    st[6] += 1
+        bnext[b] = st[ST_FREE_HEAD]
+        st[ST_FREE_HEAD] = b
+        st[ST_FREE_BLOCKS] += 1
+    st[ST_ENTRIES] -= 1
+    st[ST_POPS] += 1
     return key, stamp
 
 
@@ -803,7 +830,7 @@ def merge_queue(head, gocc, blocks, bnext, bcount, st, shead, sblocks, sbnext, s
     sblocks, sbnext, sbcount) to this one, bin by bin in their pop order's
     reverse (so within a bin the second queue's entries pop first, in their own
     order). The two region sweeps' queues become the sequential sweep's one
-    without evaluating a cost again. Stops early (st[10] = 3) if blocks run out."""
+    without evaluating a cost again. Stops early (st[ST_STATUS] = STATUS_NO_BLOCKS) if blocks run out."""
     nb = sbnext.shape[0]
     chain = np.empty(nb, np.int64)
     for k in range(NBINS):
@@ -820,13 +847,13 @@ def merge_queue(head, gocc, blocks, bnext, bcount, st, shead, sblocks, sbnext, s
                 stamp = sblocks[b, j, 1]
                 if stamp != _stamp(ver, key >> 32, key & 0xFFFFFFFF):
                     continue
-                if st[11] < RESERVE:
-                    st[10] = 3
+                if st[ST_FREE_BLOCKS] < RESERVE:
+                    st[ST_STATUS] = STATUS_NO_BLOCKS
                     return
                 _append(head, gocc, blocks, bnext, bcount, st, k, key, stamp)
-                if k < st[8]:
-                    st[8] = k
-                st[0] += 1
+                if k < st[ST_LOW_BIN]:
+                    st[ST_LOW_BIN] = k
+                st[ST_ENTRIES] += 1
 
 
 @numba.njit(**JIT, _nrt=False)
@@ -851,8 +878,8 @@ def push_point_edges(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, qs
                 if b == a or mark[b] == stamp or (sel[b] and b < a):
                     continue
                 mark[b] = stamp
-                if st[11] < RESERVE:
-                    st[10] = 3
+                if st[ST_FREE_BLOCKS] < RESERVE:
+                    st[ST_STATUS] = STATUS_NO_BLOCKS
                     return
                 lo, hi = (a, b) if a < b else (b, a)
                 cost, u, v = _edge_cost(lo, hi, P, QM, cls, fnb, qscale, sw, X)
@@ -872,13 +899,13 @@ def fill_repair(P, T, fdead, ver, sfloor2, head, gocc, blocks, bnext, bcount, st
         if fdead[f]:
             continue
         i0, i1, i2 = T[f, 0], T[f, 1], T[f, 2]
-        s, _, _, _, _, _ = _tri2(P[i0, 0], P[i0, 1], P[i0, 2], P[i1, 0], P[i1, 1], P[i1, 2],
+        s, _, _, _, _, _ = tri_squared(P[i0, 0], P[i0, 1], P[i0, 2], P[i1, 0], P[i1, 1], P[i1, 2],
                                  P[i2, 0], P[i2, 1], P[i2, 2])
         if not s < sfloor2:
             continue
         for c in range(3):
             a, b = T[f, c], T[f, (c + 1) % 3]
-            if st[11] < RESERVE:
+            if st[ST_FREE_BLOCKS] < RESERVE:
                 return
             lo, hi = (a, b) if a < b else (b, a)
             _push(head, gocc, blocks, bnext, bcount, st, s, lo, hi, ver, n)
@@ -887,14 +914,13 @@ def fill_repair(P, T, fdead, ver, sfloor2, head, gocc, blocks, bnext, bcount, st
 @numba.njit(**JIT, _nrt=False)
 def collapse_greedy(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, parent, mark, nbuf, work,
                     head, gocc, blocks, bnext, bcount, st, target, qscale, sw, maxn, floor, fst, repair):
-    """Cheapest-first collapses until ``st[2]`` (live faces) <= ``target`` or the queue
+    """Cheapest-first collapses until st[ST_FACES] (live faces) <= ``target`` or the queue
     is empty. Everything is updated in place.
 
-    st (13,) int64 state: queue entries, end of ``refs``, live faces, collapses
-    done, rejected pops, link stamp counter, pops, pushes, lowest bin, free
-    block list, status (0 target or empty queue, 1 compact the queue, 2 compact
-    the refs: :func:`compact_queue`, :func:`compact_refs`), free blocks, end of
-    the part of ``refs`` this sweep may append to.
+    st (ST_SIZE,) int64 state vector (slots ST_*); on return st[ST_STATUS] is
+    STATUS_OK (target reached or queue empty), STATUS_COMPACT_QUEUE or
+    STATUS_COMPACT_REFS (the caller compacts with :func:`compact_queue` or
+    :func:`compact_refs` and calls again).
     mark (n,) int64 scratch (zeros); nbuf (n,) int64 scratch; work (2, 3)
     float64 scratch.
     parent (n,) int64: the point each removed point merged into (-1: alive).
@@ -906,8 +932,8 @@ def collapse_greedy(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, par
     floor); nothing is pushed after a collapse.
     Returns the number of collapses done by this call."""
     n = P.shape[0]
-    rend, nface = st[1], st[2]
-    stamp = st[5]
+    rend, nface = st[ST_REFS_END], st[ST_FACES]
+    stamp = st[ST_LINK_STAMP]
     cosmax = np.cos(np.radians(maxn))
     cos2max = cosmax * cosmax  # maxn < 90 degrees
     sfloor = np.sin(np.radians(floor)) if floor > 0 else 0.0
@@ -915,16 +941,16 @@ def collapse_greedy(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, par
     X = work[0]
     Y = work[1]
     done = 0
-    cap_refs = st[12]  # end of this sweep's part of refs
-    st[10] = 0
+    cap_refs = st[ST_REFS_CAP]  # end of this sweep's part of refs
+    st[ST_STATUS] = STATUS_OK
     while nface > target:
         # room for one collapse, else back to the caller to compact (allocations
         # happen there: this kernel runs without reference counting)
-        if st[11] < RESERVE:
-            st[10] = 1
+        if st[ST_FREE_BLOCKS] < RESERVE:
+            st[ST_STATUS] = STATUS_COMPACT_QUEUE
             break
         if rend + REFS_RESERVE > cap_refs:
-            st[10] = 2
+            st[ST_STATUS] = STATUS_COMPACT_REFS
             break
         key, stamp_e = _pop(head, gocc, blocks, bnext, bcount, st)
         if key < 0:
@@ -936,7 +962,7 @@ def collapse_greedy(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, par
         if not cost < np.inf:
             continue
         if repair and cost > fst[1]:
-            st[4] += 1
+            st[ST_REJECTED] += 1
             continue
         # ---- link condition: common neighbours == faces on the edge
         stamp += 1
@@ -966,7 +992,7 @@ def collapse_greedy(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, par
                     mark[w] = stamp  # count each common neighbour once
                     common += 1
         if common != nshared or nshared == 0:
-            st[4] += 1
+            st[ST_REJECTED] += 1
             continue
         # ---- geometry of the surviving faces of star(u) + star(v) (each has exactly
         # one corner at u or v, which moves to X)
@@ -984,7 +1010,7 @@ def collapse_greedy(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, par
                     if fdead[f]:
                         continue
                     i0, i1, i2 = T[f, 0], T[f, 1], T[f, 2]
-                    so, _, _, _, _, _ = _tri2(P[i0, 0], P[i0, 1], P[i0, 2], P[i1, 0], P[i1, 1], P[i1, 2],
+                    so, _, _, _, _, _ = tri_squared(P[i0, 0], P[i0, 1], P[i0, 2], P[i1, 0], P[i1, 1], P[i1, 2],
                                               P[i2, 0], P[i2, 1], P[i2, 2])
                     star_min = min(star_min, so)
             if not star_min < sfloor2:
@@ -1005,14 +1031,14 @@ def collapse_greedy(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, par
                 ax, ay, az = P[i0, 0], P[i0, 1], P[i0, 2]
                 bx, by, bz = P[i1, 0], P[i1, 1], P[i1, 2]
                 cx, cy, cz = P[i2, 0], P[i2, 1], P[i2, 2]
-                s_old, a_old, o0, o1, o2, _ = _tri2(ax, ay, az, bx, by, bz, cx, cy, cz)
+                s_old, a_old, o0, o1, o2, _ = tri_squared(ax, ay, az, bx, by, bz, cx, cy, cz)
                 if i0 == u or i0 == v:
                     ax, ay, az = x0, x1, x2
                 elif i1 == u or i1 == v:
                     bx, by, bz = x0, x1, x2
                 else:
                     cx, cy, cz = x0, x1, x2
-                s_new, a_new, m0, m1, m2, l2s = _tri2(ax, ay, az, bx, by, bz, cx, cy, cz)
+                s_new, a_new, m0, m1, m2, l2s = tri_squared(ax, ay, az, bx, by, bz, cx, cy, cz)
                 # squared forms (no square roots): degenerate, normal turn, smallest angle
                 if a_new <= 1e-20 * max(l2s * l2s, 1e-300):
                     ok = False
@@ -1031,11 +1057,11 @@ def collapse_greedy(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, par
             if not ok:
                 break
         if not ok:
-            st[4] += 1
+            st[ST_REJECTED] += 1
             continue
         # ---- apply u -> v at X
         if rend + cnt[u] + cnt[v] > cap_refs:  # pragma: no cover - a point of > 4096 faces
-            st[4] += 1
+            st[ST_REJECTED] += 1
             continue
         new_start = rend
         for side in range(2):
@@ -1122,9 +1148,9 @@ def collapse_greedy(P, QM, T, cls, fnb, start, cnt, refs, fdead, vdead, ver, par
                 cost, _, _ = _edge_cost(lo, hi, P, QM, cls, fnb, qscale, sw, Y)
                 if cost < np.inf:
                     _push(head, gocc, blocks, bnext, bcount, st, cost, lo, hi, ver, n)
-    st[1], st[2] = rend, nface
-    st[3] += done
-    st[5] = stamp
+    st[ST_REFS_END], st[ST_FACES] = rend, nface
+    st[ST_COLLAPSES] += done
+    st[ST_LINK_STAMP] = stamp
     return done
 
 

@@ -1,14 +1,13 @@
-"""Small vectorised topology helpers for triangle surfaces (private).
-
-All functions take ``faces : (F, 3) int64`` and the number of points ``n`` and
-return arrays; nothing loops over faces, edges or points.
+"""Small vectorised helpers for triangle surfaces (private): edge table, packed
+undirected edge keys and their lookup, face normals, unit vectors, smallest
+angles. Arrays in, arrays out; nothing loops over faces, edges or points.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..model.geometry import cross3  # component-wise, ~4x faster than np.cross here
+from ..model.geometry import cross3
 
 
 def edge_table(faces: np.ndarray, n: int):
@@ -54,26 +53,6 @@ def face_normals(points: np.ndarray, faces: np.ndarray):
 def unit(v: np.ndarray) -> np.ndarray:
     l = np.linalg.norm(v, axis=-1, keepdims=True)
     return v / np.where(l > 0, l, 1.0)
-
-
-def dihedral_feature_edges(points, faces, face_edge, count, feature_angle_deg):
-    """Mask (E,) of interior manifold edges whose dihedral angle (angle between the
-    two face normals) exceeds ``feature_angle_deg``."""
-    E = len(count)
-    nf = unit(face_normals(points, faces)[0])
-    fe = face_edge.ravel()
-    fid = np.repeat(np.arange(len(faces)), 3)
-    order = np.argsort(fe, kind="stable")
-    fid_s = fid[order]
-    start = np.zeros(E + 1, np.int64)
-    np.cumsum(count, out=start[1:])
-    two = np.flatnonzero(count == 2)
-    f0 = fid_s[start[two]]
-    f1 = fid_s[start[two] + 1]
-    cosang = np.einsum("ij,ij->i", nf[f0], nf[f1])
-    out = np.zeros(E, bool)
-    out[two] = cosang < np.cos(np.radians(feature_angle_deg))
-    return out
 
 
 def min_angles_deg(points: np.ndarray, faces: np.ndarray) -> np.ndarray:

@@ -48,12 +48,13 @@ Reductions use sorting + ``reduceat``/``bincount`` rather than ``ufunc.at``
 
 from __future__ import annotations
 
-import numpy as np
+from dataclasses import dataclass
 
-from ..model.geometry import cross3  # component-wise, ~4x faster than np.cross here
+import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
+from ..model.geometry import cross3
 from ._topo import in_sorted, pack, unit
 from .coarsen import _CI, _CJ, _compact, _copt
 
@@ -79,11 +80,6 @@ def group_min(keys: np.ndarray, vals: np.ndarray, n: int, fill) -> np.ndarray:
     st = np.flatnonzero(np.r_[True, k[1:] != k[:-1]])
     out[k[st]] = np.minimum.reduceat(vals[o], st)
     return out
-
-
-def quadrics_compact(points, quads, tris, fa=None, fb=None, fface_normal=None):
-    """(10, n) compact quadrics (see :func:`_quadrics_area`)."""
-    return _quadrics_area(points, quads, tris, fa, fb, fface_normal)[0]
 
 
 def _tri_planes(X0, X1, X2):
@@ -151,27 +147,6 @@ def _quadrics_area(points, quads, tris, fa=None, fb=None, fface_normal=None):
     return C, total
 
 
-def _expand(C):
-    """(n, 4, 4) symmetric quadrics from compact (10, n)."""
-    Q = np.empty((C.shape[1], 4, 4))
-    for r, (i, j) in enumerate(zip(_CI, _CJ)):
-        Q[:, i, j] = C[r]
-        Q[:, j, i] = C[r]
-    return Q
-
-
-def quadrics(points, quads, tris, fa=None, fb=None, fface_normal=None):
-    """Garland-Heckbert quadrics (n, 4, 4) (see :func:`quadrics_compact`)."""
-    return _expand(quadrics_compact(points, quads, tris, fa, fb, fface_normal))
-
-
-def _qform(Q, h):
-    """h^T Q h for Q (M, 4, 4), h (M, 4) -> (M,) (flat products: much faster than a
-    three-operand einsum on numpy 1.26)."""
-    hh = (h[:, :, None] * h[:, None, :]).reshape(len(h), 16)
-    return np.einsum("ij,ij->i", Q.reshape(len(Q), 16), hh)
-
-
 def _qerr_sum(C, a, b, x):
     """h^T (Q[a] + Q[b]) h with h = (x, 1): C (10, n) compact quadrics, a, b (M,) int,
     x (3, M) component rows -> (M,) float64 (not clipped)."""
@@ -216,6 +191,12 @@ class _Edges:
         self.he = he
         self.h1 = np.where(cnt >= 2, o[np.minimum(st + 1, H - 1)], -1)
         self.nq = len(quads)
+
+
+def _face_of(h, nq):
+    """Face of half-edges h (M,) of an :class:`_Edges` table with ``nq`` quads: the
+    quads first, then the triangles (M,) int64."""
+    return np.where(h < 4 * nq, h // 4, nq + (h - 4 * nq) // 3)
 
 
 def _edges(st) -> _Edges:
@@ -303,11 +284,6 @@ class QuadState:
         self.lock0 = np.zeros(len(P), bool)  # points locked for good (non-manifold)
         self._E = None  # (_Edges, quads, tris): edge table of the current faces
         self._E_val = None  # (_Edges, keep, gone): table of the faces after the last validated merges
-
-    @property
-    def Q(self):
-        """(n, 4, 4) quadrics (expanded from ``C``)."""
-        return _expand(self.C)
 
     @property
     def n_faces(self):
@@ -561,8 +537,8 @@ def chord_pass(st: QuadState, need, *, qscale, h2, shape_weight, maxn_deg, min_s
     na = 2 * (h0 // 4) + (h0 % 4) % 2
     nb = 2 * (h1 // 4) + (h1 % 4) % 2
     NN = 2 * F4
-    G = sp.coo_matrix((np.ones(len(na)), (na, nb)), shape=(NN, NN)).tocsr()
-    nc, lab = connected_components(G, directed=False)
+    graph = sp.coo_matrix((np.ones(len(na)), (na, nb)), shape=(NN, NN)).tocsr()
+    nc, lab = connected_components(graph, directed=False)
     size = np.bincount(lab, minlength=nc)
     bad = np.zeros(nc, bool)
     bad[lab[0::2][lab[0::2] == lab[1::2]]] = True  # self-crossing
@@ -827,16 +803,12 @@ def _relax_creases(st: QuadState, angle_deg, corner_turn_deg):
     if len(st.fedges) == 0 or st.hard.all():
         return 0
     E = _edges(st)
-    H4 = 4 * len(st.quads)
     fn = np.concatenate([unit(_newell(st.P[st.quads])) if len(st.quads) else np.zeros((0, 3)),
                          unit(_newell(st.P[st.tris])) if len(st.tris) else np.zeros((0, 3))])
-
-    def face_of(h):
-        return np.where(h < H4, h // 4, len(st.quads) + (h - H4) // 3)
-
     cosd = np.ones(len(E.keys))
     two = np.flatnonzero((E.cnt == 2) & (E.h1 >= 0))
-    cosd[two] = np.einsum("ij,ij->i", fn[face_of(E.h0[two])], fn[face_of(E.h1[two])])
+    nq = len(st.quads)
+    cosd[two] = np.einsum("ij,ij->i", fn[_face_of(E.h0[two], nq)], fn[_face_of(E.h1[two], nq)])
     cosd[E.cnt != 2] = -2.0  # borders / non-manifold edges: never relaxed
     k = pack(st.fedges[:, 0], st.fedges[:, 1], n)
     i = np.minimum(np.searchsorted(E.keys, k), len(E.keys) - 1)
@@ -901,6 +873,106 @@ def _pair_triangles(st: QuadState, need):
     return len(q)
 
 
+def _quad_surface(points, quads, tris, *, preserve_boundary, preserve_features, feature_angle, extra_feature_edges,
+                  corner_turn_deg):
+    """Feature edges, corners and quadrics of the input (step 1 of the module
+    docstring): returns (QuadState, input feature edge count, total face area)."""
+    P = np.array(points, np.float64, copy=True)
+    quads = np.asarray(quads, np.int64).reshape(-1, 4)
+    tris = np.asarray(tris, np.int64).reshape(-1, 3)
+    n = len(P)
+    E = _Edges(quads, tris, n)
+    PT = np.ascontiguousarray(P.T)
+    nqT = _unit_rows(_face_normals_T(PT, quads)) if len(quads) else np.zeros((3, 0))
+    ntT = _unit_rows(_face_normals_T(PT, tris)) if len(tris) else np.zeros((3, 0))
+    fn = np.concatenate([nqT.T, ntT.T])
+    feat = np.zeros(len(E.keys), bool)
+    bord = E.cnt == 1
+    feat |= bord  # borders are always curves (they must not fold); preserve_boundary adds planes
+    if preserve_features:
+        two = E.cnt == 2
+        f0, f1 = _face_of(E.h0[two], len(quads)), _face_of(E.h1[two], len(quads))
+        dih = np.einsum("ij,ij->i", fn[f0], fn[f1]) < np.cos(np.radians(feature_angle))
+        feat[np.flatnonzero(two)[dih]] = True
+    user = np.zeros(len(E.keys), bool)
+    if extra_feature_edges is not None and len(extra_feature_edges):
+        xk = np.asarray(extra_feature_edges, np.int64)
+        user = in_sorted(E.keys, np.unique(pack(xk[:, 0], xk[:, 1], n)))
+        feat |= user
+    nm = E.cnt > 2
+    lock0 = np.zeros(n, bool)  # non-manifold points: locked for good
+    lock0[E.a[nm]] = True
+    lock0[E.b[nm]] = True
+    fa, fb = E.a[feat], E.b[feat]
+    fval = np.bincount(fa, minlength=n) + np.bincount(fb, minlength=n)
+    lock = lock0.copy()
+    lock |= fval > 2  # junctions; the free end of a crease may slide along it
+    lock |= _sharp_turns(P, fa, fb, fval, corner_turn_deg)
+    planes = feat if preserve_boundary else feat & ~bord
+    Q, area_sum = _quadrics_area(P, quads, tris, E.a[planes], E.b[planes], fn[_face_of(E.h0[planes], len(quads))])
+    st = QuadState(P, quads, tris, np.stack([fa, fb], axis=1), lock, Q)
+    st.fkeys = E.keys[feat]
+    st._E = (E, st.quads, st.tris)  # the first pass reuses the input's edge table
+    st._N = (nqT, ntT, st.quads, st.tris)  # and its unit face normals
+    st.hard = (bord | user)[feat]
+    st.lock0 = lock0
+    return st, int(feat.sum()), area_sum
+
+
+@dataclass(frozen=True)
+class _Costs:
+    """Cost scales of the quad operators: qscale (tol^2 x mean face area), h2
+    (squared target edge length), shape_weight, chord_pool (see :func:`chord_pass`)."""
+
+    qscale: float
+    h2: float
+    shape_weight: float
+    chord_pool: float | None
+
+
+def _quad_ops(st: QuadState, k, c: _Costs, maxn, info):
+    """Chord collapses, or quad diagonals when no chord fits ``k`` faces: (removed, collapses)."""
+    rem, ng, _ = chord_pass(st, k, qscale=c.qscale, h2=c.h2, shape_weight=c.shape_weight, maxn_deg=maxn,
+                            pool_frac=c.chord_pool)
+    if rem:
+        info["chords"] += ng
+        return rem, ng
+    rem, ng = diagonal_pass(st, k, qscale=c.qscale, h2=c.h2, shape_weight=c.shape_weight, maxn_deg=maxn)
+    info["diagonals"] += ng
+    return rem, ng
+
+
+def _tri_ops(st: QuadState, k, c: _Costs, maxn, info):
+    """Collapses of edges between two triangles: (removed, collapses)."""
+    rem, ng = tri_edge_pass(st, k, qscale=c.qscale, h2=c.h2, shape_weight=c.shape_weight, maxn_deg=maxn)
+    info["tri_edges"] = info.get("tri_edges", 0) + ng
+    return rem, ng
+
+
+def _operator_pass(st: QuadState, need, share, c: _Costs, maxn, pair, info):
+    """One pass of the operators (step 6 of the module docstring) towards removing
+    ``need`` faces: quad operators and triangle-edge collapses, in proportion to
+    the two parts' face counts when ``share``, else the quad operators first; when
+    nothing goes and ``pair``, triangle pairs become quads. (removed, collapses)."""
+    F4, F3 = len(st.quads), len(st.tris)
+    need_t = int(round(need * F3 / (F3 + F4))) if share and F4 and F3 >= 2 else 0
+    rem = ng = 0
+    if need - need_t > 0:
+        rem, ng = _quad_ops(st, need - need_t, c, maxn, info)
+    if need_t > 1:
+        rt, nt = _tri_ops(st, need_t, c, maxn, info)
+        rem, ng = rem + rt, ng + nt
+    if rem == 0 and need_t:
+        rem, ng = _quad_ops(st, need, c, maxn, info)
+    if rem == 0:
+        rem, ng = _tri_ops(st, need, c, maxn, info)
+    if rem == 0 and pair and len(st.tris) >= 2:
+        rem = _pair_triangles(st, need)
+        info["paired"] = info.get("paired", 0) + rem
+        ng = rem
+    return rem, ng
+
+
 def coarsen_quads(points, quads, tris, *, target_faces, tol, preserve_boundary=True, preserve_features=True,
                   feature_angle=60.0, extra_feature_edges=None, max_normal_deg=60.0, shape_weight=0.05,
                   max_passes=200, corner_turn_deg=60.0, relax_creases=True, crease_step_deg=15.0,
@@ -912,6 +984,7 @@ def coarsen_quads(points, quads, tris, *, target_faces, tol, preserve_boundary=T
     points : (N, 3) float64; quads : (F4, 4) int64; tris : (F3, 3) int64
     target_faces : int; tol : float, absolute geometric tolerance (length)
     extra_feature_edges : (K, 2) int64 or None, edges kept as curves
+    progress : callable(fraction in [0, 1]) or None
 
     Returns
     -------
@@ -919,108 +992,30 @@ def coarsen_quads(points, quads, tris, *, target_faces, tol, preserve_boundary=T
     point_parent (n,) int64, info dict (passes, collapses, chords, diagonals,
     feature_edges_in, feature_edges (K', 2), locked (n,) bool, stalled)
     """
-    P = np.array(points, np.float64, copy=True)
-    quads = np.asarray(quads, np.int64).reshape(-1, 4)
-    tris = np.asarray(tris, np.int64).reshape(-1, 3)
-    n = len(P)
-    E = _Edges(quads, tris, n)
-    H4 = 4 * len(quads)
-    PT = np.ascontiguousarray(P.T)
-    nqT = _unit_rows(_face_normals_T(PT, quads)) if len(quads) else np.zeros((3, 0))
-    ntT = _unit_rows(_face_normals_T(PT, tris)) if len(tris) else np.zeros((3, 0))
-    nq, nt = nqT.T, ntT.T
-    fn = np.concatenate([nq, nt])
-
-    def face_of(h):
-        return np.where(h < H4, h // 4, len(quads) + (h - H4) // 3)
-
-    feat = np.zeros(len(E.keys), bool)
-    bord = E.cnt == 1
-    feat |= bord  # borders are always curves (they must not fold); preserve_boundary adds planes
-    if preserve_features:
-        two = E.cnt == 2
-        f0, f1 = face_of(E.h0[two]), face_of(E.h1[two])
-        dih = np.einsum("ij,ij->i", fn[f0], fn[f1]) < np.cos(np.radians(feature_angle))
-        feat[np.flatnonzero(two)[dih]] = True
-    if extra_feature_edges is not None and len(extra_feature_edges):
-        xk = np.asarray(extra_feature_edges, np.int64)
-        feat |= in_sorted(E.keys, np.unique(pack(xk[:, 0], xk[:, 1], n)))
-    lock = np.zeros(n, bool)
-    nm = E.cnt > 2
-    lock[E.a[nm]] = True
-    lock[E.b[nm]] = True
-    fa, fb = E.a[feat], E.b[feat]
-    fval = np.bincount(fa, minlength=n) + np.bincount(fb, minlength=n)
-    lock |= fval > 2  # junctions; the free end of a crease may slide along it
-    lock |= _sharp_turns(P, fa, fb, fval, corner_turn_deg)
-    planes = feat if preserve_boundary else feat & ~bord
-    Q, area_sum = _quadrics_area(P, quads, tris, E.a[planes], E.b[planes], fn[face_of(E.h0[planes])])
-    st = QuadState(P, quads, tris, np.stack([fa, fb], axis=1), lock, Q)
-    st.fkeys = E.keys[feat]
-    st._E = (E, st.quads, st.tris)  # the first pass reuses the input's edge table
-    st._N = (nqT, ntT, st.quads, st.tris)  # and its unit face normals
-    user = np.zeros(len(E.keys), bool)
-    if extra_feature_edges is not None and len(extra_feature_edges):
-        user = in_sorted(E.keys, np.unique(pack(xk[:, 0], xk[:, 1], n)))
-    st.hard = (bord | user)[feat]
-    st.lock0 = np.zeros(n, bool)
-    st.lock0[E.a[nm]] = True
-    st.lock0[E.b[nm]] = True
+    st, feat_in, area_sum = _quad_surface(points, quads, tris, preserve_boundary=preserve_boundary,
+                                          preserve_features=preserve_features, feature_angle=feature_angle,
+                                          extra_feature_edges=extra_feature_edges, corner_turn_deg=corner_turn_deg)
     crease_deg = float(feature_angle)
     F0 = st.n_faces
     mean_face = area_sum / max(F0, 1)
-    qscale = tol**2 * max(mean_face, 1e-300)
-    h2 = max(mean_face * F0 / max(target_faces, 1), 1e-300)
-    info = dict(passes=0, collapses=0, chords=0, diagonals=0, feature_edges_in=int(feat.sum()),
-                corners=int(lock.sum()), stalled=False)
+    costs = _Costs(qscale=tol**2 * max(mean_face, 1e-300), h2=max(mean_face * F0 / max(target_faces, 1), 1e-300),
+                   shape_weight=shape_weight, chord_pool=chord_pool)
+    info = dict(passes=0, collapses=0, chords=0, diagonals=0, feature_edges_in=feat_in,
+                corners=int(st.lock.sum()), stalled=False)
     maxn = max_normal_deg
     relaxed = 0
     # A mesh with a large triangle part (>= 25 % of the faces) is coarsened in both
     # parts in proportion to their face counts: chords are the cheapest operators on
-    # flat quads, and taking them first removed every quad of a grid half split into
-    # triangles (16 x 16 grid, 50 %: 0 quads and a 0.4 deg triangle; shared: 44 quads,
-    # 8.1 deg). On quad-dominant meshes (Suzanne: 7 % triangles) the quad operators go
-    # first and the triangles when they stall, as before (sharing there cost 4-16 faces
-    # over the target).
-    share = len(tris) >= 0.25 * (len(tris) + len(quads))
-
-    def quad_ops(k):
-        """Chord collapses, or quad diagonals when no chord fits ``k`` faces: (removed, collapses)."""
-        rem, ng, _ = chord_pass(st, k, qscale=qscale, h2=h2, shape_weight=shape_weight, maxn_deg=maxn,
-                                pool_frac=chord_pool)
-        if rem:
-            info["chords"] += ng
-            return rem, ng
-        rem, ng = diagonal_pass(st, k, qscale=qscale, h2=h2, shape_weight=shape_weight, maxn_deg=maxn)
-        info["diagonals"] += ng
-        return rem, ng
-
-    def tri_ops(k):
-        """Collapses of edges between two triangles: (removed, collapses)."""
-        rem, ng = tri_edge_pass(st, k, qscale=qscale, h2=h2, shape_weight=shape_weight, maxn_deg=maxn)
-        info["tri_edges"] = info.get("tri_edges", 0) + ng
-        return rem, ng
-
+    # flat quads, and taking them first can remove every quad of a grid half split
+    # into triangles and leave needle triangles. On quad-dominant meshes the quad
+    # operators go first and the triangles when they stall (sharing there overshoots
+    # the target by a few faces).
+    share = len(st.tris) >= 0.25 * F0
     for it in range(max_passes):
         need = st.n_faces - target_faces
         if need <= 0:
             break
-        F4, F3 = len(st.quads), len(st.tris)
-        need_t = int(round(need * F3 / (F3 + F4))) if share and F4 and F3 >= 2 else 0
-        rem = ng = 0
-        if need - need_t > 0:
-            rem, ng = quad_ops(need - need_t)
-        if need_t > 1:
-            rt, nt = tri_ops(need_t)
-            rem, ng = rem + rt, ng + nt
-        if rem == 0 and need_t:
-            rem, ng = quad_ops(need)
-        if rem == 0:
-            rem, ng = tri_ops(need)
-        if rem == 0 and relaxed >= 2 and len(st.tris) >= 2:
-            rem = _pair_triangles(st, need)
-            info["paired"] = info.get("paired", 0) + rem
-            ng = rem
+        rem, ng = _operator_pass(st, need, share, costs, maxn, relaxed >= 2, info)
         if rem == 0 and st.n_faces - target_faces <= max(0.005 * target_faces, 2):
             break  # close enough: relaxing the checks for the last few faces is not worth it
         if rem == 0 and relax_creases and preserve_features and crease_deg < crease_max_deg:

@@ -45,9 +45,15 @@ from __future__ import annotations
 import warnings
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
+from . import _coarsen_jit
+from ._coarsen_flips_jit import improve_by_flips
+from ._coarsen_jit import (BLOCK, NBINS, NGROUPS, RESERVE, ST_COLLAPSES, ST_ENTRIES, ST_FACES, ST_FREE_BLOCKS,
+                           ST_FREE_HEAD, ST_LOW_BIN, ST_POPS, ST_PUSHES, ST_REFS_CAP, ST_REFS_END, ST_REJECTED,
+                           ST_SIZE, ST_STATUS, STATUS_COMPACT_QUEUE, STATUS_COMPACT_REFS, STATUS_OK)
 from ._topo import edge_table, face_normals, in_sorted, pack, unit
 
 
@@ -111,27 +117,26 @@ _REPAIR_COST = 4.0  # repair collapses: cost cap / largest cost the sweep accept
 _FLIP_DIHEDRAL = 30.0  # clean-up flips: largest bend (deg) between the two faces
 _FLIP_TOL = 0.5  # clean-up flips: largest distance between the two diagonals / (tol x length factor)
 # fraction of the removal done by the two region sweeps; the rest, the seam
-# first (its small faces are the cheapest), by the sequential sweep. Measured
-# at 500k -> 50k faces, same run: 0.8 -> 0.92 s, 0.9 -> 0.83-0.89 s, 0.95 ->
-# 0.82 s, Hausdorff max 1.03e-4 for all three
+# first (its small faces are the cheapest), by the sequential sweep (a larger
+# share leaves less to the single thread, at the same Hausdorff distance)
 _SHARE = 0.95
 _TWO_REGION_MIN_FACES = 200_000  # below, one thread is as fast (thread start, seam sweep)
+_COUNTERS = (ST_COLLAPSES, ST_REJECTED, ST_POPS, ST_PUSHES)  # state slots summed over sweeps
+_QUEUE_SLOTS = (ST_ENTRIES, ST_LOW_BIN, ST_FREE_HEAD, ST_FREE_BLOCKS)  # the queue's scalars
 
 
 def _new_state(refs_end, refs_cap, faces):
-    """State vector of :func:`._coarsen_jit.collapse_greedy` (13,) int64."""
-    st = np.zeros(13, np.int64)
-    st[1], st[2], st[12] = refs_end, faces, refs_cap
+    """State vector of :func:`._coarsen_jit.collapse_greedy` (ST_SIZE,) int64."""
+    st = np.zeros(ST_SIZE, np.int64)
+    st[ST_REFS_END], st[ST_FACES], st[ST_REFS_CAP] = refs_end, faces, refs_cap
     return st
 
 
 def _new_queue(n_edges):
     """Bucket queue arrays sized for twice ``n_edges`` entries (see :mod:`._coarsen_jit`)."""
-    from . import _coarsen_jit as G
-
     cap = 2 * n_edges + 1024
-    nblk = cap // G.BLOCK + G.NBINS + G.RESERVE + 16  # after compaction >= RESERVE free
-    return (np.full(G.NBINS, -1, np.int64), np.zeros(G.NGROUPS, np.int64), np.empty((nblk, G.BLOCK, 2), np.int64),
+    nblk = cap // BLOCK + NBINS + RESERVE + 16  # after compaction >= RESERVE free
+    return (np.full(NBINS, -1, np.int64), np.zeros(NGROUPS, np.int64), np.empty((nblk, BLOCK, 2), np.int64),
             np.empty(nblk, np.int64), np.zeros(nblk, np.int64))
 
 
@@ -149,62 +154,116 @@ def _curve_neighbours(fa, fb, curve, n):
     return fnb
 
 
-def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges=None, locked=None,
-                      progress=None):
-    """Coarsen a triangle surface to ``options.target_faces`` faces.
+@dataclass
+class _Surface:
+    """Working surface of one :func:`coarsen_triangles` call, points in Z-order
+    (the kernels update the arrays in place).
 
-    Parameters
-    ----------
-    points : (N, 3) float64
-    faces : (F, 3) int64, consistently oriented
-    extra_feature_edges : (K, 2) int64 or None, edges kept as curves
-    locked : (N,) bool or None, points that must survive unmoved
+    P (n, 3) float64 points; T (F0, 3) int64 faces; QM (n, 16) float64 quadric
+    (compact, 10) and target metric (6) of each point; cls (n,) int8 point class
+    (0 free, 1 curve, 2 locked); fnb (n, 2) int64 curve neighbours; start, vcnt
+    (n,) int64 and refs the point -> faces lists, used up to ``rend``; fdead
+    (F0,), vdead (n,) bool removed faces and points; ver (n,) int64 version
+    stamps of the queue entries; parent (n,) int64 the point each removed point
+    merged into (-1: alive); lock (n,) bool corners; fedges (K, 2) int64
+    feature edges; ea, eb (E,) int64 the edges of the input; qscale the quadric
+    error's scale (tol^2 x mean face area); c2 the area coarsening factor."""
 
-    Returns
-    -------
-    points : (n, 3) float64; faces : (f, 3) int64; fine_to_coarse : (N,) int64
-    (-1 for points not referenced by any face); point_parent : (n,) int64;
-    info : dict (passes, collapses, rejected, feature_edges_in, feature_edges_out,
-    corners, stalled, feature_edges (K, 2), locked (n,) bool)
-    """
-    from . import _coarsen_jit as G
+    P: np.ndarray
+    T: np.ndarray
+    QM: np.ndarray
+    cls: np.ndarray
+    fnb: np.ndarray
+    start: np.ndarray
+    vcnt: np.ndarray
+    refs: np.ndarray
+    rend: int
+    fdead: np.ndarray
+    vdead: np.ndarray
+    ver: np.ndarray
+    parent: np.ndarray
+    lock: np.ndarray
+    fedges: np.ndarray
+    ea: np.ndarray
+    eb: np.ndarray
+    qscale: float
+    c2: float
 
-    o = options
+    def arrays(self, cls=None):
+        """The mesh arguments of the sweep kernels, with the point classes ``cls``
+        (default: the surface's own)."""
+        return (self.P, self.QM, self.T, self.cls if cls is None else cls, self.fnb, self.start, self.vcnt,
+                self.refs, self.fdead, self.vdead, self.ver)
+
+
+@dataclass
+class _Sweep:
+    """A queue and its scratch: queue arrays (head, gocc, blocks, bnext,
+    bcount), st (ST_SIZE,) int64 state vector, fst (2,) float64 (largest
+    accepted cost, repair cost cap), mark, nbuf (n,) int64 and work (2, 3)
+    float64 scratch of the kernels."""
+
+    queue: tuple
+    st: np.ndarray
+    fst: np.ndarray
+    mark: np.ndarray
+    nbuf: np.ndarray
+    work: np.ndarray
+
+    @classmethod
+    def new(cls, n, n_edges, st, queue=None):
+        return cls(_new_queue(n_edges) if queue is None else queue, st, np.zeros(2), np.zeros(n, np.int64),
+                   np.zeros(n, np.int64), np.zeros((2, 3)))
+
+
+def _zorder(points, faces, locked, extra_feature_edges):
+    """Points renumbered along a Z-order curve, faces by their smallest point:
+    (perm (n,), inv (n,), P (n, 3), T (F, 3), locked, extra_feature_edges) in the
+    new numbering (``P = points[perm]``, ``inv[perm] = arange(n)``)."""
     P0 = np.ascontiguousarray(points, np.float64)
     n = len(P0)
-    # work in Z-order (points) and by smallest point (faces); undone at the end
-    perm = G.zorder(P0)
+    perm = _coarsen_jit.zorder(P0)
     inv = np.empty(n, np.int64)
     inv[perm] = np.arange(n)
-    P = P0[perm]
-    T = G.renumber_faces(np.ascontiguousarray(faces, np.int64), inv, n)
+    T = _coarsen_jit.renumber_faces(np.ascontiguousarray(faces, np.int64), inv, n)
     if locked is not None:
         locked = np.asarray(locked, bool)[perm]
     if extra_feature_edges is not None and len(extra_feature_edges):
         extra_feature_edges = inv[np.asarray(extra_feature_edges, np.int64)]
-    F0 = len(T)
+    return perm, inv, P0[perm], T, locked, extra_feature_edges
 
-    def refs_of(T):
-        return G.build_refs(T, n, max(12 * len(T), 3 * len(T) + 4 * G.REFS_RESERVE) + 64)
 
-    start, vcnt, refs, rend = refs_of(T)
-    dbl = G.doubled_faces(T, start, vcnt, refs)
+def _point_faces(T, n):
+    """Point -> faces lists (start, count, refs, end) with room for the sweeps'
+    appends, after dropping doubled faces (warned); returns (T, lists)."""
+    def lists(T):
+        return _coarsen_jit.build_refs(T, n, max(12 * len(T), 3 * len(T) + 4 * _coarsen_jit.REFS_RESERVE) + 64)
+
+    refs = lists(T)
+    dbl = _coarsen_jit.doubled_faces(T, *refs[:3])
     if dbl.any():
         # a doubled face makes its edges non-manifold and cannot be coarsened
         warnings.warn(f"dropped {int(dbl.sum())} doubled face(s) (same points as another face)",
-                      RuntimeWarning, stacklevel=3)
+                      RuntimeWarning, stacklevel=5)  # the caller of coarsen_triangles' caller
         T = np.ascontiguousarray(T[~dbl])
-        F0 = len(T)
-        start, vcnt, refs, rend = refs_of(T)
-    ea, eb, cnt, ef0, ef1 = G.edges_from_refs(T, start, vcnt, refs, n)
-    bbox = _diagonal(P)
+        refs = lists(T)
+    return T, refs
+
+
+def _analyse(P, T, o: TriOptions, extra_feature_edges, locked) -> _Surface:
+    """Quadrics and target metric, feature edges and point classes of the surface
+    (steps 1 and 2 of the module docstring)."""
+    n = len(P)
+    T, (start, vcnt, refs, rend) = _point_faces(T, n)
+    F0 = len(T)
+    ea, eb, cnt, ef0, ef1 = _coarsen_jit.edges_from_refs(T, start, vcnt, refs, n)
     c2 = max(F0 / max(o.target_faces, 1), 1.0)  # area factor = length factor^2
-    Q, M, fn, smin, _, _, mean_area = G.surface_fields(P, T, ea, eb, float(o.tol), bbox, c2)
+    Q, M, fn, smin, _, _, mean_area = _coarsen_jit.surface_fields(P, T, ea, eb, float(o.tol), _diagonal(P), c2)
     feat = np.zeros(len(ea), bool)
     if o.preserve_boundary:
         feat |= cnt == 1
     if o.preserve_features:
-        feat |= G.dihedral_cos(fn, ef0, ef1, cnt, smin, np.sin(np.radians(o.sliver_deg))) < np.cos(
+        feat |= _coarsen_jit.dihedral_cos(fn, ef0, ef1, cnt, smin, np.sin(np.radians(o.sliver_deg))) < np.cos(
             np.radians(o.feature_angle))
     if extra_feature_edges is not None and len(extra_feature_edges):
         x = np.asarray(extra_feature_edges, np.int64)
@@ -218,7 +277,6 @@ def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges
     with_planes = feat.copy()
     feat |= cnt == 1
     fa, fb = ea[feat], eb[feat]
-    fedges = np.stack([fa, fb], axis=1)
     fval0 = np.bincount(fa, minlength=n) + np.bincount(fb, minlength=n)
     lock |= (fval0 == 1) | (fval0 > 2)
     curve = (fval0 == 2) & ~lock
@@ -226,122 +284,122 @@ def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges
     cls[curve] = 1
     cls[lock] = 2
     fnb = _curve_neighbours(fa, fb, curve, n)
-    G.feature_planes(Q, P, fn, ea[with_planes], eb[with_planes], ef0[with_planes], mean_area)
-    qscale = o.tol**2 * max(mean_area, 1e-300)
+    _coarsen_jit.feature_planes(Q, P, fn, ea[with_planes], eb[with_planes], ef0[with_planes], mean_area)
+    return _Surface(P=P, T=T, QM=np.ascontiguousarray(np.concatenate([Q, M], axis=1)), cls=cls, fnb=fnb,
+                    start=start, vcnt=vcnt, refs=refs, rend=rend, fdead=np.zeros(F0, bool), vdead=np.zeros(n, bool),
+                    ver=np.zeros(n, np.int64), parent=np.full(n, -1, np.int64), lock=lock,
+                    fedges=np.stack([fa, fb], axis=1), ea=ea, eb=eb, qscale=o.tol**2 * max(mean_area, 1e-300),
+                    c2=c2)
 
-    info = dict(passes=0, collapses=0, rejected=0, stalled=False,
-                feature_edges_in=int(feat.sum()), corners=int(lock.sum()))
-    fdead = np.zeros(F0, bool)
-    vdead = np.zeros(n, bool)
-    ver = np.zeros(n, np.int64)
-    parent = np.full(n, -1, np.int64)
-    QM = np.ascontiguousarray(np.concatenate([Q, M], axis=1))  # (n, 16): one record per point
-    shared = (P, QM, T, cls, fnb, start, vcnt, refs, fdead, vdead, ver)
-    E = len(ea)
-    target = int(o.target_faces)
-    floor, maxn = float(o.angle_floor_deg), float(o.max_normal_deg)
-    sw = o.shape_weight
 
-    def report(removed):
-        if progress is not None:
-            progress(min(1.0, removed / max(F0 - target, 1)))
+def _collapse(s: _Surface, w: _Sweep, target, o: TriOptions, maxn, floor, *, cls=None, repair=False):
+    """One call of the collapse kernel on sweep ``w`` down to ``target`` faces."""
+    _coarsen_jit.collapse_greedy(*s.arrays(cls), s.parent, w.mark, w.nbuf, w.work, *w.queue, w.st, target,
+                                 s.qscale, o.shape_weight, maxn, floor, w.fst, repair)
 
-    # ---------------------------------------------------------------- two regions
-    # Large meshes: the first and the second half of the points in Z-order are
-    # swept at the same time by two threads, each with its own queue and part of
-    # refs; the points with a neighbour in the other half are locked then, so no
-    # collapse touches a face or a point list of the other half (the two sweeps
-    # read and write disjoint data: the result does not depend on the timing).
-    # The last part of the work, the seam included, is one sequential sweep.
-    rend0 = rend
-    fst = np.zeros(2)  # largest accepted cost; repair cap
+
+def _make_room(s: _Surface, w: _Sweep):
+    """Compact what the last kernel call ran out of (queue blocks or refs slots)."""
+    if w.st[ST_STATUS] == STATUS_COMPACT_QUEUE:
+        _coarsen_jit.compact_queue(*w.queue, w.st, s.ver, len(s.P))
+    elif w.st[ST_STATUS] == STATUS_COMPACT_REFS:
+        w.st[ST_REFS_END] = _coarsen_jit.compact_refs(s.start, s.vcnt, s.refs, s.fdead, s.vdead)
+
+
+def _region_sweep(s: _Surface, o: TriOptions, w: _Sweep, cls_par, region, r, target):
+    """Cheapest-first collapses of the points of region ``r`` (their neighbours in
+    the other region locked in ``cls_par``) down to ``target`` faces, or until its
+    part of refs is full; runs in a thread of its own."""
+    _coarsen_jit.fill_queue(*s.arrays(cls_par), s.qscale, o.shape_weight, w.mark, w.work, region, r, *w.queue, w.st)
+    while w.st[ST_FACES] > target and w.st[ST_ENTRIES] > 0:
+        _collapse(s, w, target, o, float(o.max_normal_deg), float(o.angle_floor_deg), cls=cls_par)
+        if w.st[ST_STATUS] == STATUS_COMPACT_QUEUE:
+            _coarsen_jit.compact_queue(*w.queue, w.st, s.ver, len(s.P))  # its own queue: safe in a thread
+        elif w.st[ST_STATUS] == STATUS_COMPACT_REFS:
+            break  # its part of refs is full: the sequential sweep goes on
+    return w
+
+
+def _two_region_sweeps(s: _Surface, o: TriOptions, target) -> tuple[_Sweep, bool]:
+    """Large meshes: the first and the second half of the points in Z-order are
+    swept at the same time by two threads, each with its own queue and part of
+    refs; the points with a neighbour in the other half are locked then, so no
+    collapse touches a face or a point list of the other half (the two sweeps
+    read and write disjoint data: the result does not depend on the timing).
+    Returns (sweep, prefilled): the sequential sweep that goes on from there,
+    whose queue holds the merged queues of both plus the seam's edges
+    (prefilled True), or is a new empty one when blocks ran out (False)."""
+    n, F0 = len(s.P), len(s.T)
+    ea, eb = s.ea, s.eb
+    region = (np.arange(n) >= n // 2).astype(np.int8)
+    seam = np.zeros(n, bool)
+    cross = region[ea] != region[eb]
+    seam[ea[cross]] = True
+    seam[eb[cross]] = True
+    cls_par = s.cls.copy()
+    cls_par[seam] = 2
+    seg = (len(s.refs) - s.rend) // 2
+    share = _SHARE * (F0 - target)
+    nf_r = np.bincount(region[s.T[:, 0]], minlength=2)
+    sweeps = [_Sweep.new(n, len(s.ea), _new_state(s.rend + r * seg, s.rend + (r + 1) * seg, F0)) for r in range(2)]
+    targets = [F0 - int(share * nf_r[r] / F0) for r in range(2)]
+    with ThreadPoolExecutor(max_workers=2) as ex:
+        jobs = [ex.submit(_region_sweep, s, o, sweeps[r], cls_par, region, r, targets[r]) for r in range(2)]
+        w0, w1 = (job.result() for job in jobs)
+    removed = sum(F0 - int(w.st[ST_FACES]) for w in (w0, w1))
+    # classes: the sweeps' changes off the seam; on the seam the original class,
+    # a curve left with one distinct neighbour becoming an end point
+    s.cls[~seam] = cls_par[~seam]
+    ends = seam & (s.cls == 1) & (s.fnb[:, 0] == s.fnb[:, 1])
+    s.cls[ends] = 2
+    # the sequential sweep's queue: region 1's live entries appended to region
+    # 0's (no cost evaluated again), plus the edges of the seam points, which
+    # were locked in the region sweeps (a full refill costs much more)
+    st0 = w0.st
+    st0[ST_STATUS] = STATUS_OK
+    q1 = w1.queue
+    _coarsen_jit.merge_queue(*w0.queue, st0, q1[0], q1[2], q1[3], q1[4], s.ver, n)
+    if st0[ST_STATUS] == STATUS_OK:
+        _coarsen_jit.push_point_edges(*s.arrays(), s.qscale, o.shape_weight, np.zeros(n, np.int64), np.zeros((2, 3)),
+                                      seam, *w0.queue, st0)
+    st_stats = np.sum([w0.st, w1.st], axis=0)
+    s.rend = _coarsen_jit.compact_refs(s.start, s.vcnt, s.refs, s.fdead, s.vdead)
+    st = _new_state(s.rend, len(s.refs), F0 - removed)
+    for i in _COUNTERS:
+        st[i] = st_stats[i]
     queue = None
-    if F0 >= _TWO_REGION_MIN_FACES and F0 - target > 0.2 * F0:
-        region = (np.arange(n) >= n // 2).astype(np.int8)
-        seam = np.zeros(n, bool)
-        cross = region[ea] != region[eb]
-        seam[ea[cross]] = True
-        seam[eb[cross]] = True
-        cls_par = cls.copy()
-        cls_par[seam] = 2
-        seg = (len(refs) - rend0) // 2
-        share = _SHARE * (F0 - target)
-        nf_r = np.bincount(region[T[:, 0]], minlength=2)
-        jobs = []
-        for r in range(2):
-            st_r = _new_state(rend0 + r * seg, rend0 + (r + 1) * seg, F0)
-            sh = (P, QM, T, cls_par, fnb, start, vcnt, refs, fdead, vdead, ver)
-            jobs.append((r, sh, st_r, _new_queue(E), F0 - int(share * nf_r[r] / F0)))
+    if st0[ST_STATUS] == STATUS_OK:
+        queue = w0.queue
+        for i in _QUEUE_SLOTS:
+            st[i] = st0[i]
+    w = _Sweep.new(n, len(s.ea), st, queue)
+    w.fst[0] = max(w0.fst[0], w1.fst[0])
+    return w, queue is not None
 
-        def run(job):
-            r, sh, st_r, q, tgt = job
-            mark, nbuf, work = np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros((2, 3))
-            G.fill_queue(*sh, qscale, sw, mark, work, region, r, *q, st_r)
-            while st_r[2] > tgt and st_r[0] > 0:
-                G.collapse_greedy(*sh, parent, mark, nbuf, work, *q, st_r, tgt, qscale, sw, maxn, floor,
-                                  fsts[r], False)
-                if st_r[10] == 1:
-                    G.compact_queue(*q, st_r, ver, n)  # its own queue: safe in a thread
-                elif st_r[10] == 2:
-                    break  # its part of refs is full: the sequential sweep goes on
-            return st_r
 
-        fsts = [np.zeros(2), np.zeros(2)]
-        with ThreadPoolExecutor(max_workers=2) as ex:
-            outs = list(ex.map(run, jobs))
-        removed = sum(F0 - int(x[2]) for x in outs)
-        # classes: the sweeps' changes off the seam; on the seam the original class,
-        # a curve left with one distinct neighbour becoming an end point
-        cls[~seam] = cls_par[~seam]
-        ends = seam & (cls == 1) & (fnb[:, 0] == fnb[:, 1])
-        cls[ends] = 2
-        # the sequential sweep's queue: region 1's live entries appended to region
-        # 0's (no cost evaluated again), plus the edges of the seam points, which
-        # were locked in the region sweeps (a full refill cost as much as a third
-        # of the region sweeps)
-        q0, q1 = jobs[0][3], jobs[1][3]
-        st0 = outs[0]
-        st0[10] = 0
-        G.merge_queue(*q0, st0, q1[0], q1[2], q1[3], q1[4], ver, n)
-        if st0[10] == 0:
-            G.push_point_edges(*shared, qscale, sw, np.zeros(n, np.int64), np.zeros((2, 3)), seam, *q0, st0)
-        st_stats = np.sum([x for x in outs], axis=0)
-        rend = G.compact_refs(start, vcnt, refs, fdead, vdead)
-        st = _new_state(rend, len(refs), F0 - removed)
-        st[3:8] = st_stats[3:8]
-        st[5] = 0
-        fst[0] = max(fsts[0][0], fsts[1][0])
-        if st0[10] == 0:
-            queue = q0
-            for i in (0, 8, 9, 11):  # the queue's scalars
-                st[i] = st0[i]
-        report(removed)
-    else:
-        st = _new_state(rend0, len(refs), F0)
-    # ---------------------------------------------------------------- one sweep
-    prefilled = queue is not None
-    if not prefilled:
-        queue = _new_queue(E)
-    mark, nbuf, work = np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros((2, 3))
+def _sweep(s: _Surface, o: TriOptions, w: _Sweep, target, prefilled, info, report):
+    """Phases of cheapest-first collapses down to ``target`` faces (step 3 of the
+    module docstring): each phase fills the queue with every edge (but the first
+    when ``prefilled``) and collapses until the target or an empty queue; after a
+    phase without a collapse the angle floor and the normal limit are relaxed
+    twice, then the sweep reports a stall."""
+    st = w.st
     relaxed = 0
-    chunk = max((F0 - target) // 20, 1000)
+    chunk = max((len(s.T) - target) // 20, 1000)  # collapses between two progress reports
     noregion = np.zeros(0, np.int8)
+    floor, maxn = float(o.angle_floor_deg), float(o.max_normal_deg)
     for phase in range(o.max_passes):
-        if st[2] <= target:
+        if st[ST_FACES] <= target:
             break
         if phase > 0 or not prefilled:
-            G.fill_queue(*shared, qscale, sw, mark, work, noregion, -1, *queue, st)
-        before = st[3]
-        while st[2] > target and st[0] > 0:
-            G.collapse_greedy(*shared, parent, mark, nbuf, work, *queue, st, max(target, int(st[2]) - chunk),
-                              qscale, sw, maxn, floor, fst, False)
-            if st[10] == 1:
-                G.compact_queue(*queue, st, ver, n)
-            elif st[10] == 2:
-                st[1] = G.compact_refs(start, vcnt, refs, fdead, vdead)
-            report(F0 - st[2])
+            _coarsen_jit.fill_queue(*s.arrays(), s.qscale, o.shape_weight, w.mark, w.work, noregion, -1, *w.queue, st)
+        before = st[ST_COLLAPSES]
+        while st[ST_FACES] > target and st[ST_ENTRIES] > 0:
+            _collapse(s, w, max(target, int(st[ST_FACES]) - chunk), o, maxn, floor)
+            _make_room(s, w)
+            report(len(s.T) - st[ST_FACES])
         info["passes"] = phase + 1
-        if st[3] == before:
+        if st[ST_COLLAPSES] == before:
             if relaxed < 2:
                 relaxed += 1
                 floor = floor * 0.3 if relaxed == 1 else 0.0
@@ -349,51 +407,62 @@ def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges
                 continue
             info["stalled"] = True
             break
-    # ---------------------------------------------------------------- repair
-    # Faces below the angle floor that the sweep kept (needles and caps of the
-    # input next to locked points, or whose collapse cost more than the target
-    # needed): their edges are tried once more, worst face first, with the same
-    # checks and placement, a cost of at most REPAIR_COST x the largest cost the
-    # sweep accepted (the geometric error stays of the sweep's order), and only
-    # when every face left is better than the worst face of the star. At most
-    # 2 % of the target's faces go this way.
+
+
+def _repair(s: _Surface, o: TriOptions, w: _Sweep, target, info):
+    """Faces below the angle floor that the sweep kept (needles and caps of the
+    input next to locked points, or whose collapse cost more than the target
+    needed): their edges are tried once more, worst face first, with the same
+    checks and placement, a cost of at most _REPAIR_COST x the largest cost the
+    sweep accepted (the geometric error stays of the sweep's order), and only
+    when every face left is better than the worst face of the star. At most
+    2 % of the target's faces go this way (step 4 of the module docstring)."""
+    st = w.st
+    if not (o.angle_floor_deg > 0 and w.fst[0] > 0):
+        return
     sfl2 = np.sin(np.radians(o.angle_floor_deg)) ** 2
-    if o.angle_floor_deg > 0 and fst[0] > 0:
-        fst[1] = _REPAIR_COST * fst[0]
-        lowest = max(0, int(st[2]) - max(10, int(0.02 * target)))
-        for _ in range(3):
-            G.fill_repair(P, T, fdead, ver, sfl2, *queue, st)
-            done = st[3]
-            while st[2] > lowest and st[0] > 0:
-                G.collapse_greedy(*shared, parent, mark, nbuf, work, *queue, st, lowest, qscale, sw,
-                                  float(o.max_normal_deg), float(o.angle_floor_deg), fst, True)
-                if st[10] == 1:
-                    G.compact_queue(*queue, st, ver, n)
-                elif st[10] == 2:
-                    st[1] = G.compact_refs(start, vcnt, refs, fdead, vdead)
-            info["repaired"] = info.get("repaired", 0) + int(st[3] - done)
-            if st[3] == done:
-                break
-    info["collapses"] = int(st[3])
-    info["rejected"] = int(st[4])
-    info["pops"], info["pushes"] = int(st[6]), int(st[7])
-    # ---------------------------------------------------------------- compaction
-    root = G.roots(parent)
-    live = ~fdead
-    T = T[live]
+    w.fst[1] = _REPAIR_COST * w.fst[0]
+    lowest = max(0, int(st[ST_FACES]) - max(10, int(0.02 * target)))
+    for _ in range(3):
+        _coarsen_jit.fill_repair(s.P, s.T, s.fdead, s.ver, sfl2, *w.queue, st)
+        done = st[ST_COLLAPSES]
+        while st[ST_FACES] > lowest and st[ST_ENTRIES] > 0:
+            _collapse(s, w, lowest, o, float(o.max_normal_deg), float(o.angle_floor_deg), repair=True)
+            _make_room(s, w)
+        info["repaired"] = info.get("repaired", 0) + int(st[ST_COLLAPSES] - done)
+        if st[ST_COLLAPSES] == done:
+            break
+
+
+def _compacted(s: _Surface, perm, inv):
+    """The surviving points and faces, renumbered 0..n-1 in Z-order: (P (n, 3),
+    T (f, 3), Q (n, 10) compact quadrics, lock (n,), fk sorted packed keys of the
+    feature edges, fine_to_coarse (N,) in the input's numbering, point_parent (n,)
+    input index of each point)."""
+    n = len(s.P)
+    root = _coarsen_jit.roots(s.parent)
+    T = s.T[~s.fdead]
     alive = np.zeros(n, bool)
     alive[T.ravel()] = True
     comp = np.where(alive, np.cumsum(alive) - 1, -1)
     f2c = comp[root][inv]  # back to the input's numbering
     T = comp[T]
-    fedges = comp[root[fedges]]
+    fedges = comp[root[s.fedges]]
     fedges = fedges[(fedges >= 0).all(axis=1) & (fedges[:, 0] != fedges[:, 1])]
     orig = perm[np.flatnonzero(alive)]
-    P, Q, lock = P[alive], QM[alive, :10], lock[alive]
+    P, Q, lock = s.P[alive], s.QM[alive, :10], s.lock[alive]
+    m = len(P)
+    fk = np.unique(pack(fedges[:, 0], fedges[:, 1], m)) if len(fedges) else np.zeros(0, np.int64)
+    return P, T, Q, lock, fk, f2c, orig
+
+
+def _smooth_near_slivers(P, T, Q, lock, fk, o: TriOptions):
+    """``o.smooth_iter`` steps of tangential relaxation of the free points of the
+    faces below the angle floor (elsewhere the QEM placement is better); returns
+    (P (n, 3), sine of each face's smallest angle (f,))."""
     n = len(P)
-    fk = np.unique(pack(fedges[:, 0], fedges[:, 1], n)) if len(fedges) else np.zeros(0, np.int64)
     sfl = np.sin(np.radians(max(o.angle_floor_deg, 1.0)))
-    sm = _sin_min_angle(P[T[:, 0]], P[T[:, 1]], P[T[:, 2]])[0]  # (f,) of the current points
+    sm = _sin_min_angle(P[T[:, 0]], P[T[:, 1]], P[T[:, 2]])[0]
     if o.smooth_iter > 0 and len(T) and bool((sm < sfl).any()):
         ea, eb, keys, cnt, fe = edge_table(T, n)
         feat = in_sorted(keys, fk) | (cnt == 1)
@@ -401,25 +470,78 @@ def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges
         free = (fval == 0) & ~lock
         Q4 = _expand(Q)
         for _ in range(o.smooth_iter):
-            # only around faces below the angle floor: elsewhere QEM placement is better
             near = np.zeros(n, bool)
             near[T[sm < sfl].ravel()] = True
             if not (near & free).any():
                 break
             P = _smooth(P, T, Q4, free & near)
             sm = _sin_min_angle(P[T[:, 0]], P[T[:, 1]], P[T[:, 2]])[0]
-    if o.angle_floor_deg > 0 and len(T) > 1 and bool((sm < np.sin(np.radians(o.angle_floor_deg))).any()):
-        # faces still below the floor (both ends of their short edge locked, e.g.
-        # a lone crease edge of a scan): the diagonal of such a face and its
-        # neighbour is swapped when that raises the pair's smallest angle, the two
-        # faces bend by at most FLIP_DIHEDRAL and the two diagonals are within the
-        # geometric tolerance of each other (points never move; feature edges and
-        # borders are never flipped)
-        from ._coarsen_flips_jit import improve_by_flips
+    return P, sm
 
+
+def _flip_slivers(P, T, sm, fk, o: TriOptions, c2, info):
+    """Faces still below the floor (both ends of their short edge locked, e.g. a
+    lone crease edge of a scan): the diagonal of such a face and its neighbour is
+    swapped when that raises the pair's smallest angle, the two faces bend by at
+    most _FLIP_DIHEDRAL and the two diagonals are within the geometric tolerance
+    of each other (points never move; feature edges and borders are never
+    flipped). Returns the faces (f, 3)."""
+    if o.angle_floor_deg > 0 and len(T) > 1 and bool((sm < np.sin(np.radians(o.angle_floor_deg))).any()):
         T, nflip = improve_by_flips(P, T, fk, max_dihedral_deg=_FLIP_DIHEDRAL, below_deg=o.angle_floor_deg,
                                     max_distance=_FLIP_TOL * float(o.tol) * np.sqrt(c2))
         info["flips"] = nflip
+    return T
+
+
+def _report(progress, total, removed):
+    """Progress callback of the sweep: ``removed`` faces of ``total`` to remove."""
+    if progress is not None:
+        progress(min(1.0, removed / total))
+
+
+def coarsen_triangles(points, faces, *, options: TriOptions, extra_feature_edges=None, locked=None,
+                      progress=None):
+    """Coarsen a triangle surface to ``options.target_faces`` faces.
+
+    Parameters
+    ----------
+    points : (N, 3) float64
+    faces : (F, 3) int64, consistently oriented
+    options : TriOptions
+    extra_feature_edges : (K, 2) int64 or None, edges kept as curves
+    locked : (N,) bool or None, points that must survive unmoved
+    progress : callable(fraction in [0, 1]) or None
+
+    Returns
+    -------
+    points : (n, 3) float64; faces : (f, 3) int64; fine_to_coarse : (N,) int64
+    (-1 for points not referenced by any face); point_parent : (n,) int64;
+    info : dict (passes, collapses, rejected, feature_edges_in, feature_edges_out,
+    corners, stalled, feature_edges (K, 2), locked (n,) bool)
+    """
+    o = options
+    perm, inv, P, T, locked, extra = _zorder(points, faces, locked, extra_feature_edges)
+    s = _analyse(P, T, o, extra, locked)
+    F0, n = len(s.T), len(s.P)
+    target = int(o.target_faces)
+    info = dict(passes=0, collapses=0, rejected=0, stalled=False,
+                feature_edges_in=int(len(s.fedges)), corners=int(s.lock.sum()))
+    report = partial(_report, progress, max(F0 - target, 1))
+    prefilled = False
+    if F0 >= _TWO_REGION_MIN_FACES and F0 - target > 0.2 * F0:
+        w, prefilled = _two_region_sweeps(s, o, target)
+        report(F0 - w.st[ST_FACES])
+    else:
+        w = _Sweep.new(n, len(s.ea), _new_state(s.rend, len(s.refs), F0))
+    _sweep(s, o, w, target, prefilled, info, report)
+    _repair(s, o, w, target, info)
+    info["collapses"] = int(w.st[ST_COLLAPSES])
+    info["rejected"] = int(w.st[ST_REJECTED])
+    info["pops"], info["pushes"] = int(w.st[ST_POPS]), int(w.st[ST_PUSHES])
+    P, T, Q, lock, fk, f2c, orig = _compacted(s, perm, inv)
+    P, sm = _smooth_near_slivers(P, T, Q, lock, fk, o)
+    T = _flip_slivers(P, T, sm, fk, o, s.c2, info)
+    n = len(P)
     info["feature_edges_out"] = int(len(fk))
     if len(T) > o.target_faces * 1.05:
         warnings.warn(

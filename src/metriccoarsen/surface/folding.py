@@ -10,8 +10,8 @@ compares the result with the *input* surface instead:
   :func:`.quality.flipped_faces`);
 * a quad is checked through its four corner triangles, i.e. both diagonal
   splits, because the host that draws or stores it chooses the diagonal
-  (PyMeshLab splits every polygon along its shorter one; measured on Suzanne: 5
-  of our quads folded only under that split).
+  (PyMeshLab splits every polygon along its shorter one; on Suzanne some quads
+  fold only under that split).
 
 Repair (:func:`unfold`):
 
@@ -28,11 +28,10 @@ Repair (:func:`unfold`):
    unless that diagonal is already an edge (a third face on it);
 3. when that leaves more faces than the target, up to that many pairs of
    triangles are merged into quads that fold under neither split (not across a
-   feature edge, nor along a diagonal just split). Suzanne (PyMeshLab's list):
-   258 -> 256 faces.
+   feature edge, nor along a diagonal just split).
 
 Folds can remain: a face whose corners are all feature or locked points cannot
-be relaxed (measured on Suzanne at 30 %: 6 such triangles), and the count is
+be relaxed (a few such triangles on Suzanne at 30 %), and the count is
 reported. The measure is the nearest-centroid one, so on thin parts (two
 sheets closer than the face size) a face can count as folding when all its
 nearest input faces are on the other sheet.
@@ -214,11 +213,11 @@ def unfold(P, quads, tris, ref_points, ref_tris, ref_quads, movable, point_paren
         (:func:`.quads.recombine`'s shape rules: bend <= 40 deg, corners 25-150 deg)
 
     Screen: when no corner triangle is more than ``screen_deg`` from the input
-    normal at one of its corners' parents, nothing is measured (the kd-tree of the
-    input is the cost: 0.33 s for Blender's 204,800-face UV sphere at 10 %, 0.7-0.9 s
-    with one tree per input split; when the screen passes the step takes ~0.05 s);
-    otherwise every face is. At 45 deg the two pole triangles of Blender's UV sphere (60 deg from the
-    pole's normal) set it off, hence 80 deg.
+    normal at one of its corners' parents, nothing is measured (the kd-trees of the
+    input, one per way of splitting its quads, are the cost of the step; the screen
+    is a pass over the output's corner triangles); otherwise every face is. At 45
+    deg the two pole triangles of Blender's UV sphere (60 deg from the pole's
+    normal) set it off, hence 80 deg.
 
     Returns
     -------
@@ -246,8 +245,8 @@ def unfold(P, quads, tris, ref_points, ref_tris, ref_quads, movable, point_paren
     area = np.linalg.norm(nn, axis=1)
     c_min = np.einsum("fi,fki->fk", nn / np.maximum(area, 1e-300)[:, None], VN[par[S]]).min(axis=1)
     # a quad's corner triangle of under 1 % of its largest is a sliver whose normal is
-    # noise and which draws nothing (Blender's UV sphere at 10 %: a near-degenerate quad
-    # at a pole set the screen off in a third of the runs, +0.45 s)
+    # noise and which draws nothing (on Blender's UV sphere a near-degenerate quad at a
+    # pole would set the screen off and pay the whole measure)
     big = np.ones(len(S), bool)
     if len(quads):
         aq = area[F3:].reshape(-1, 4)

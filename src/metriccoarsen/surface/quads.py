@@ -1,8 +1,13 @@
 """Quads: split into triangle pairs, and recombine triangle pairs into quads.
 
-The quad-dominant mode of :func:`metriccoarsen.surface.coarsen_surface` is
-*triangulate -> coarsen triangles -> recombine* (not a poly-chord collapse; see the
-module docstring of :mod:`metriccoarsen.surface` for what was measured). The
+The quad path of :func:`metriccoarsen.surface.coarsen_surface` is the quad
+engine of :mod:`.chords` (poly-chord, quad-diagonal and triangle-edge
+collapses). This module is its fallback: when those operators stall above the
+target, the quads are split into triangle pairs (:func:`split_quads`), the
+triangle engine coarsens the surface and :func:`recombine` pairs the triangles
+back into quads. :func:`recombine` also merges triangle pairs into quads for
+the quad engine's last step (``chords._pair_triangles``) and for
+:mod:`.folding`; with ``keep_quads=False`` the quads are only split. The
 recombination is a maximal weighted matching on the dual graph computed by Luby
 rounds (vectorised): every interior, non-feature edge between two triangles is a
 candidate quad
@@ -25,8 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model.geometry import cross3  # component-wise, ~4x faster than np.cross here
-
+from ..model.geometry import cross3
 from ._topo import edge_table, face_normals, in_sorted, unit
 
 

@@ -9,8 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model.geometry import cross3  # component-wise, ~4x faster than np.cross here
-
+from ..model.geometry import cross3
 from ._topo import unit
 
 
