@@ -187,13 +187,21 @@ def test_one_letter_module_alias_means_one_module():
 # code need not call itself: name -> why it stays.
 PUBLIC_API = {
     "aspect_ratio": "model.geometry: the per-cell aspect ratio the model wing's docstring offers users",
+    "min_angle_deg": "model.geometry: the per-cell smallest corner angle, beside aspect_ratio (model docstring)",
+    "nonconforming_faces": "model.topology: the conformity check users run on a mesh (model docstring)",
+    "facet_keys": "model.topology: packed keys of facets, to match boundary facets across meshes (model docstring)",
+    "read_sol": "io.medit: the reader of Medit .sol metric fields, listed in the io wing's docstring",
+    "folded_faces": "surface.folding: faces turned against the input, the measure the quad path reports",
+    "flipped_polygons": "surface.quality: flipped faces of polygons (Newell normals), beside flipped_faces",
     "coarsen_metric": "volume.metric: the paper's metric coarsening of a metric field (volume wing, README's table)",
 }
 
 
 def _referenced_names(roots):
     """Every identifier a file of ``roots`` uses (names, attributes, imported
-    names, strings of ``__all__``), definitions themselves not counted."""
+    names, strings of ``__all__``, and a compiled kernel's name handed as the
+    first argument of a call, as ``geometry._compiled("mirrored", ...)`` does),
+    definitions themselves not counted."""
     names = set()
     for root in roots:
         for p in _files(root) if root.is_dir() else []:
@@ -205,6 +213,9 @@ def _referenced_names(roots):
                     names.add(node.attr)
                 elif isinstance(node, ast.ImportFrom):
                     names.update(a.name for a in node.names)
+                elif (isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.Constant)
+                      and isinstance(node.args[0].value, str) and node.args[0].value.isidentifier()):
+                    names.add(node.args[0].value)
                 elif isinstance(node, ast.Assign) and any(isinstance(t, ast.Name) and t.id == "__all__"
                                                           for t in node.targets):
                     names.update(c.value for c in ast.walk(node.value)

@@ -70,3 +70,24 @@ def metric_length(pts, M, a, b, ma, mb, d, x):  # pragma: no cover - compiled
         for j in range(d):
             qb += x[i] * M[mb, i, j] * x[j]
     return 0.5 * (np.sqrt(qa) + np.sqrt(qb))
+
+
+@numba.njit(**INLINE)
+def tri_squared(px, py, pz, qx, qy, qz, rx, ry, rz):
+    """Squared measures of triangle (p, q, r), no square roots: (sin^2 of the
+    smallest angle, |n|^2, n0, n1, n2, sum of squared edges), n = (q-p) x (r-p).
+    The base of the surface engine's shape checks and of its flip kernel."""
+    ax, ay, az = qx - px, qy - py, qz - pz
+    bx, by, bz = rx - px, ry - py, rz - pz
+    cx, cy, cz = rx - qx, ry - qy, rz - qz
+    n0 = ay * bz - az * by
+    n1 = az * bx - ax * bz
+    n2 = ax * by - ay * bx
+    l0 = ax * ax + ay * ay + az * az
+    l1 = cx * cx + cy * cy + cz * cz
+    l2 = bx * bx + by * by + bz * bz
+    nn = n0 * n0 + n1 * n1 + n2 * n2
+    lmin = min(l0, min(l1, l2))
+    den = l0 * l1 * l2
+    s2 = nn * lmin / den if den > 1e-300 else 0.0
+    return s2, nn, n0, n1, n2, l0 + l1 + l2
