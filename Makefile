@@ -5,7 +5,7 @@ VENV := .venv
 VENV_BL := .venv-blender
 PIP_FLAGS := --disable-pip-version-check -q
 
-.PHONY: demo test test-core test-blender bench blender-extension clean venv venv-blender
+.PHONY: demo test test-core test-blender bench blender-extension clean venv venv-blender openfoam
 
 $(VENV)/.stamp: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -31,7 +31,14 @@ demo: $(VENV)/.stamp
 
 test: test-core test-blender
 
-test-core: $(VENV)/.stamp
+# OpenFOAM's checkMesh judges the coarse levels (tests/compare/test_checkmesh.py):
+# Debian's package when we are root and it is missing; otherwise those tests skip.
+openfoam:
+	@command -v checkMesh >/dev/null || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && \
+	  { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq openfoam >/dev/null; } ; } || \
+	  echo "openfoam not installed: the checkMesh tests will skip"
+
+test-core: $(VENV)/.stamp openfoam
 	$(VENV)/bin/python -m pytest -q -ra tests
 
 test-blender: $(VENV_BL)/.stamp

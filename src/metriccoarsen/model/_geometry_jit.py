@@ -9,8 +9,9 @@ sums a last axis shorter than 8, and a middle axis, left to right starting
 from +0.0 (``((0.0 + x0) + x1) + x2``: a sum of -0.0 is +0.0), while the
 explicit ``a0 * b0 + a1 * b1 + a2 * b2`` of ``geometry._dot`` has no leading
 zero; ``np.minimum`` / ``np.maximum`` return their second argument on ties and
-propagate NaN. The reductions over cells stay in numpy. ``tests/test_geometry_speed.py`` pins
-every kernel against the numpy formulation.
+propagate NaN. The reductions over cells stay in numpy.
+``tests/model/test_geometry_jit.py`` pins every kernel against the numpy
+formulation.
 
 Local tables (plain int64 arrays, see :func:`tables`): ``corners`` (c, 3|4) as
 ``cells.CORNERS``; ``faces`` (f, 4) local face nodes with ``fsize`` (f,) of

@@ -44,6 +44,8 @@ Modules, in pipeline order:
 * :mod:`.attributes` -- point data carried to the coarse points
 * :mod:`.quality` -- measures: angles, non-manifold edges, folded faces, summary
 * :mod:`._topo` -- small vectorised helpers: edge table, packed keys, normals
+* :mod:`.levels` -- surface levels of ``metriccoarsen.coarsen``: one coarsening per
+  level, the contract's level keys (enclosed volume or area, border points)
 """
 
 from __future__ import annotations

@@ -301,7 +301,7 @@ def surface_size_tensors(pts, data, E, ct, out):  # pragma: no cover - compiled
       form), the size along the normal is the cell's largest tangent size.
 
     The operations of the numpy form in ``tests/reference/metric.py``, in
-    its order (bit-identical, pinned by tests/test_surface_size_kernel.py); no
+    its order (bit-identical, pinned by tests/volume/test_metric_jit.py); no
     (n, ne, 3) edge-vector array.
     """
     n = data.shape[0]

@@ -5,7 +5,7 @@ graph of sheet pieces, and the removal rules of their points.
 Each kernel does in one or two linear passes what a numpy / scipy form does
 with a sort or a hash (``np.unique``, ``searchsorted`` over packed keys,
 ``scipy.sparse.csgraph.connected_components``), with exactly the same values
-(``tests/test_sheets_speed.py`` pins every kernel against its numpy form).
+(``tests/volume/test_sheets_jit.py`` pins every kernel against its numpy form).
 
 Conventions: an edge ``e`` is the sorted point pair ``E[e] = (lo, hi)`` of
 ``topology.edges`` (lexicographically sorted); its two *ends* are the nodes

@@ -279,7 +279,7 @@ def _point_metric_parts(mesh, *, correct: bool = True, parts: bool = True, cells
     # with its closed-form eigen-parts, hbar = A @ s (the rank-wise mean of
     # the cells' ascending sizes) and the orphans (points in no cell); the
     # same sums in the same order as scipy's products (pinned by
-    # tests/test_analysis_speed2.py against _point_metric_parts_numpy)
+    # tests/volume/test_analysis_jit.py against reference.metric.point_metric_parts_2d)
     h, y, x, orphan = _metric_jit.point_means2(A.indptr, A.indices, A.data, s, half, bool(correct))
     th = 0.5 * np.arctan2(y, x)  # direction of the largest eigenvalue of Hm
     cs, sn = np.cos(th), np.sin(th)
