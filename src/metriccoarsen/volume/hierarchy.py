@@ -48,6 +48,11 @@ from ..model.errors import ParameterError
 from ..surface import levels as surface_levels
 
 
+#: scaled Jacobian floor of the stages that lift the Euclidean floor (chords,
+#: sheets and aligned pieces of layered, anisotropic regions): a cell there may
+#: be thin (a thin box's corners stay right angles, scaled Jacobian 1) but never
+#: flat (a zero corner determinant: a cell a finite-volume code rejects)
+FLAT_QUALITY = 1e-3
 #: an edge class is collapsed as a sheet when its mean length in the coarsened
 #: metric is below this (an edge of the target size has length 1; with C_cf = 2
 #: the fine edges measure about 0.5, the ones already coarsened about 1)
@@ -335,7 +340,7 @@ def _layer_chords(lv: _Level) -> None:
         return
     c = selection.chord_candidates(lv.cur, lv.at(lv.layer), lv.at(lv.hdir), anisotropic=lv.at(lv.aniso))
     c = selection.prune_candidates(lv.cur, c, orientation=lv.orientation, min_quality=0.0)
-    lv.collapse(c, "chords", lv.at(lv.protect), min_quality=0.0)
+    lv.collapse(c, "chords", lv.at(lv.protect), min_quality=FLAT_QUALITY)
 
 
 def _done_layers(lv: _Level) -> np.ndarray:
@@ -372,7 +377,7 @@ def _sheets(lv: _Level, done_layer: np.ndarray) -> None:
     family per sweep, until a sweep accepts nothing.
     """
     done = np.ascontiguousarray(done_layer > 0)  # (N0,) points of the done layers
-    min_quality = lv.opts.min_quality if lv.opts.isotropic else 0.0
+    min_quality = lv.opts.min_quality if lv.opts.isotropic else FLAT_QUALITY
     for sweep in range(2 * lv.mesh.dim):
         e = T.edges(lv.cur)
         mask = _hierarchy_jit.thin_edge_mask(e, lv.cur.points, lv.pp, lv.hdir, done, 0.7)
@@ -409,7 +414,7 @@ def _aligned_pieces(lv: _Level, done_layer: np.ndarray) -> None:
                                     seed=lv.opts.seed + 11 + sweep, protect=sheets.sheet_protect(lv.cur),
                                     edge_mask=mask)
         c = _drop_lone_hex_edges(lv.cur, c)
-        res, _ = lv.collapse(c, f"aligned_pieces{sweep}", sheets.sheet_protect(lv.cur), min_quality=0.0)
+        res, _ = lv.collapse(c, f"aligned_pieces{sweep}", sheets.sheet_protect(lv.cur), min_quality=FLAT_QUALITY)
         if res is None or not np.asarray(res.accepted).any():
             break
 
@@ -482,7 +487,7 @@ def _smooth_free_points(lv: _Level) -> None:
     structured rows and extruded layers keep their planes."""
     free = ~lv.at(lv.aniso) & (lv.at(lv.layer) <= 0) & ~lv.at(lv.protect) & _simplex_only(lv.cur)
     lv.cur, _ = smooth_mesh(lv.cur, free=free, passes=lv.opts.smooth, metric=lv.at(lv.a.coarse_metric),
-                            orientation=lv.orientation)
+                            orientation=lv.orientation, min_quality=lv.opts.min_quality)
 
 
 def _level_result(lv: _Level, classes_only: bool):

@@ -6,7 +6,10 @@ they are (so the wall and the layer heights are untouched). Each pass moves a
 point part-way to the average of its edge neighbours, weighted by the inverse
 of the edge's length in the point metric (a metric-weighted Laplacian: short
 metric edges pull harder), then undoes the move of every point of a cell that
-the pass inverted (repeated until no cell is inverted).
+the pass inverted or whose scaled Jacobian it took below
+``min(min_quality, the cell's value before the pass)`` (repeated until no
+cell is), the rule edge collapses obey: a smoothing move never makes a cell
+worse than both the floor and its old self.
 """
 
 from __future__ import annotations
@@ -20,12 +23,23 @@ from ..model import topology as T
 
 
 def smooth(mesh, *, free: np.ndarray, passes: int = 1, relax: float = 0.5, metric: np.ndarray | None = None,
-           orientation: float | None = None):
+           orientation: float | None = None, min_quality: float = 0.05):
     """Smoothed copy of ``mesh``.
 
-    free : (N,) bool points allowed to move; metric : optional (N, d, d) point
-    metric for the edge weights; orientation : sign of planar 2D cells (default
-    the mesh's own). Returns (new_mesh, moved (N,) bool).
+    Parameters
+    ----------
+    mesh : HybridMesh (not modified).
+    free : (N,) bool, points allowed to move.
+    passes : number of smoothing passes.
+    relax : fraction of the way to the neighbours' weighted mean a point moves.
+    metric : (N, d, d) float, optional point metric for the edge weights.
+    orientation : sign of planar 2D cells (default the mesh's own).
+    min_quality : scaled Jacobian floor; a move is undone when a cell of the
+        point ends below ``min(min_quality, its value before the pass)``.
+
+    Returns
+    -------
+    (HybridMesh, moved (N,) bool)
     """
     if passes <= 0 or not free.any():
         return mesh, np.zeros(mesh.n_points, bool)
@@ -45,14 +59,13 @@ def smooth(mesh, *, free: np.ndarray, passes: int = 1, relax: float = 0.5, metri
     W = _weight_matrix(e, w, n)
     wsum = np.asarray(W.sum(axis=1)).ravel()
     moved_any = np.zeros(n, bool)
-    pc = T.point_cells(mesh)
     for _ in range(passes):
         avg = (W @ pts) / np.maximum(wsum, 1e-300)[:, None]
         new = pts.copy()
         new[free] = (1 - relax) * pts[free] + relax * avg[free]
         moving = free.copy()
         for _ in range(10):
-            bad_pts = _points_of_inverted_cells(mesh, new, moving, pc, orientation)
+            bad_pts = _points_of_worsened_cells(mesh, pts, new, moving, orientation, min_quality)
             if not bad_pts.any():
                 break
             new[bad_pts] = pts[bad_pts]
@@ -77,8 +90,10 @@ def _weight_matrix(e: np.ndarray, w: np.ndarray, n: int) -> sp.csr_matrix:
     return W
 
 
-def _points_of_inverted_cells(mesh, pts, moving, pc, orientation):
-    """(N,) bool: moving points that belong to a cell inverted under ``pts``."""
+def _points_of_worsened_cells(mesh, old, new, moving, orientation, min_quality):
+    """(N,) bool: moving points of a cell that ``new`` (N, d) inverts or whose
+    scaled Jacobian (times ``orientation``) it takes below
+    ``min(min_quality, its value under old)``."""
     bad = np.zeros(mesh.n_points, bool)
     for b in mesh.cells:
         if not len(b):
@@ -87,7 +102,10 @@ def _points_of_inverted_cells(mesh, pts, moving, pc, orientation):
         if not sel.any():
             continue
         conn = b.data[sel]
-        inv = G.inverted_mask(pts, b.type, conn, orientation)
-        if inv.any():
-            bad[conn[inv].ravel()] = True
+        worse = G.inverted_mask(new, b.type, conn, orientation)
+        q_new = G.scaled_jacobian(new, b.type, conn) * orientation
+        q_old = G.scaled_jacobian(old, b.type, conn) * orientation
+        worse |= q_new < np.minimum(min_quality, q_old)
+        if worse.any():
+            bad[conn[worse].ravel()] = True
     return bad & moving
