@@ -202,3 +202,25 @@ def icosphere(level=4):
         ab, bc, ca = m.T
         F = np.concatenate([np.stack(x, 1) for x in ([a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca])])
     return P / np.linalg.norm(P, axis=1, keepdims=True), F
+
+
+# ----------------------------------------------------------------- defects
+def fold_cells(mesh, n_points, seed=0):
+    """``mesh`` with ``n_points`` interior points, one in each of as many
+    random cells of its largest block, pushed through their cell (reflected
+    through its centroid, 1.2 times as far): the cells around them fold.
+    Returns (folded mesh, moved point ids (n_points,))."""
+    from metriccoarsen.model import topology
+
+    rng = np.random.default_rng(seed)
+    inner = ~topology.boundary_points(mesh)
+    b = max(mesh.cells, key=len)
+    rows = b.data[inner[b.data].any(axis=1)]
+    rows = rows[rng.choice(len(rows), n_points, replace=False)]
+    first = np.argmax(inner[rows], axis=1)  # one interior point per cell
+    p = rows[np.arange(len(rows)), first]
+    p, i = np.unique(p, return_index=True)
+    cen = mesh.points[rows[i]].mean(axis=1)
+    pts = mesh.points.copy()
+    pts[p] = cen + 1.2 * (cen - mesh.points[p])
+    return mesh.replace(points=pts), p

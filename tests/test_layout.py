@@ -200,7 +200,7 @@ PUBLIC_API = {
 def _referenced_names(roots):
     """Every identifier a file of ``roots`` uses (names, attributes, imported
     names, strings of ``__all__``, and a compiled kernel's name handed as the
-    first argument of a call, as ``geometry._compiled("mirrored", ...)`` does),
+    first argument of a call, as ``geometry._compiled("block_quality", ...)`` does),
     definitions themselves not counted."""
     names = set()
     for root in roots:

@@ -73,7 +73,7 @@ def info(mesh, *, format: str | None = None) -> dict:
 def coarsen(mesh, *, levels: int = 1, cf: float = 2.0, beta: float | None = None,
             aniso_threshold: float | None = None, smooth: int = 1, hshock: float | None = None,
             target_ratio: float | None = None, isotropic: bool = False, min_quality: float = 0.05,
-            seed: int = 0, progress=None, **extra) -> CoarsenResult:
+            max_lost_volume: float = 0.005, seed: int = 0, progress=None, **extra) -> CoarsenResult:
     """Coarsen ``mesh`` into ``levels`` successively coarser meshes.
 
     A volume mesh goes through the paper's pipeline
@@ -106,6 +106,9 @@ def coarsen(mesh, *, levels: int = 1, cf: float = 2.0, beta: float | None = None
         Ignore anisotropy (plain isotropic coarsening, for comparison).
     min_quality : float, optional
         Floor of the new cells' scaled Jacobian relative to the old (in [0, 1); default 0.05).
+    max_lost_volume : float, optional
+        Volumes: the most area (3D: volume) one level's boundary collapses may
+        take from the domain, as a fraction of it (in [0, 1]; default 0.005).
     seed : int, optional
         Seed of the deterministic tie-breaking hash.
     progress : callable or None, optional
@@ -139,4 +142,4 @@ def coarsen(mesh, *, levels: int = 1, cf: float = 2.0, beta: float | None = None
 
     return _coarsen(mesh, levels=levels, cf=cf, beta=beta, aniso_threshold=aniso_threshold, smooth=smooth,
                     hshock=hshock, target_ratio=target_ratio, isotropic=isotropic, min_quality=min_quality,
-                    seed=seed, progress=progress, **extra)
+                    max_lost_volume=max_lost_volume, seed=seed, progress=progress, **extra)

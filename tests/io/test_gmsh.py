@@ -14,6 +14,7 @@ import pytest
 import metriccoarsen as mc
 from metriccoarsen.model.geometry import inverted_mask
 from metriccoarsen.io import gmsh as G
+from metriccoarsen.model import topology
 from metriccoarsen.model.mesh import HybridMesh, Zone
 
 from builders import hex_lattice
@@ -210,8 +211,8 @@ def test_gmsh_generated_matches_gmsh_api(gmsh_files, dim, version):
     ids = [z.id for z in m.zones]
     assert len(set(ids)) == len(ids)
     # the tag shared by two dimensions: cell zone keeps it, boundary zone gets a fresh id
-    cz = [z for z in m.zones if z.kind == "cell" and z.meta["gmsh_tag"] == 1][0]
-    bz = [z for z in m.zones if z.kind == "boundary" and z.meta["gmsh_tag"] == 1][0]
+    cz = [z for z in m.zones if z.kind == "cell" and z.meta.get("gmsh_tag") == 1][0]
+    bz = [z for z in m.zones if z.kind == "boundary" and z.meta.get("gmsh_tag") == 1][0]
     assert cz.id == 1 and bz.id != 1
     _assert_no_inverted(m)
 
@@ -238,26 +239,65 @@ def test_written_file_read_by_gmsh_and_round_trip(gmsh_files, dim, tmp_path):
 
 
 def test_noncontiguous_tags_default_zone_and_dropped_facets(tmp_path):
+    # no physical group anywhere: the cells go to the default zone, the line on
+    # the boundary is kept in an unnamed zone, the diagonal inside is dropped
     f = tmp_path / "a.msh"
     f.write_text(
         "$MeshFormat\n2.2 0 8\n$EndMeshFormat\n$Nodes\n4\n"
         "10 0 0 0\n20 1 0 0\n30 1 1 0\n40 0 1 0\n$EndNodes\n"
-        "$Elements\n4\n"
+        "$Elements\n5\n"
         "1 2 2 0 1 10 20 30\n"
         "2 2 2 0 1 10 30 40\n"
         "3 1 2 0 1 10 20\n"
+        "5 1 2 0 2 10 30\n"
         "4 15 2 0 1 10\n$EndElements\n"
     )
-    with pytest.warns(UserWarning, match="1 boundary elements without a physical group"):
+    with pytest.warns(UserWarning, match="1 boundary elements without a physical group were dropped"):
         m = mc.read(f)
     assert m.points.shape == (4, 2)
     assert np.array_equal(m.cells[0].data, [[0, 1, 2], [0, 2, 3]])
-    assert m.n_facets == 0
-    assert [(z.name, z.kind, z.id) for z in m.zones] == [("fluid", "cell", 0)]
+    assert np.array_equal(m.facets[0].data, [[0, 1]])
+    assert [(z.name, z.kind, z.id) for z in m.zones] == [("fluid", "cell", 0), ("boundary_0", "boundary", 1)]
     out = tmp_path / "b.msh"
     mc.write(m, out)
-    assert "$PhysicalNames" not in out.read_text()  # the default zone is written without a group
     _assert_same_mesh(m, mc.read(out))
+
+
+def test_entities_without_physical_groups_keep_the_boundary(tmp_path):
+    # a real mesh written with its groups taken away: one unnamed zone per
+    # entity, every boundary element kept; with no boundary elements at all,
+    # the free faces of the cells
+    src = shared_mesh("openfoam13/mesh-test-2.4.1-small.msh")
+    m = mc.read(src)
+    mc.write(m, tmp_path / "in.msh")
+    head, rest = (tmp_path / "in.msh").read_text().split("$Elements\n", 1)
+    body, tail = rest.split("$EndElements", 1)
+    lines = body.strip().split("\n")
+    rows = [ln.split() for ln in lines[1:]]
+    for r in rows:
+        r[3] = "0"  # physical tag 0, elementary entity kept
+    head = re.sub(r"\$PhysicalNames.*?\$EndPhysicalNames\n", "", head, flags=re.S)
+    n_f = m.n_facets
+    (tmp_path / "nophys.msh").write_text(
+        head + "$Elements\n" + lines[0] + "\n" + "\n".join(" ".join(r) for r in rows) + "\n$EndElements" + tail)
+    (tmp_path / "nobnd.msh").write_text(
+        head + f"$Elements\n{len(rows) - n_f}\n" + "\n".join(" ".join(r) for r in rows[n_f:]) + "\n$EndElements" + tail)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # nothing is dropped
+        a = mc.read(tmp_path / "nophys.msh")
+        b = mc.read(tmp_path / "nobnd.msh")
+    named = [z for z in m.zones if z.kind == "boundary"]
+    unnamed = [z for z in a.zones if z.kind == "boundary"]
+    assert [z.name for z in unnamed] == [f"boundary_{i}" for i in range(len(named))]
+    assert sorted(c["faces"] for c in a.zone_counts().values() if c["kind"] == "boundary") == \
+        sorted(c["faces"] for c in m.zone_counts().values() if c["kind"] == "boundary")
+    for x in (a, b):
+        assert {t.type: len(t) for t in x.facets} == {t.type: len(t) for t in m.facets}
+        assert x.n_facets == 4700
+    assert [z.name for z in b.zones if z.kind == "boundary"] == ["boundary_0"]
+    # and the level keeps the boundary tagged
+    lv = mc.coarsen(b, levels=1).meshes[0]
+    assert sum(len(f) for f in topology.boundary_faces(lv).values()) == lv.n_facets > 0
 
 
 def test_write_mesh_from_arrays_assigns_positive_tags(tmp_path):

@@ -1,6 +1,6 @@
 """The compiled per-cell kernels of ``metriccoarsen.model._geometry_jit`` give bit for bit
 the values of the numpy formulations in ``metriccoarsen.model.geometry`` (corner
-determinants, signed measures, mirrored cells, the quality pass of ``info``),
+determinants, signed measures, the quality pass of ``info``),
 for every cell type, on valid, inverted, mirrored, folded and degenerate cells,
 and the engine's reports are unchanged by the switch to them."""
 
@@ -88,17 +88,12 @@ CASES = [(t, f) for t in TYPES for f in (random_cells, shared_cells)]
 
 
 @pytest.mark.parametrize("cell_type,make", CASES)
-def test_corner_dets_and_mirrored(cell_type, make):
+def test_corner_dets(cell_type, make):
     points, conn = make(cell_type)
     ref = G._corner_dets_np(points, cell_type, conn)
     got = K.corner_dets(points, cell_type, conn)
     assert same(got, ref)
     assert same(G.corner_dets(points, cell_type, conn), ref)  # dispatch (>= KERNEL_MIN_CELLS)
-    for o in (1.0, -1.0):
-        m = ((ref * o) < 0).all(axis=1)
-        assert m.any()
-        assert same(K.mirrored(points, cell_type, conn, o), m)
-        assert same(G.mirrored_mask(points, cell_type, conn, o), m)
 
 
 @pytest.mark.parametrize("cell_type,make", CASES)
@@ -155,8 +150,8 @@ def test_small_blocks_stay_numpy():
         bad = conn.copy()
         bad[-5, 1] = len(points)
         assert K.signed_measure(points, t, bad) is None and K.corner_dets(points, t, bad) is None
-        assert K.mirrored(points, t, bad, 1.0) is None and K.block_quality(points, t, bad, 1.0, 1.0) is None
-        for f in (G.signed_measure, G.corner_dets, G.mirrored_mask):
+        assert K.block_quality(points, t, bad, 1.0, 1.0) is None
+        for f in (G.signed_measure, G.corner_dets):
             with pytest.raises(IndexError):
                 f(points, t, bad)
         with pytest.raises(IndexError):
@@ -227,8 +222,6 @@ def test_mesh_figures_unchanged(dim):
     d = b0.data.copy()
     d[flip] = d[flip][:, G.MIRROR[b0.type]]
     bent = mesh.replace(cells=mesh.cells[:-1] + (CellBlock(b0.type, d),))
-    ref = ((G._corner_dets_np(bent.points, b0.type, d) * o) < 0).all(axis=1)
-    assert np.array_equal(G.mirrored_mask(bent.points, b0.type, d, o), ref) and ref.sum() == flip.sum()
     fixed, n = G.reorient_mirrored(bent, o)
     assert n == flip.sum() and np.array_equal(fixed.cells[-1].data, b0.data)
     assert G.quality_summary(bent, orientation=o) == _reference_figures(bent, o)[0]

@@ -25,6 +25,8 @@ def add_arguments(p) -> None:
     p.add_argument("--smooth", type=int, default=1, help="smoothing passes (default 1)")
     p.add_argument("--hshock", type=float, default=None, help="H-shock gradation bound beta_shock")
     p.add_argument("--target-ratio", type=float, default=None, help="surfaces: fraction of faces kept; volumes: cap per level")
+    p.add_argument("--max-lost-volume", type=float, default=0.005,
+                   help="volumes: most of the domain's area/volume one level may lose at the boundary (default 0.005)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -81,7 +83,7 @@ def run(args) -> int:
         result = mc.coarsen(mesh, levels=args.levels, cf=args.cf, beta=args.beta,
                             aniso_threshold=args.aniso_threshold, smooth=args.smooth,
                             hshock=args.hshock, target_ratio=args.target_ratio,
-                            progress=progress_callback(bar, args.levels))
+                            max_lost_volume=args.max_lost_volume, progress=progress_callback(bar, args.levels))
     finally:
         if bar is not None:
             bar.close()

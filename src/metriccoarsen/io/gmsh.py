@@ -23,10 +23,14 @@ records; 4.1: one Python step per entity *block*, never per element).
   the cell zone keeps the tag, the boundary zone gets the next free id.
   Cells outside any physical group go to a default cell zone (id 0, named
   ``fluid``, meta ``gmsh_tag`` 0). **Facets outside any physical group are
-  dropped with a warning** (in Gmsh's own semantics they are not part of the
-  exported groups; files saved with ``Mesh.SaveAll`` carry every boundary line
-  of every entity, often duplicated). In 4.1 files an entity in several
-  physical groups is assigned to the first one, with a warning.
+  kept** when they lie on the boundary of the cells, one unnamed zone per Gmsh
+  entity (``boundary_0``, ``boundary_1``, ... in entity order; meta without
+  ``gmsh_tag``); those inside the domain and those repeating another facet
+  (files saved with ``Mesh.SaveAll`` carry every line of every entity, often
+  twice) are dropped with a warning. A file with no boundary elements at all
+  gets the free faces of its cells as facets, in one unnamed zone
+  (``boundary_0``). In 4.1 files an entity in several physical groups is
+  assigned to the first one, with a warning.
 * Node tags may be non-contiguous; they are renumbered in file order. Nodes not
   used by any element are kept (no cleaning).
 * 2D meshes (top dimension 2, all z == 0) get (N, 2) points.
@@ -261,6 +265,10 @@ def _read_v2(src: _Src, secs):
         raise src.error(f"element {int(ev[off[i]])} of type {int(etype[i])} has {int(cnt[i])} numbers, "
                         f"expected {int(expect[i])}", line=first_line + int(lines[i]))
     phys = np.where(ntags >= 1, ev[np.minimum(off + 3, ev.size - 1)], 0)
+    # outside any physical group: -(elementary entity + 1), so that the
+    # assembly can keep such facets in one unnamed zone per entity
+    entity = np.where(ntags >= 2, ev[np.minimum(off + 4, ev.size - 1)], 0)
+    phys = np.where(phys == 0, -(np.abs(entity) + 1), phys)
     groups = []
     for t in np.unique(etype):
         name, k = GMSH_TYPES[int(t)]
@@ -358,7 +366,7 @@ def _read_v41(src: _Src, secs):
             ph = entities.get((dim, etag), [])
             if len(ph) > 1:
                 multi.append((dim, etag, ph))
-            by_type.setdefault(name, []).append((blk[:, 1:], np.full(n, ph[0] if ph else 0, np.int64), blk[:, 0]))
+            by_type.setdefault(name, []).append((blk[:, 1:], np.full(n, ph[0] if ph else -(abs(etag) + 1), np.int64), blk[:, 0]))
         if p != ev.size:
             raise IndexError
     except (IndexError, ValueError):
@@ -416,6 +424,45 @@ def _renumber(src: _Src, node_tags: np.ndarray, groups):
     return out
 
 
+def _unnamed_facets(src: _Src, coords, top: int, cells: dict, facets: dict) -> dict:
+    """Facets outside any physical group (tag -(entity + 1)) are kept when they
+    lie on the boundary of the cells and no physical facet has their nodes;
+    those inside the domain and repeats are dropped (with a warning). A file
+    with no boundary elements at all gets the free faces of its cells, in one
+    unnamed zone."""
+    from ..model import topology
+
+    pts = coords[:, :2] if top == 2 and not np.any(coords[:, 2]) else coords
+    free = topology.boundary_faces(HybridMesh(points=pts, cells=[(t, c) for t, (c, _) in cells.items()]))
+    ftype = {2: "line", 3: "triangle", 4: "quad"}
+    if not facets:
+        return {ftype[k]: (f, np.full(len(f), -1, np.int64)) for k, f in free.items() if len(f)}
+    dropped = 0
+    out = {}
+    for t, (c, p) in facets.items():
+        k = c.shape[1]
+        faces = free.get(k, np.zeros((0, k), np.int64))
+        # physical facets first, then the unnamed ones in entity order: the
+        # first facet with a node set is the one kept
+        order = np.lexsort((np.where(p > 0, 0, -p), p <= 0))
+        back = np.argsort(order, kind="stable")
+        cs, ps = c[order], p[order]
+        _, inv, _ = topology.unique_rows(np.sort(np.concatenate([cs, faces]), axis=1))
+        first = np.full(int(inv.max()) + 1, len(inv), np.int64)
+        np.minimum.at(first, inv, np.arange(len(inv)))  # first row of every node set
+        on_bnd = np.zeros(len(first), bool)
+        on_bnd[inv[len(cs):]] = True
+        mine = inv[:len(cs)]
+        keep = ((ps > 0) | ((first[mine] == np.arange(len(cs))) & on_bnd[mine]))[back]
+        dropped += int((~keep).sum())
+        if keep.any():
+            out[t] = (c[keep], p[keep])
+    if dropped:
+        warnings.warn(f"{src.path}: {dropped} boundary elements without a physical group were dropped "
+                      "(inside the domain, or repeating another element)", stacklevel=4)
+    return out
+
+
 def _assemble(src: _Src, node_tags, coords, groups, names) -> HybridMesh:
     groups = _renumber(src, node_tags, groups)
     dims = [_DIM[g[0]] for g in groups if len(g[1]) and g[0] != "vertex"]
@@ -427,17 +474,10 @@ def _assemble(src: _Src, node_tags, coords, groups, names) -> HybridMesh:
     if "wedge" in cells:
         c, p = cells["wedge"]
         cells["wedge"] = (c[:, WEDGE_PERM], p)
-    # drop facets without a physical group
-    dropped = 0
-    for t in list(facets):
-        c, p = facets[t]
-        keep = p != 0
-        dropped += int((~keep).sum())
-        facets[t] = (c[keep], p[keep])
-        if not keep.any():
-            del facets[t]
-    if dropped:
-        warnings.warn(f"{src.path}: {dropped} boundary elements without a physical group were dropped", stacklevel=3)
+    for t in list(cells):  # cells outside any physical group: the default zone 0
+        c, p = cells[t]
+        cells[t] = (c, np.maximum(p, 0))
+    facets = _unnamed_facets(src, coords, top, cells, facets)
     # zones: (dim, tag) -> id
     ctags = sorted(set(np.unique(np.concatenate([p for _, p in cells.values()])).tolist()))
     ftags = sorted(set(np.unique(np.concatenate([p for _, p in facets.values()])).tolist())) if facets else []
@@ -446,10 +486,14 @@ def _assemble(src: _Src, node_tags, coords, groups, names) -> HybridMesh:
     idmap: dict[tuple[int, int], int] = {}
     taken_names: set[str] = set()
     fresh = max([0] + ctags + ftags) + 1
-    for dim, tags, kind in ((top, ctags, "cell"), (top - 1, ftags, "boundary")):
+    unnamed = sorted((t for t in ftags if t < 0), reverse=True)  # entity order
+    named = [t for t in ftags if t > 0]
+    for dim, tags, kind in ((top, ctags, "cell"), (top - 1, named + unnamed, "boundary")):
         for tag in tags:
             if tag == 0:
                 name = "fluid"
+            elif tag < 0:
+                name = f"boundary_{unnamed.index(tag)}"
             else:
                 name = names.get((dim, tag), f"zone_{tag}")
             if name in taken_names:
@@ -460,12 +504,13 @@ def _assemble(src: _Src, node_tags, coords, groups, names) -> HybridMesh:
                     k += 1
             taken_names.add(name)
             zid = tag
-            if zid in used:
+            if zid in used or zid < 0:
                 zid = fresh
                 fresh += 1
             used.add(zid)
             idmap[(dim, tag)] = zid
-            zones.append(Zone(name, kind, int(zid), {"gmsh_dim": dim, "gmsh_tag": int(tag)}))
+            meta = {"gmsh_dim": dim, "gmsh_tag": int(tag)} if tag >= 0 else {"gmsh_dim": dim}
+            zones.append(Zone(name, kind, int(zid), meta))
 
     def ids(dim, p):
         lut_t = np.array(sorted(t for d, t in idmap if d == dim), np.int64)

@@ -335,27 +335,6 @@ def _corner_dets_kernel(points, conn, corners, out):  # pragma: no cover - compi
     return True
 
 
-@_kernel
-def _mirrored_kernel(points, conn, corners, orient, out):  # pragma: no cover - compiled
-    """out (n,) bool: every corner determinant times ``orient`` is < 0."""
-    n, k = conn.shape
-    P = np.empty((k, points.shape[1]))
-    for i in range(n):
-        if not _gather(points, conn, i, P):
-            return False
-        allneg = True
-        for c in range(corners.shape[0]):
-            if corners.shape[1] == 3:
-                d = _det2(P, corners[c, 0], corners[c, 1], corners[c, 2])
-            else:
-                d = _det3(P, corners[c, 0], corners[c, 1], corners[c, 2], corners[c, 3])
-            if not (d * orient < 0):
-                allneg = False
-                break
-        out[i] = allneg
-    return True
-
-
 # ---------------------------------------------------------------- wrappers
 # Each returns None when a node index is out of range (nothing is read there).
 
@@ -392,15 +371,5 @@ def corner_dets(points, cell_type, conn):
     corners = tables(cell_type)[0]
     out = np.empty((len(conn), len(corners)))
     if len(conn) and not _corner_dets_kernel(points, conn, corners, out):
-        return None
-    return out
-
-
-def mirrored(points, cell_type, conn, orient):
-    """(n,) bool: all corner determinants times ``orient`` negative (planar 2D or 3D cells)."""
-    points, conn = _args(points, conn)
-    corners = tables(cell_type)[0]
-    out = np.empty(len(conn), np.bool_)
-    if len(conn) and not _mirrored_kernel(points, conn, corners, float(orient), out):
         return None
     return out

@@ -298,37 +298,31 @@ MIRROR = {
 }
 
 
-def mirrored_mask(points, cell_type, conn, orientation: float = 1.0) -> np.ndarray:
-    """(n,) bool: cells whose corner Jacobians are *all* negative (times
-    ``orientation``): mirror images of valid cells, not folded ones."""
-    r = _compiled("mirrored", points, cell_type, conn, orientation)
-    if r is not None:
-        return r
-    return ((corner_dets(points, cell_type, conn) * orientation) < 0).all(axis=1)
-
-
 def reorient_mirrored(mesh, orientation: float | None = None):
-    """Flip mirrored cells (as SU2 does on loading, REORIENT_ELEMENTS).
+    """Flip the node order of mirrored cells (as SU2 does on loading,
+    REORIENT_ELEMENTS), leaving folded cells as they are.
 
-    Planar 2D meshes flip the cells against ``orientation`` (default: the
-    mesh's majority sign); 3D meshes flip cells with all corner Jacobians
-    negative. Surfaces are returned unchanged. Returns (mesh, n_flipped).
+    Mirrored and folded cells are told apart by their neighbours
+    (:mod:`.orientation`): a cell of negative measure whose node order has the
+    hand of the cells around it is folded, and flipping it would only hide
+    the overlap. Planar 2D meshes measure against ``orientation`` (default:
+    the mesh's majority sign). Surfaces are returned unchanged. Returns
+    (mesh, n_flipped).
     """
     from .mesh import CellBlock
+    from .orientation import mirrored_cells
 
     if mesh.dim == 2 and mesh.gdim == 3:
         return mesh, 0
     if orientation is None:
         orientation = mesh_orientation(mesh)
     blocks, n = [], 0
-    for b in mesh.cells:
+    for b, flip in zip(mesh.cells, mirrored_cells(mesh, orientation)):
         d = b.data
-        if len(d):
-            flip = mirrored_mask(mesh.points, b.type, d, orientation)
-            if flip.any():
-                d = d.copy()
-                d[flip] = d[flip][:, MIRROR[b.type]]
-                n += int(flip.sum())
+        if flip.any():
+            d = d.copy()
+            d[flip] = d[flip][:, MIRROR[b.type]]
+            n += int(flip.sum())
         blocks.append(CellBlock(b.type, d))
     return (mesh.replace(cells=tuple(blocks)) if n else mesh), n
 

@@ -72,6 +72,7 @@ class CoarsenOptions:
     target_ratio: float | None = None
     isotropic: bool = False
     min_quality: float = 0.05
+    max_lost_volume: float = 0.005
     min_removed_fraction: float = 0.05
     seed: int = 0
     turning_angle: float = 30.0
@@ -97,6 +98,8 @@ class CoarsenOptions:
             bad("target_ratio", self.target_ratio, "must be in (0, 1]")
         if not (0 <= self.min_quality < 1):
             bad("min_quality", self.min_quality, "must be in [0, 1)")
+        if not (isinstance(self.max_lost_volume, (int, float)) and 0 <= self.max_lost_volume <= 1):
+            bad("max_lost_volume", self.max_lost_volume, "must be a fraction of the domain in [0, 1]")
 
 
 @dataclass(frozen=True)
@@ -124,7 +127,7 @@ class CoarsenResult:
 def coarsen(mesh, *, levels: int = 1, cf: float = 2.0, beta: float | None = None,
             aniso_threshold: float | None = None, smooth: int = 1, hshock: float | None = None,
             target_ratio: float | None = None, isotropic: bool = False, min_quality: float = 0.05,
-            seed: int = 0, progress=None, **extra) -> CoarsenResult:
+            max_lost_volume: float = 0.005, seed: int = 0, progress=None, **extra) -> CoarsenResult:
     """Coarsen ``mesh`` into ``levels`` successively coarser meshes.
 
     Parameters
@@ -141,6 +144,8 @@ def coarsen(mesh, *, levels: int = 1, cf: float = 2.0, beta: float | None = None
         fraction of points a level may keep (caps the reduction).
     isotropic : ignore anisotropy (plain isotropic coarsening; for comparison).
     min_quality : floor of the new cells' scaled Jacobian relative to the old.
+    max_lost_volume : the most area (3D: volume) a level's boundary collapses
+        may take from the domain, as a fraction of it (default 0.005).
     seed : seed of the deterministic tie-breaking hash.
     progress : optional callable(fraction) or None; a tqdm bar is shown by the CLI.
     **extra : surfaces only, the other options of
@@ -164,7 +169,7 @@ def coarsen(mesh, *, levels: int = 1, cf: float = 2.0, beta: float | None = None
         raise ParameterError(f"unknown option(s): {', '.join(sorted(extra))}")
     opts = CoarsenOptions(levels=levels, cf=cf, beta=beta, aniso_threshold=aniso_threshold, smooth=smooth,
                           hshock=hshock, target_ratio=target_ratio, isotropic=isotropic,
-                          min_quality=min_quality, seed=seed)
+                          min_quality=min_quality, max_lost_volume=max_lost_volume, seed=seed)
     orientation = G.mesh_orientation(mesh)
     input_info = mesh_info(mesh, orientation=orientation)
     # mirrored cells (all corners negative: a file written with the other
@@ -173,6 +178,12 @@ def coarsen(mesh, *, levels: int = 1, cf: float = 2.0, beta: float | None = None
     mesh, flipped = G.reorient_mirrored(mesh, orientation)
     if flipped:
         warnings.warn(f"{flipped} mirrored cells of the input were re-oriented before coarsening", stacklevel=2)
+    # folded cells (no node order makes them valid) stay as they are, frozen
+    # with their neighbours (frozen_points); the rest of the mesh is coarsened
+    folded = sum(int(G.inverted_mask(mesh.points, b.type, b.data, orientation).sum()) for b in mesh.cells if len(b))
+    if folded:
+        warnings.warn(f"{folded} folded (inverted or degenerate) input cells are kept as they are, frozen with "
+                      "their neighbours; the rest of the mesh is coarsened around them", stacklevel=2)
     meshes, reports, parents, f2cs = [], [], [], []
     cur = mesh
     analysis = None
@@ -198,6 +209,8 @@ def coarsen(mesh, *, levels: int = 1, cf: float = 2.0, beta: float | None = None
         cur = coarse
     if flipped:
         input_info["reoriented_cells"] = flipped
+    if folded:
+        input_info["folded_cells"] = folded
     return CoarsenResult(meshes, reports, parents, f2cs, input_info)
 
 
@@ -208,7 +221,9 @@ class _Level:
     Fixed for the level: its input ``mesh`` (N0 points), ``opts``,
     ``orientation``, the input's analysis ``a`` and the per-input-point arrays
     ``aniso`` (N0,) bool, ``layer`` (N0,) int (the structured layers, -1
-    none), ``protect`` (N0,) bool corner points, ``hdir`` (N0, d) float64
+    none), ``protect`` (N0,) bool corner points and frozen points,
+    ``frozen`` (N0,) bool the points of folded input cells and of their
+    neighbours (:func:`frozen_points`), ``hdir`` (N0, d) float64
     smallest-size directions; ``beta`` the spacing factor and ``min_points``
     the floor of the target ratio. Updated by :meth:`collapse`: the current
     mesh ``cur``, ``f2c`` (N0,) int64 the current point of each input point,
@@ -223,12 +238,14 @@ class _Level:
     aniso: np.ndarray
     layer: np.ndarray
     protect: np.ndarray
+    frozen: np.ndarray
     hdir: np.ndarray
     beta: float
     min_points: int
     cur: object
     f2c: np.ndarray
     pp: np.ndarray
+    measure: float = 0.0
     stages: dict = field(default_factory=dict)
 
     def at(self, x: np.ndarray) -> np.ndarray:
@@ -250,6 +267,8 @@ class _Level:
         """
         if self.opts.target_ratio is not None:
             cands = _cap(cands, self.cur.n_points, self.min_points)
+        cands = _within_lost_volume(self.cur, cands, self.opts.max_lost_volume * self.measure
+                                    - abs(self.measure - abs(G.total_measure(self.cur))))
         if len(cands) == 0:
             self.stages[name] = 0
             return None, cands
@@ -317,13 +336,42 @@ def _start_level(mesh, opts, orientation, analysis) -> _Level:
         layer[:] = -1
     else:
         layer = selection.structured_layers(mesh, layer, wake=np.asarray(a.wake_layer, bool))
+    frozen = frozen_points(mesh, orientation)
     protect = selection.corner_points(mesh, turning_angle=opts.turning_angle, feature_angle=opts.feature_angle)
+    protect |= frozen
     hdir = np.ascontiguousarray(a.directions[:, :, 0], dtype=np.float64)  # column 0: ascending sizes
     beta = opts.beta if opts.beta is not None else (math.sqrt(2.0) if mesh.dim == 2 else math.sqrt(3.0))
     min_points = int(math.ceil(opts.target_ratio * n0)) if opts.target_ratio is not None else 0
     return _Level(mesh=mesh, opts=opts, orientation=orientation, a=a, aniso=aniso, layer=layer, protect=protect,
-                  hdir=hdir, beta=beta, min_points=min_points, cur=mesh,
+                  frozen=frozen, hdir=hdir, beta=beta, min_points=min_points, cur=mesh,
+                  measure=abs(G.total_measure(mesh)),
                   f2c=np.arange(n0, dtype=np.int64), pp=np.arange(n0, dtype=np.int64))
+
+
+def frozen_points(mesh, orientation: float) -> np.ndarray:
+    """(N,) bool: the points of the folded cells of ``mesh`` (a non-positive
+    corner Jacobian or sub-tetrahedron once mirrored cells are flipped) and of
+    every cell sharing a point with them. No collapse or smoothing move
+    touches them: the fold is left as the input has it, and the rest of the
+    mesh is coarsened around it."""
+    bad = np.zeros(mesh.n_points, bool)
+    for b in mesh.cells:
+        if len(b):
+            inv = G.inverted_mask(mesh.points, b.type, b.data, orientation)
+            bad[b.data[inv].ravel()] = True
+    if not bad.any():
+        return bad
+    out = bad.copy()
+    for b in mesh.cells:
+        if len(b):
+            out[b.data[bad[b.data].any(axis=1)].ravel()] = True
+    return out
+
+
+def _sheet_protect(lv: _Level) -> np.ndarray:
+    """The points a sheet of the current mesh never removes: the sheets' own
+    rule (:func:`metriccoarsen.volume.sheets.sheet_protect`) and the frozen points."""
+    return sheets.sheet_protect(lv.cur) | lv.at(lv.frozen)
 
 
 def _layer_chords(lv: _Level) -> None:
@@ -381,13 +429,21 @@ def _sheets(lv: _Level, done_layer: np.ndarray) -> None:
     for sweep in range(2 * lv.mesh.dim):
         e = T.edges(lv.cur)
         mask = _hierarchy_jit.thin_edge_mask(e, lv.cur.points, lv.pp, lv.hdir, done, 0.7)
+        mask &= _thawed_edges(lv, e)
         c = sheets.sheet_candidates(lv.cur, active=None, metric=lv.at(lv.a.coarse_metric),
                                     max_length=SHEET_MAX_LENGTH, seed=lv.opts.seed + sweep,
-                                    protect=sheets.sheet_protect(lv.cur), edge_mask=mask)
+                                    protect=_sheet_protect(lv), edge_mask=mask)
         c = _drop_lone_hex_edges(lv.cur, c)
-        res, _ = lv.collapse(c, f"sheets{sweep}", sheets.sheet_protect(lv.cur), min_quality=min_quality)
+        res, _ = lv.collapse(c, f"sheets{sweep}", _sheet_protect(lv), min_quality=min_quality)
         if res is None or not np.asarray(res.accepted).any():
             break
+
+
+def _thawed_edges(lv: _Level, e: np.ndarray) -> np.ndarray:
+    """(E,) bool: edges ``e`` (E, 2) of the current mesh with no frozen end, so
+    that a sheet through a frozen region falls into pieces on either side."""
+    fz = lv.at(lv.frozen)
+    return ~(fz[e[:, 0]] | fz[e[:, 1]])
 
 
 def _aligned_pieces(lv: _Level, done_layer: np.ndarray) -> None:
@@ -408,13 +464,14 @@ def _aligned_pieces(lv: _Level, done_layer: np.ndarray) -> None:
         if not an.any():
             break
         mask = _hierarchy_jit.aligned_edge_mask(e, lv.cur.points, lv.pp, lv.hdir, an, metric, SHEET_MAX_LENGTH, 0.8)
+        mask &= _thawed_edges(lv, e)
         if not mask.any():
             break
         c = sheets.sheet_candidates(lv.cur, active=None, metric=lv.at(lv.a.coarse_metric),
-                                    seed=lv.opts.seed + 11 + sweep, protect=sheets.sheet_protect(lv.cur),
+                                    seed=lv.opts.seed + 11 + sweep, protect=_sheet_protect(lv),
                                     edge_mask=mask)
         c = _drop_lone_hex_edges(lv.cur, c)
-        res, _ = lv.collapse(c, f"aligned_pieces{sweep}", sheets.sheet_protect(lv.cur), min_quality=FLAT_QUALITY)
+        res, _ = lv.collapse(c, f"aligned_pieces{sweep}", _sheet_protect(lv), min_quality=FLAT_QUALITY)
         if res is None or not np.asarray(res.accepted).any():
             break
 
@@ -566,6 +623,100 @@ def _is_boundary_edge(a, b, be, n):
     """(m,) bool: (a[i], b[i]) is one of the edges ``be`` (Eb, 2, sorted)."""
     k = np.minimum(a, b) * n + np.maximum(a, b)
     return np.isin(k, be[:, 0] * n + be[:, 1])
+
+
+def _within_lost_volume(mesh, c, budget: float):
+    """The candidates ``c`` whose groups, taken cheapest first, change the
+    domain's area (3D: volume) by at most ``budget``.
+
+    A candidate moving a boundary point p to q costs the exact change of the
+    enclosed measure, ``|(q - p) . g_p|`` (:func:`_measure_gradient`);
+    interior points cost nothing, and groups that cost nothing are all kept,
+    as are all candidates while their costs sum to under half the budget.
+    Otherwise, of two paying points of different groups next to each other
+    on the boundary only the cheaper stays (the other's group goes): a cost
+    is exact only while the point's boundary neighbours stay, and the
+    collapse's later rounds would otherwise move both.
+    """
+    if len(c) == 0:
+        return c
+    on = T.boundary_points(mesh)[c.remove]
+    if not on.any():
+        return c
+    g = _measure_gradient(mesh)
+    P = mesh.points[:, :g.shape[1]]
+    each = np.abs(np.einsum("ij,ij->i", P[c.keep] - P[c.remove], g[c.remove]))
+    each[~on] = 0.0
+    budget = max(budget, 0.0)
+    if each.sum() <= 0.5 * budget:
+        return c  # chains of moves cost at most about twice their sum
+    ng = int(c.group.max()) + 1
+    cost = np.bincount(c.group, weights=each, minlength=ng)
+    lost = np.zeros(mesh.n_points)
+    np.maximum.at(lost, c.remove, each)
+    paid = lost > 1e-12 * abs(G.total_measure(mesh))  # flat boundary: rounding only
+    rank = np.empty(mesh.n_points, np.int64)
+    rank[np.lexsort((np.arange(mesh.n_points), lost))] = np.arange(mesh.n_points)
+    grp = np.full(mesh.n_points, -1, np.int64)
+    grp[c.remove] = c.group
+    e = _boundary_edges(mesh)
+    both = paid[e[:, 0]] & paid[e[:, 1]] & (grp[e[:, 0]] != grp[e[:, 1]])
+    u, v = e[both, 0], e[both, 1]
+    loser = np.zeros(mesh.n_points, bool)
+    loser[np.where(rank[u] > rank[v], u, v)] = True
+    drop = np.zeros(ng, bool)
+    drop[c.group[loser[c.remove]]] = True
+    left = np.flatnonzero((cost > 0) & ~drop)
+    order = left[np.lexsort((left, cost[left]))]
+    drop[order[np.cumsum(cost[order]) > budget]] = True
+    if not drop.any():
+        return c
+    sel = np.flatnonzero(~drop[c.group])
+    return type(c)(c.remove[sel], c.keep[sel], c.group[sel], c.priority[sel], c.kind[sel])
+
+
+def _measure_gradient(mesh) -> np.ndarray:
+    """(N, d) float64 g: the derivative of the domain's area (3D: volume) in
+    each boundary point, so that moving boundary point p alone to q changes
+    it by ``(q - p) . g_p`` (exact in 2D and on triangle faces, where the
+    measure is linear in one vertex; to first order on quad faces).
+
+    2D: half the turned chord from p's previous to its next boundary point.
+    3D: the derivative of the face fluxes of ``geometry.signed_measure``,
+    ``sum_i m . (f_i x f_i+1) / 6`` with ``m`` the face centroid of k nodes:
+    ``(S / k + (f_j+1 - f_j-1) x m) / 6`` for node j, ``S = sum_i f_i x f_i+1``.
+    0 for interior points.
+    """
+    d = mesh.dim
+    P = mesh.points[:, :d]
+    P = P - 0.5 * (P.min(axis=0) + P.max(axis=0))  # the sum is translation-free; this keeps rounding low
+    g = np.zeros((mesh.n_points, d))
+    for k, f in T.boundary_faces(mesh).items():
+        if not len(f):
+            continue
+        if d == 2:
+            w = P[f[:, 1]] - P[f[:, 0]]
+            t = 0.5 * np.c_[w[:, 1], -w[:, 0]]
+            np.add.at(g, f[:, 0], t)
+            np.add.at(g, f[:, 1], t)
+            continue
+        x = P[f]  # (F, k, 3)
+        m = x.mean(axis=1)
+        S = np.cross(x, np.roll(x, -1, axis=1)).sum(axis=1)
+        for j in range(k):
+            t = (S / k + np.cross(x[:, (j + 1) % k] - x[:, j - 1], m)) / 6.0
+            np.add.at(g, f[:, j], t)
+    return g
+
+
+def _boundary_edges(mesh) -> np.ndarray:
+    """(E_b, 2) int64 edges of the boundary: the boundary faces themselves in
+    2D, the edges of the boundary faces in 3D."""
+    faces = T.boundary_faces(mesh)
+    if mesh.dim == 2:
+        return faces.get(2, np.zeros((0, 2), np.int64))
+    e = [np.stack([f, np.roll(f, -1, axis=1)], axis=-1).reshape(-1, 2) for f in faces.values() if len(f)]
+    return np.concatenate(e) if e else np.zeros((0, 2), np.int64)
 
 
 def _cap(c, n_points, min_points):
