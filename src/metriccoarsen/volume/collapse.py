@@ -92,6 +92,7 @@ from ..model import geometry as G
 from ..model import topology as T
 from ..model.errors import ParameterError
 from ..model.mesh import CellBlock, HybridMesh
+from .orthogonality import NONORTH_LIMIT, worst_face_angle
 from .transitions import ILLEGAL, STANDARD, TYPE_CODE, VANISH, transition_table
 
 __all__ = ["collapse", "CollapseResult", "Reason"]
@@ -111,6 +112,7 @@ class Reason(enum.IntEnum):
     BOUNDARY = 8
     NOT_AN_EDGE = 9
     BAD_GROUP = 10  #: a point removed twice, or removed and kept, within one group
+    NON_ORTHOGONAL = 11  #: a new face more non-orthogonal than max(70 deg, the worst it replaces)
 
 
 @dataclass(frozen=True, eq=False)
@@ -657,6 +659,7 @@ def collapse(
     max_rounds: int = 8,
     check_boundary: bool = True,
     zone_rule: bool = True,
+    orthogonality: bool = True,
 ) -> CollapseResult:
     """Apply candidate edge collapses ``remove[i] -> keep[i]`` in legal independent batches.
 
@@ -681,6 +684,10 @@ def collapse(
         boundary point must move along a boundary edge) and the zone rule; the
         face-level boundary-topology checks always run.
     zone_rule : bool; the zone rule described in the module docstring.
+    orthogonality : bool; the finite-volume face check
+        (:mod:`metriccoarsen.volume.orthogonality`): a face of a new cell may
+        not be more non-orthogonal than ``max(70 deg, the worst face of the
+        cells it replaces)``. Volume meshes only.
 
     Returns
     -------
@@ -694,6 +701,7 @@ def collapse(
         mesh, remove, keep, group, priority, protect, min_quality, orientation, max_rounds
     )
     run = _start(mesh, remove, keep, gid, pri, mq, orient)
+    run.orthogonality = bool(orthogonality) and not run.surface
     _reject_static(run, prot)
     run.rules = _BoundaryRules(mesh, run.st)
     rounds = 0
@@ -852,6 +860,7 @@ class _Run:
     dec: _Decisions
     remap: np.ndarray
     rules: _BoundaryRules | None = None
+    orthogonality: bool = False
 
 
 def _start(mesh, remove, keep, gid, pri, mq, orient) -> _Run:
@@ -1429,6 +1438,9 @@ def _check(run: _Run, rec: _Batch, sub: np.ndarray):
     _check_topology(run, rec, ch, vd)
     # 4. geometry, on the cells of groups that passed so far
     _check_geometry(run, ch, vd)
+    # 5. finite-volume non-orthogonality of their faces
+    if run.orthogonality:
+        _check_orthogonality(run, ch, vd)
     return vd.final, vd.defer
 
 
@@ -1689,6 +1701,36 @@ def _check_geometry(run: _Run, ch: _Checked, vd: _Verdicts) -> None:
         inv[loc], low[loc] = _geometry_of_type(run, _TYPES[int(tc)], ca[loc], ch.old_conn, chk[loc], ot[loc], sgn)
     vd.fail(ch.Aown[chk][inv], Reason.INVERTED)
     vd.fail(ch.Aown[chk][low & ~inv], Reason.LOW_QUALITY)
+
+
+def _check_orthogonality(run: _Run, ch: _Checked, vd: _Verdicts) -> None:
+    """Step 5 of :func:`_check`: finite-volume non-orthogonality, the angle
+    between an interior face's normal and the line joining the centroids of
+    its two cells. A group fails when a face of one of its new cells makes an
+    angle above ``max(NONORTH_LIMIT, the largest angle of the faces of its old
+    cells)``; the neighbours are the live cells sharing a point with them
+    (unchanged by the batch, so the same before and after)."""
+    open_g = (vd.final < 0) & ~vd.defer
+    rows = np.flatnonzero(open_g[ch.Aown])
+    if not len(rows):
+        return
+    st = run.st
+    alive_new = rows[ch.newA_ok[rows]]
+    rest = _rest(st, ch.old_conn[rows], ch.Acells[rows], run.indptr, run.indices)
+    nr = len(rest)
+    # after: the new cells of the groups, and the neighbours
+    conn_a = np.concatenate([st.conn[ch.Acells[alive_new]], st.conn[rest]])
+    type_a = np.concatenate([st.ctype[ch.Acells[alive_new]], st.ctype[rest]])
+    own_a = np.concatenate([ch.Aown[alive_new], np.full(nr, -1, np.int64)])
+    # before: their old cells, and the same neighbours
+    conn_b = np.concatenate([ch.old_conn[rows], st.conn[rest]])
+    type_b = np.concatenate([ch.old_type[rows], st.ctype[rest]])
+    own_b = np.concatenate([ch.Aown[rows], np.full(nr, -1, np.int64)])
+    nG = len(vd.final)
+    worst_b = worst_face_angle(run.points, conn_b, type_b, own_b, nG)
+    worst_a = worst_face_angle(run.points, conn_a, type_a, own_a, nG)
+    bad = open_g & (worst_a > np.maximum(NONORTH_LIMIT, worst_b) + 1e-9)
+    vd.fail(np.flatnonzero(bad), Reason.NON_ORTHOGONAL)
 
 
 def _geometry_of_type(run: _Run, t: str, cells, old_conn, old_rows, ot, sgn: float):

@@ -252,7 +252,7 @@ class _Level:
         """A per-point array of the input at the current points (``x[pp]``)."""
         return x[self.pp]
 
-    def collapse(self, cands, name: str, protect: np.ndarray, *, min_quality: float):
+    def collapse(self, cands, name: str, protect: np.ndarray, *, min_quality: float, orthogonality: bool = True):
         """Collapse ``cands`` on the current mesh and carry the maps through.
 
         With ``target_ratio`` the candidates are first capped (whole groups,
@@ -273,7 +273,8 @@ class _Level:
             self.stages[name] = 0
             return None, cands
         res = collapse(self.cur, cands.remove, cands.keep, group=cands.group, priority=cands.priority,
-                       protect=protect, min_quality=min_quality, orientation=self.orientation)
+                       protect=protect, min_quality=min_quality, orientation=self.orientation,
+                       orthogonality=orthogonality)
         self.stages[name] = int(np.asarray(res.accepted).sum())
         self.f2c, self.pp = _compose(self.f2c, self.pp, res.fine_to_coarse, res.point_parent)
         self.cur = res.mesh
@@ -382,13 +383,17 @@ def _layer_chords(lv: _Level) -> None:
     structured part they leave is taken by the sheet stage. Inside a boundary
     layer cells are thin by design: a chord is held to validity (no inverted
     cell, conforming, boundary kept), not to the Euclidean quality floor,
-    which every stretched cell fails.
+    which every stretched cell fails, nor to the face non-orthogonality
+    check (neither are sheets and aligned pieces): a ring or sheet merges
+    whole or not at all, and one face where the rings of a blunt trailing
+    edge bend would hold back the whole layer; the single collapses of
+    stages 4 and 5 are held to it.
     """
     if not (lv.layer > 0).any():
         return
     c = selection.chord_candidates(lv.cur, lv.at(lv.layer), lv.at(lv.hdir), anisotropic=lv.at(lv.aniso))
     c = selection.prune_candidates(lv.cur, c, orientation=lv.orientation, min_quality=0.0)
-    lv.collapse(c, "chords", lv.at(lv.protect), min_quality=FLAT_QUALITY)
+    lv.collapse(c, "chords", lv.at(lv.protect), min_quality=FLAT_QUALITY, orthogonality=False)
 
 
 def _done_layers(lv: _Level) -> np.ndarray:
@@ -434,7 +439,7 @@ def _sheets(lv: _Level, done_layer: np.ndarray) -> None:
                                     max_length=SHEET_MAX_LENGTH, seed=lv.opts.seed + sweep,
                                     protect=_sheet_protect(lv), edge_mask=mask)
         c = _drop_lone_hex_edges(lv.cur, c)
-        res, _ = lv.collapse(c, f"sheets{sweep}", _sheet_protect(lv), min_quality=min_quality)
+        res, _ = lv.collapse(c, f"sheets{sweep}", _sheet_protect(lv), min_quality=min_quality, orthogonality=False)
         if res is None or not np.asarray(res.accepted).any():
             break
 
@@ -471,7 +476,8 @@ def _aligned_pieces(lv: _Level, done_layer: np.ndarray) -> None:
                                     seed=lv.opts.seed + 11 + sweep, protect=_sheet_protect(lv),
                                     edge_mask=mask)
         c = _drop_lone_hex_edges(lv.cur, c)
-        res, _ = lv.collapse(c, f"aligned_pieces{sweep}", _sheet_protect(lv), min_quality=FLAT_QUALITY)
+        res, _ = lv.collapse(c, f"aligned_pieces{sweep}", _sheet_protect(lv), min_quality=FLAT_QUALITY,
+                             orthogonality=False)
         if res is None or not np.asarray(res.accepted).any():
             break
 

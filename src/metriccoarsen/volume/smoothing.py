@@ -6,10 +6,10 @@ they are (so the wall and the layer heights are untouched). Each pass moves a
 point part-way to the average of its edge neighbours, weighted by the inverse
 of the edge's length in the point metric (a metric-weighted Laplacian: short
 metric edges pull harder), then undoes the move of every point of a cell that
-the pass inverted or whose scaled Jacobian it took below
-``min(min_quality, the cell's value before the pass)`` (repeated until no
-cell is), the rule edge collapses obey: a smoothing move never makes a cell
-worse than both the floor and its old self.
+the pass inverted, whose scaled Jacobian it took below
+``min(min_quality, the cell's value before the pass)``, or one of whose faces
+it made more non-orthogonal than ``max(70 deg, the cell's worst face before)``
+(repeated until no cell is): the rules edge collapses obey.
 """
 
 from __future__ import annotations
@@ -18,6 +18,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from . import _smoothing_jit
+from .orthogonality import NONORTH_LIMIT, worst_face_angle
+from ..model import cells as C
 from ..model import geometry as G
 from ..model import topology as T
 
@@ -59,6 +61,7 @@ def smooth(mesh, *, free: np.ndarray, passes: int = 1, relax: float = 0.5, metri
     W = _weight_matrix(e, w, n)
     wsum = np.asarray(W.sum(axis=1)).ravel()
     moved_any = np.zeros(n, bool)
+    cells = _Cells(mesh)
     for _ in range(passes):
         avg = (W @ pts) / np.maximum(wsum, 1e-300)[:, None]
         new = pts.copy()
@@ -67,9 +70,13 @@ def smooth(mesh, *, free: np.ndarray, passes: int = 1, relax: float = 0.5, metri
         for _ in range(10):
             bad_pts = _points_of_worsened_cells(mesh, pts, new, moving, orientation, min_quality)
             if not bad_pts.any():
+                bad_pts = cells.points_of_skewed_faces(pts, new, moving)
+            if not bad_pts.any():
                 break
             new[bad_pts] = pts[bad_pts]
             moving &= ~bad_pts
+        else:  # undoing moves kept uncovering others: the pass moves nothing
+            new, moving = pts.copy(), np.zeros_like(moving)
         moved_any |= moving
         pts = new
     return mesh.replace(points=pts), moved_any
@@ -109,3 +116,45 @@ def _points_of_worsened_cells(mesh, old, new, moving, orientation, min_quality):
         if worse.any():
             bad[conn[worse].ravel()] = True
     return bad & moving
+
+
+class _Cells:
+    """All cells of a mesh in one padded table, for the face checks: conn
+    (n, 8) int64 (padded with N), type codes (n,) (``cells.TYPE_ORDER``) and
+    the point -> cell incidence."""
+
+    def __init__(self, mesh):
+        n = mesh.n_points
+        blocks = [b for b in mesh.cells if len(b)]
+        self.n = n
+        self.conn = np.full((sum(len(b) for b in blocks), 8), n, np.int64)
+        self.code = np.empty(len(self.conn), np.int64)
+        o = 0
+        for b in blocks:
+            self.conn[o:o + len(b), :b.data.shape[1]] = b.data
+            self.code[o:o + len(b)] = C.TYPE_ORDER.index(b.type)
+            o += len(b)
+        self.pc = T.point_cells(mesh)
+
+    def _cells_of(self, pts_mask):
+        """Sorted ids of the cells with a point of ``pts_mask`` (N,) bool."""
+        rows = np.flatnonzero(pts_mask)
+        return np.unique(self.pc[rows].indices).astype(np.int64)
+
+    def points_of_skewed_faces(self, old, new, moving):
+        """(N,) bool: moving points of a cell one of whose faces ``new`` makes
+        more non-orthogonal than ``max(NONORTH_LIMIT, its worst face under old)``."""
+        A = self._cells_of(moving)
+        if not len(A):
+            return np.zeros(self.n, bool)
+        near = np.zeros(self.n + 1, bool)
+        near[self.conn[A].ravel()] = True
+        R = self._cells_of(near[:self.n])
+        owner = np.full(len(R), -1, np.int64)
+        owner[np.searchsorted(R, A)] = np.arange(len(A))
+        conn, code = self.conn[R], self.code[R]
+        before = worst_face_angle(old, conn, code, owner, len(A))
+        after = worst_face_angle(new, conn, code, owner, len(A))
+        bad = np.zeros(self.n + 1, bool)
+        bad[self.conn[A[after > np.maximum(NONORTH_LIMIT, before) + 1e-9]].ravel()] = True
+        return bad[:self.n] & moving

@@ -1,0 +1,73 @@
+"""volume.orthogonality: finite-volume face non-orthogonality, and the
+collapses and smoothing moves held to it."""
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+import metriccoarsen as mc
+from builders import hex_grid, orient, quad_lattice
+from conftest import shared_mesh
+from metriccoarsen.compare import checkmesh
+from metriccoarsen.model import cells as C
+from metriccoarsen.multigrid.grids import _with_boundary
+from metriccoarsen.volume.orthogonality import NONORTH_LIMIT, worst_face_angle
+
+
+def _table(mesh):
+    """(conn (n, 8), codes (n,)) of all cells."""
+    n = mesh.n_points
+    conn = np.full((mesh.n_cells, 8), n, np.int64)
+    code = np.empty(mesh.n_cells, np.int64)
+    o = 0
+    for b in mesh.cells:
+        conn[o:o + len(b), :b.data.shape[1]] = b.data
+        code[o:o + len(b)] = C.TYPE_ORDER.index(b.type)
+        o += len(b)
+    return conn, code
+
+
+def per_cell_worst(mesh):
+    conn, code = _table(mesh)
+    return worst_face_angle(mesh.points, conn, code, np.arange(mesh.n_cells), mesh.n_cells)
+
+
+def test_closed_form_angles():
+    # a Cartesian grid is orthogonal
+    assert per_cell_worst(hex_grid(3, 2, 2)).max() == 0.0
+    # 4 x 3 squares, triangles right of x = 2 (diagonal (0, 2)): two triangles of
+    # neighbouring squares have centroids (2/3, 1/3) and (4/3, 2/3) across x = 1
+    pts, _, q = quad_lattice(np.arange(5.0), np.arange(4.0))
+    xc = pts[q].mean(axis=1)[:, 0]
+    t = q[xc > 2]
+    tris = np.concatenate([t[:, [0, 1, 2]], t[:, [0, 2, 3]]])
+    m = _with_boundary(pts, [("triangle", orient(pts, "triangle", tris)), ("quad", q[xc < 2])])
+    w = per_cell_worst(m)
+    assert w.max() == pytest.approx(math.degrees(math.atan(0.5)), abs=1e-12)
+    # a group's worst covers only faces with one of its cells
+    conn, code = _table(m)
+    owner = np.full(m.n_cells, -1)
+    quads = np.flatnonzero(code == C.TYPE_ORDER.index("quad"))
+    owner[quads[(m.points[conn[quads, 0]][:, 0] == 0)]] = 0  # the left column of quads
+    assert worst_face_angle(m.points, conn, code, owner, 1)[0] == 0.0
+    if checkmesh.available():
+        assert checkmesh.check_mesh(m)["nonortho_max"] == pytest.approx(w.max(), abs=1e-3)
+
+
+@pytest.mark.shared
+def test_isotropic_tet_levels_have_no_severe_face():
+    # without the check the first level of brick_tets had 86 severely
+    # non-orthogonal faces (checkMesh), the fine mesh none
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fine = mc.read(shared_mesh("su2_testcases/brick_tets__mesh_brick_tets_ffd.su2"))
+        res = mc.coarsen(fine, levels=1)
+    assert per_cell_worst(fine).max() < NONORTH_LIMIT
+    lv = res.meshes[0]
+    assert per_cell_worst(lv).max() <= NONORTH_LIMIT + 1e-9
+    assert fine.n_cells / lv.n_cells >= 2.5
+    if checkmesh.available():
+        r = checkmesh.check_mesh(lv)
+        assert r["severe"] == 0 and r["failed"] == 0
