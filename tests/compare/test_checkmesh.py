@@ -115,3 +115,65 @@ def test_shared_3d_levels_pass_every_check(rel, tmp_path):
         # a tensor block coarsens into a tensor block: hexahedra only, orthogonal
         assert all({b.type for b in m.cells} == {"hexahedron"} for m in meshes)
         assert [f["nonortho_max"] for f in figs] == [0.0] * len(meshes)
+
+
+def _accepted(fine, level):
+    """The CFD-levels issue's acceptance of one level against its fine mesh
+    (checkMesh figures and the VTK scaled Jacobian): the list of what fails."""
+    bad = []
+    # checks failed other than the aspect-ratio one (thin layers by design)
+    f0 = fine["failed"] - (fine["high_aspect"] > 0)
+    f1 = level["failed"] - (level["high_aspect"] > 0)
+    if f1 > f0:
+        bad.append(f"failed checks {f0} -> {f1}")
+    if level["severe"] > fine["severe"]:
+        bad.append(f"severe faces {fine['severe']} -> {level['severe']}")
+    if level["nonortho_max"] > max(fine["nonortho_max"] + 10, 65):
+        bad.append(f"non-orthogonality {fine['nonortho_max']} -> {level['nonortho_max']}")
+    if level["skew_max"] > max(2 * fine["skew_max"], 4):
+        bad.append(f"skewness {fine['skew_max']} -> {level['skew_max']}")
+    if level["sj"] < min(0.1, 0.5 * fine["sj"]):
+        bad.append(f"scaled Jacobian {fine['sj']:.3g} -> {level['sj']:.3g}")
+    return bad
+
+
+def _short(reason):
+    return pytest.mark.xfail(strict=True, reason=reason)
+
+
+LEVEL_CASES = [
+    pytest.param("su2_testcases/naca0012__mesh_NACA0012_lam_hybrid_v1.su2",
+                 marks=_short("scaled Jacobian 0.429 -> 0.0725 on level 2 (bound 0.1; the collapse floor is 0.05)")),
+    pytest.param("su2_testcases/rae2822__mesh_RAE2822_turb.su2",
+                 marks=_short("chord rings through the blunt trailing edge: 32 / 20 faces > 70 deg (fine 0)")),
+    pytest.param("su2_testcases/naca0012__n0012_113-33.su2",
+                 marks=_short("pure-quad C-grid turned partly into triangles: 654 / 313 faces > 70 deg (fine 166)")),
+    pytest.param("su2_testcases/incomp_rans__mesh_NACA0012_turb_449x129.su2",
+                 marks=_short("pure-quad C-grid turned partly into triangles: 2475 / 888 faces > 70 deg (fine 170)")),
+    pytest.param("su2_testcases/cavity__mesh_cavity_stretch.su2",
+                 marks=_short("pure-quad cavity gets triangles: non-orthogonality 0 -> 45 / 68 deg")),
+    pytest.param("su2_testcases/MixElemsKnowles__mesh.su2",
+                 marks=_short("non-orthogonality 26.6 -> 64.7 / 67.1 deg (bound 65)")),
+    "su2_testcases/sphere__slice_2syms.su2",
+    "su2_testcases/brick_hex__mesh_brick_hex_ffd.su2",
+    pytest.param("su2_testcases/brick_tets__mesh_brick_tets_ffd.su2",
+                 marks=_short("non-orthogonality 54.7 -> 70.0 / 70.7 deg (bound 65), 1 face > 70 deg on level 2")),
+    "openfoam13/mesh-test-2.4.1-small.msh",
+    "foamextend4/rotateSphere.msh",
+]
+
+
+@needs_openfoam
+@pytest.mark.parametrize("rel", LEVEL_CASES)
+def test_levels_pass_the_finite_volume_acceptance(rel, tmp_path):
+    from helpers import vtk_min_scaled_jacobian
+
+    pytest.importorskip("vtk")
+    meshes = _levels(shared_mesh(rel))
+    figs = []
+    for m in meshes:
+        f = checkmesh.check_mesh(m, tmp_path)
+        f["sj"] = vtk_min_scaled_jacobian(m)
+        figs.append(f)
+    bad = {lv: _accepted(figs[0], figs[lv]) for lv in (1, 2)}
+    assert bad == {1: [], 2: []}

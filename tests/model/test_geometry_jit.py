@@ -97,6 +97,16 @@ def test_corner_dets(cell_type, make):
 
 
 @pytest.mark.parametrize("cell_type,make", CASES)
+def test_inverted_mask_takes_the_quality_pass_flag(cell_type, make):
+    points, conn = make(cell_type)
+    assert len(conn) >= G.KERNEL_MIN_CELLS  # the compiled path
+    for o in (1.0, -1.0):
+        ref = G._cells_quality_np(points, cell_type, conn, o)[0]
+        assert ref.any()
+        assert np.array_equal(G.inverted_mask(points, cell_type, conn, o), ref)
+
+
+@pytest.mark.parametrize("cell_type,make", CASES)
 def test_signed_measure(cell_type, make):
     points, conn = make(cell_type)
     ref = G._signed_measure_np(points, cell_type, conn)

@@ -71,3 +71,19 @@ def test_isotropic_tet_levels_have_no_severe_face():
     if checkmesh.available():
         r = checkmesh.check_mesh(lv)
         assert r["severe"] == 0 and r["failed"] == 0
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_kernel_matches_the_numpy_form(dim):
+    from builders import hybrid_3d, tri_quad_grid
+    from reference.orthogonality import worst_face_angle as reference
+
+    m = tri_quad_grid(12) if dim == 2 else hybrid_3d(6)
+    rng = np.random.default_rng(4)
+    pts = m.points + rng.uniform(-0.2, 0.2, m.points.shape) / 12
+    conn, code = _table(m)
+    owner = rng.integers(-1, 40, m.n_cells)
+    got = worst_face_angle(pts, conn, code, owner, 40)
+    want = reference(pts, conn, code, owner, 40)
+    assert got.max() > 10
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)

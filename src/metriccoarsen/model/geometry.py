@@ -248,7 +248,11 @@ def mesh_orientation(mesh) -> float:
 
 def inverted_mask(points: np.ndarray, cell_type: str, conn: np.ndarray, orientation: float = 1.0) -> np.ndarray:
     """(n,) bool: cells with a non-positive corner Jacobian (times ``orientation``),
-    or, for 3D cells, any non-positive sub-tet."""
+    or, for 3D cells, any non-positive sub-tet. Large planar 2D and 3D blocks
+    take the flag of the compiled quality pass (``_geometry_jit.block_quality``)."""
+    r = _compiled("block_quality", points, cell_type, conn, orientation, _quality_scale(cell_type))
+    if r is not None:
+        return r[0]
     d = corner_dets(points, cell_type, conn) * orientation
     bad = (d <= 0).any(axis=1)
     if C.CELL_DIM[cell_type] == 3 and cell_type != "tetra":

@@ -1727,9 +1727,14 @@ def _check_orthogonality(run: _Run, ch: _Checked, vd: _Verdicts) -> None:
     type_b = np.concatenate([ch.old_type[rows], st.ctype[rest]])
     own_b = np.concatenate([ch.Aown[rows], np.full(nr, -1, np.int64)])
     nG = len(vd.final)
-    worst_b = worst_face_angle(run.points, conn_b, type_b, own_b, nG)
     worst_a = worst_face_angle(run.points, conn_a, type_a, own_a, nG)
-    bad = open_g & (worst_a > np.maximum(NONORTH_LIMIT, worst_b) + 1e-9)
+    over = open_g & (worst_a > NONORTH_LIMIT)
+    if not over.any():
+        return
+    # the old faces matter only for the groups over the limit
+    own_b = np.where(over[np.maximum(own_b, 0)] | (own_b < 0), own_b, -1)
+    worst_b = worst_face_angle(run.points, conn_b, type_b, own_b, nG)
+    bad = over & (worst_a > worst_b + 1e-9)
     vd.fail(np.flatnonzero(bad), Reason.NON_ORTHOGONAL)
 
 

@@ -180,7 +180,8 @@ def coarsen(mesh, *, levels: int = 1, cf: float = 2.0, beta: float | None = None
         warnings.warn(f"{flipped} mirrored cells of the input were re-oriented before coarsening", stacklevel=2)
     # folded cells (no node order makes them valid) stay as they are, frozen
     # with their neighbours (frozen_points); the rest of the mesh is coarsened
-    folded = sum(int(G.inverted_mask(mesh.points, b.type, b.data, orientation).sum()) for b in mesh.cells if len(b))
+    folded = (sum(int(G.inverted_mask(mesh.points, b.type, b.data, orientation).sum()) for b in mesh.cells if len(b))
+              if flipped else int(input_info["inverted_cells"]))
     if folded:
         warnings.warn(f"{folded} folded (inverted or degenerate) input cells are kept as they are, frozen with "
                       "their neighbours; the rest of the mesh is coarsened around them", stacklevel=2)
@@ -190,6 +191,7 @@ def coarsen(mesh, *, levels: int = 1, cf: float = 2.0, beta: float | None = None
     for lev in range(opts.levels):
         t0 = time.perf_counter()
         coarse, f2c, pp, rep, analysis = coarsen_level(cur, opts, orientation=orientation, analysis=analysis,
+                                                       folded=folded > 0,
                                                        classes_only=lev == opts.levels - 1)
         removed = cur.n_points - coarse.n_points
         rep["time_s"] = round(time.perf_counter() - t0, 4)
@@ -267,8 +269,7 @@ class _Level:
         """
         if self.opts.target_ratio is not None:
             cands = _cap(cands, self.cur.n_points, self.min_points)
-        cands = _within_lost_volume(self.cur, cands, self.opts.max_lost_volume * self.measure
-                                    - abs(self.measure - abs(G.total_measure(self.cur))))
+        cands = _within_lost_volume(self.cur, cands, self.opts.max_lost_volume, self.measure)
         if len(cands) == 0:
             self.stages[name] = 0
             return None, cands
@@ -286,7 +287,8 @@ def _compose(f2c_a, pp_a, f2c_b, pp_b):
     return f2c_b[f2c_a], pp_a[pp_b]
 
 
-def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=None, classes_only: bool = False):
+def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=None, classes_only: bool = False,
+                  folded: bool = True):
     """One level of the hierarchy (the stages of the module docstring).
 
     Parameters
@@ -296,6 +298,8 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
     orientation : +1 / -1, the sign of the input's cells (1 in 3D).
     analysis : the :class:`metriccoarsen.volume.analysis.Analysis` of
         ``mesh`` when known (the previous level's), else computed.
+    folded : whether the mesh may hold folded cells (False: none is looked
+        for; collapses never make one, so no level of an input without them has any).
     classes_only : the last level (no next level): only the coarse mesh's
         anisotropy classes are computed for the report
         (:func:`metriccoarsen.volume.analysis.point_classes`, the same values).
@@ -309,7 +313,7 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
     analysis : the coarse mesh's Analysis (the next level's input), or None
         with ``classes_only``.
     """
-    lv = _start_level(mesh, opts, orientation, analysis)
+    lv = _start_level(mesh, opts, orientation, analysis, folded)
     if not opts.isotropic:
         _layer_chords(lv)
     done_layer = _done_layers(lv)
@@ -324,7 +328,7 @@ def coarsen_level(mesh, opts: CoarsenOptions, *, orientation: float, analysis=No
     return lv.cur, lv.f2c, lv.pp, report, coarse_analysis
 
 
-def _start_level(mesh, opts, orientation, analysis) -> _Level:
+def _start_level(mesh, opts, orientation, analysis, folded: bool = True) -> _Level:
     """1. The input's analysis (given or computed), its structured layers (none
     with ``isotropic``, which also drops the anisotropy) and corner points."""
     a = analysis if analysis is not None else analyse(
@@ -337,7 +341,7 @@ def _start_level(mesh, opts, orientation, analysis) -> _Level:
         layer[:] = -1
     else:
         layer = selection.structured_layers(mesh, layer, wake=np.asarray(a.wake_layer, bool))
-    frozen = frozen_points(mesh, orientation)
+    frozen = frozen_points(mesh, orientation) if folded else np.zeros(n0, bool)
     protect = selection.corner_points(mesh, turning_angle=opts.turning_angle, feature_angle=opts.feature_angle)
     protect |= frozen
     hdir = np.ascontiguousarray(a.directions[:, :, 0], dtype=np.float64)  # column 0: ascending sizes
@@ -631,9 +635,11 @@ def _is_boundary_edge(a, b, be, n):
     return np.isin(k, be[:, 0] * n + be[:, 1])
 
 
-def _within_lost_volume(mesh, c, budget: float):
+def _within_lost_volume(mesh, c, max_lost: float, measure0: float):
     """The candidates ``c`` whose groups, taken cheapest first, change the
-    domain's area (3D: volume) by at most ``budget``.
+    domain's area (3D: volume) by at most what is left of the level's budget,
+    ``max_lost * measure0`` less the change so far from the level's input
+    measure ``measure0``.
 
     A candidate moving a boundary point p to q costs the exact change of the
     enclosed measure, ``|(q - p) . g_p|`` (:func:`_measure_gradient`);
@@ -653,7 +659,7 @@ def _within_lost_volume(mesh, c, budget: float):
     P = mesh.points[:, :g.shape[1]]
     each = np.abs(np.einsum("ij,ij->i", P[c.keep] - P[c.remove], g[c.remove]))
     each[~on] = 0.0
-    budget = max(budget, 0.0)
+    budget = max(max_lost * measure0 - abs(measure0 - abs(G.total_measure(mesh))), 0.0)
     if each.sum() <= 0.5 * budget:
         return c  # chains of moves cost at most about twice their sum
     ng = int(c.group.max()) + 1
@@ -703,16 +709,21 @@ def _measure_gradient(mesh) -> np.ndarray:
         if d == 2:
             w = P[f[:, 1]] - P[f[:, 0]]
             t = 0.5 * np.c_[w[:, 1], -w[:, 0]]
-            np.add.at(g, f[:, 0], t)
-            np.add.at(g, f[:, 1], t)
+            _add_rows(g, f[:, 0], t)
+            _add_rows(g, f[:, 1], t)
             continue
         x = P[f]  # (F, k, 3)
         m = x.mean(axis=1)
         S = np.cross(x, np.roll(x, -1, axis=1)).sum(axis=1)
         for j in range(k):
-            t = (S / k + np.cross(x[:, (j + 1) % k] - x[:, j - 1], m)) / 6.0
-            np.add.at(g, f[:, j], t)
+            _add_rows(g, f[:, j], (S / k + np.cross(x[:, (j + 1) % k] - x[:, j - 1], m)) / 6.0)
     return g
+
+
+def _add_rows(g, idx, t):
+    """g[idx] += t with repeated indices summed (g (N, d), idx (m,), t (m, d))."""
+    for x in range(g.shape[1]):
+        g[:, x] += np.bincount(idx, weights=t[:, x], minlength=len(g))
 
 
 def _boundary_edges(mesh) -> np.ndarray:

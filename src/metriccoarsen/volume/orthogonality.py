@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import _orthogonality_jit
 from ..model import cells as C
-from ..model import topology as T
 
 #: faces above this non-orthogonality (deg) are severe for finite-volume codes
 NONORTH_LIMIT = 70.0
@@ -33,53 +33,31 @@ def worst_face_angle(points, conn, ctype, owner, n_groups: int) -> np.ndarray:
     of the cells) with a cell of the group; degenerate faces or coincident
     centroids count as 90 deg; 0 for a group without such faces.
     """
-    out = np.zeros(n_groups)
-    N = len(points)
     if not len(conn):
-        return out
-    d = points.shape[1]
-    cen = np.zeros((len(conn), d))
-    keys, cell, nrm = [], [], []
-    for tc in np.unique(ctype):
-        t = C.TYPE_ORDER[int(tc)]
-        loc = np.flatnonzero(ctype == tc)
-        k = C.NUM_NODES[t]
-        c = conn[loc, :k]
-        x = points[c]
-        cen[loc] = x.mean(axis=1)
-        for f in C.FACES[t]:
-            fn = c[:, list(f)]
-            fx = points[fn]
-            if d == 2:
-                w = fx[:, 1] - fx[:, 0]
-                n = np.c_[w[:, 1], -w[:, 0]]
-            elif len(f) == 3:
-                n = np.cross(fx[:, 1] - fx[:, 0], fx[:, 2] - fx[:, 0])
-            else:
-                n = np.cross(fx[:, 2] - fx[:, 0], fx[:, 3] - fx[:, 1])
-            sk = np.full((len(loc), 4), N, np.int64)
-            sk[:, :len(f)] = np.sort(fn, axis=1)
-            keys.append(sk)
-            cell.append(loc)
-            nrm.append(n)
-    keys = np.concatenate(keys)
-    cell = np.concatenate(cell)
-    nrm = np.concatenate(nrm)
-    _, inv, cnt = T.unique_rows(keys)
-    two = np.flatnonzero(cnt[inv] == 2)
-    if not len(two):
-        return out
-    two = two[np.argsort(inv[two], kind="stable")]
-    i, j = two[0::2], two[1::2]
-    ci, cj = cell[i], cell[j]
-    hit = (owner[ci] >= 0) | (owner[cj] >= 0)
-    i, ci, cj = i[hit], ci[hit], cj[hit]
-    v = cen[cj] - cen[ci]
-    n = nrm[i]
-    den = np.linalg.norm(v, axis=1) * np.linalg.norm(n, axis=1)
-    cos = np.abs(np.einsum("ij,ij->i", v, n)) / np.where(den > 0, den, 1.0)
-    ang = np.where(den > 0, np.degrees(np.arccos(np.clip(cos, 0.0, 1.0))), 90.0)
-    for ow in (owner[ci], owner[cj]):
-        m = ow >= 0
-        np.maximum.at(out, ow[m], ang[m])
-    return out
+        return np.zeros(n_groups)
+    faces, nface, nnode = _tables()
+    return _orthogonality_jit.worst_face_angle(
+        np.ascontiguousarray(points, dtype=np.float64), np.ascontiguousarray(conn, dtype=np.int64),
+        np.ascontiguousarray(ctype, dtype=np.int64), np.ascontiguousarray(owner, dtype=np.int64),
+        int(n_groups), faces, nface, nnode)
+
+
+_TABLES = None
+
+
+def _tables():
+    """(faces (types, 6, 4) int64 local face nodes, -1 padded; nface (types,);
+    nnode (types,)) in ``cells.TYPE_ORDER``."""
+    global _TABLES
+    if _TABLES is None:
+        nt = len(C.TYPE_ORDER)
+        faces = np.full((nt, 6, 4), -1, np.int64)
+        nface = np.zeros(nt, np.int64)
+        nnode = np.zeros(nt, np.int64)
+        for i, t in enumerate(C.TYPE_ORDER):
+            nnode[i] = C.NUM_NODES[t]
+            for f, loc in enumerate(C.FACES.get(t, [])):
+                faces[i, f, :len(loc)] = loc
+            nface[i] = len(C.FACES.get(t, []))
+        _TABLES = (faces, nface, nnode)
+    return _TABLES

@@ -153,8 +153,11 @@ class _Cells:
         owner = np.full(len(R), -1, np.int64)
         owner[np.searchsorted(R, A)] = np.arange(len(A))
         conn, code = self.conn[R], self.code[R]
-        before = worst_face_angle(old, conn, code, owner, len(A))
         after = worst_face_angle(new, conn, code, owner, len(A))
+        over = after > NONORTH_LIMIT
         bad = np.zeros(self.n + 1, bool)
-        bad[self.conn[A[after > np.maximum(NONORTH_LIMIT, before) + 1e-9]].ravel()] = True
+        if over.any():  # the old faces matter only for the cells over the limit
+            before = worst_face_angle(old, conn, code, np.where(owner >= 0, np.where(over[np.maximum(owner, 0)],
+                                                                                    owner, -1), -1), len(A))
+            bad[self.conn[A[over & (after > before + 1e-9)]].ravel()] = True
         return bad[:self.n] & moving
