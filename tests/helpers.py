@@ -113,39 +113,41 @@ def structural_layers(mesh, wall: str) -> int:
     return int(d[ok].max())
 
 
-def vtk_min_scaled_jacobian(mesh) -> float:
-    """The smallest scaled Jacobian of ``mesh``'s cells as VTK's vtkMeshQuality
-    gives it (Verdict; see tests/model/test_geometry_vtk.py for how its
-    definitions meet ours), or NaN without the ``vtk`` package."""
-    try:
-        import vtk
-        from vtk.util.numpy_support import numpy_to_vtk, numpy_to_vtkIdTypeArray, vtk_to_numpy
-    except ImportError:
-        return float("nan")
+#: vtkMeshQuality's setter name per cell type, and the node order in which
+#: Verdict reads our (VTK-ordered) cell where it differs
+VTK_MEASURE = {"triangle": "Triangle", "quad": "Quad", "tetra": "Tet", "hexahedron": "Hex",
+               "wedge": "Wedge", "pyramid": "Pyramid"}
+VERDICT_ORDER = {"wedge": [0, 2, 1, 3, 5, 4]}
+
+
+def vtk_scaled_jacobian(points, cell_type, conn) -> np.ndarray:
+    """(n,) VTK's vtkMeshQuality scaled Jacobian (Verdict) of the cells
+    ``conn`` (n, k) of one type; points (N, 2) or (N, 3). Needs ``vtk``."""
+    import vtk
+    from vtk.util.numpy_support import numpy_to_vtk, numpy_to_vtkIdTypeArray, vtk_to_numpy
+
     from metriccoarsen.model.cells import VTK_ID
 
-    measure = {"triangle": "Triangle", "quad": "Quad", "tetra": "Tet", "hexahedron": "Hex",
-               "wedge": "Wedge", "pyramid": "Pyramid"}
-    verdict_order = {"wedge": [0, 2, 1, 3, 5, 4]}
-    pts = np.asarray(mesh.points, float)
+    pts = np.asarray(points, float)
     if pts.shape[1] == 2:
         pts = np.c_[pts, np.zeros(len(pts))]
-    out = np.inf
-    for b in mesh.cells:
-        if not len(b):
-            continue
-        conn = b.data[:, verdict_order.get(b.type, slice(None))]
-        n, k = conn.shape
-        grid = vtk.vtkUnstructuredGrid()
-        vp = vtk.vtkPoints()
-        vp.SetData(numpy_to_vtk(np.ascontiguousarray(pts), deep=True))
-        grid.SetPoints(vp)
-        ca = vtk.vtkCellArray()
-        ca.ImportLegacyFormat(numpy_to_vtkIdTypeArray(np.c_[np.full(n, k), conn].ravel().astype(np.int64), deep=True))
-        grid.SetCells(VTK_ID[b.type], ca)
-        q = vtk.vtkMeshQuality()
-        q.SetInputData(grid)
-        getattr(q, f"Set{measure[b.type]}QualityMeasureToScaledJacobian")()
-        q.Update()
-        out = min(out, float(vtk_to_numpy(q.GetOutput().GetCellData().GetArray("Quality")).min()))
-    return out
+    conn = np.asarray(conn)[:, VERDICT_ORDER.get(cell_type, slice(None))]
+    n, k = conn.shape
+    grid = vtk.vtkUnstructuredGrid()
+    vp = vtk.vtkPoints()
+    vp.SetData(numpy_to_vtk(np.ascontiguousarray(pts), deep=True))
+    grid.SetPoints(vp)
+    ca = vtk.vtkCellArray()
+    ca.ImportLegacyFormat(numpy_to_vtkIdTypeArray(np.c_[np.full(n, k), conn].ravel().astype(np.int64), deep=True))
+    grid.SetCells(VTK_ID[cell_type], ca)
+    q = vtk.vtkMeshQuality()
+    q.SetInputData(grid)
+    getattr(q, f"Set{VTK_MEASURE[cell_type]}QualityMeasureToScaledJacobian")()
+    q.Update()
+    return vtk_to_numpy(q.GetOutput().GetCellData().GetArray("Quality")).astype(float)
+
+
+def vtk_min_scaled_jacobian(mesh) -> float:
+    """The smallest scaled Jacobian of ``mesh``'s cells as VTK gives it (see
+    tests/model/test_geometry_vtk.py for how its definitions meet ours)."""
+    return min(float(vtk_scaled_jacobian(mesh.points, b.type, b.data).min()) for b in mesh.cells if len(b))

@@ -15,11 +15,10 @@ defined differently by Verdict, pinned here as found:
 import numpy as np
 import pytest
 
+from helpers import vtk_scaled_jacobian as _vtk_scaled_jacobian
 from metriccoarsen.model import geometry
-from metriccoarsen.model.cells import VTK_ID
 
-vtk = pytest.importorskip("vtk")
-from vtk.util.numpy_support import numpy_to_vtk, numpy_to_vtkIdTypeArray, vtk_to_numpy  # noqa: E402
+pytest.importorskip("vtk")
 
 REFERENCE = {
     "triangle": [(0, 0, 0), (1, 0, 0), (0.5, 0.8, 0)],
@@ -30,10 +29,6 @@ REFERENCE = {
     "wedge": [(0, 0, 0), (0, 1, 0), (1, 0, 0), (0, 0, 1), (0, 1, 1), (1, 0, 1)],
     "pyramid": [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0), (0.5, 0.5, 0.8)],
 }
-MEASURE = {"triangle": "Triangle", "quad": "Quad", "tetra": "Tet", "hexahedron": "Hex",
-           "wedge": "Wedge", "pyramid": "Pyramid"}
-#: node order in which Verdict reads our cell
-VERDICT_ORDER = {"wedge": [0, 2, 1, 3, 5, 4]}
 
 
 def _cells(cell_type, n=300, amp=0.2, seed=3):
@@ -46,23 +41,6 @@ def _cells(cell_type, n=300, amp=0.2, seed=3):
     if cell_type in ("triangle", "quad"):
         pts[..., 2] = 0.0
     return pts.reshape(-1, 3), np.arange(n * k).reshape(n, k)
-
-
-def _vtk_scaled_jacobian(points, cell_type, conn):
-    conn = conn[:, VERDICT_ORDER.get(cell_type, slice(None))]
-    n, k = conn.shape
-    grid = vtk.vtkUnstructuredGrid()
-    vp = vtk.vtkPoints()
-    vp.SetData(numpy_to_vtk(np.ascontiguousarray(points), deep=True))
-    grid.SetPoints(vp)
-    ca = vtk.vtkCellArray()
-    ca.ImportLegacyFormat(numpy_to_vtkIdTypeArray(np.c_[np.full(n, k), conn].ravel().astype(np.int64), deep=True))
-    grid.SetCells(VTK_ID[cell_type], ca)
-    q = vtk.vtkMeshQuality()
-    q.SetInputData(grid)
-    getattr(q, f"Set{MEASURE[cell_type]}QualityMeasureToScaledJacobian")()
-    q.Update()
-    return vtk_to_numpy(q.GetOutput().GetCellData().GetArray("Quality")).astype(float)
 
 
 @pytest.mark.parametrize("cell_type", ["triangle", "quad", "tetra", "hexahedron"])
