@@ -72,6 +72,8 @@ VTK_NAME = {v: k for k, v in VTK_ID.items()}
 
 #: canonical order of cell blocks in a HybridMesh
 TYPE_ORDER = ("line", "triangle", "quad", "tetra", "pyramid", "wedge", "hexahedron")
+#: the int code of each type (its index in TYPE_ORDER), as padded cell tables store it
+TYPE_CODE = {t: i for i, t in enumerate(TYPE_ORDER)}
 
 #: local edges (pairs of local node indices)
 EDGES = {

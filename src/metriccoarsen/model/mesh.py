@@ -374,3 +374,29 @@ def merge_blocks(blocks: Iterable[CellBlock], zones: Iterable[np.ndarray]):
             out_b.append(CellBlock(t, np.concatenate(by[t])))
             out_z.append(np.concatenate(bz[t]))
     return tuple(out_b), tuple(out_z)
+
+
+def pack_blocks(blocks: Iterable[CellBlock], zones: Iterable[np.ndarray], n_points: int):
+    """Blocks of several types in one padded table, rows in block order.
+
+    Returns
+    -------
+    conn : (n, W) int64, W the most nodes of a block's type (unused columns
+        hold the sentinel point ``n_points``).
+    ctype : (n,) int8 type codes (``cells.TYPE_CODE``).
+    zone : (n,) int64 zone ids.
+    """
+    blocks, zones = list(blocks), list(zones)
+    W = max([C.NUM_NODES[b.type] for b in blocks], default=2)
+    n = int(sum(len(b) for b in blocks))
+    conn = np.full((n, W), n_points, np.int64)
+    ctype = np.empty(n, np.int8)
+    zone = np.empty(n, np.int64)
+    o = 0
+    for b, z in zip(blocks, zones):
+        k = C.NUM_NODES[b.type]
+        conn[o : o + len(b), :k] = b.data
+        ctype[o : o + len(b)] = C.TYPE_CODE[b.type]
+        zone[o : o + len(b)] = z
+        o += len(b)
+    return conn, ctype, zone

@@ -91,9 +91,9 @@ from ..model import cells as C
 from ..model import geometry as G
 from ..model import topology as T
 from ..model.errors import ParameterError
-from ..model.mesh import CellBlock, HybridMesh
+from ..model.mesh import CellBlock, HybridMesh, pack_blocks
 from .orthogonality import NONORTH_LIMIT, worst_face_angle
-from .transitions import ILLEGAL, STANDARD, TYPE_CODE, VANISH, transition_table
+from .transitions import ILLEGAL, STANDARD, VANISH, transition_table
 
 __all__ = ["collapse", "CollapseResult", "Reason"]
 
@@ -473,25 +473,6 @@ def _validate(mesh, remove, keep, group, priority, protect, min_quality, orienta
 
 
 # --------------------------------------------------------------------------- the engine
-def _pack(blocks, zones, N):
-    """Blocks of several types in one padded array: (n, W) int64 connectivity
-    (unused columns hold the sentinel point ``N``), (n,) int8 type codes and
-    (n,) int64 zone ids, rows in block order."""
-    W = max([C.NUM_NODES[b.type] for b in blocks], default=2)
-    n = int(sum(len(b) for b in blocks))
-    conn = np.full((n, W), N, np.int64)
-    ctype = np.empty(n, np.int8)
-    zone = np.empty(n, np.int64)
-    o = 0
-    for b, z in zip(blocks, zones):
-        k = C.NUM_NODES[b.type]
-        conn[o : o + len(b), :k] = b.data
-        ctype[o : o + len(b)] = TYPE_CODE[b.type]
-        zone[o : o + len(b)] = z
-        o += len(b)
-    return conn, ctype, zone
-
-
 class _State:
     """Mutable working copy of the connectivity (input point ids throughout).
 
@@ -503,9 +484,9 @@ class _State:
     def __init__(self, mesh: HybridMesh):
         N = mesh.n_points
         self.N = N
-        self.conn, self.ctype, self.czone = _pack(mesh.cells, mesh.cell_zone, N)
+        self.conn, self.ctype, self.czone = pack_blocks(mesh.cells, mesh.cell_zone, N)
         self.alive = np.ones(len(self.conn), bool)
-        self.fconn, self.ftype, self.fzone = _pack(mesh.facets, mesh.facet_zone, N)
+        self.fconn, self.ftype, self.fzone = pack_blocks(mesh.facets, mesh.facet_zone, N)
         self.falive = np.ones(len(self.fconn), bool)
         self.cur = np.arange(N + 1, dtype=np.int64)
         self.removed = np.zeros(N + 1, bool)

@@ -599,8 +599,7 @@ def _drop_lone_hex_edges(mesh, c):
     bad[lone[np.isin(ck, hk)]] = True
     if not bad.any():
         return c
-    k = ~bad
-    return selection.Candidates(c.remove[k], c.keep[k], c.group[k], c.priority[k], c.kind[k])
+    return c.take(~bad)
 
 
 def _structured_only(mesh) -> np.ndarray:
@@ -684,7 +683,7 @@ def _within_lost_volume(mesh, c, max_lost: float, measure0: float):
     if not drop.any():
         return c
     sel = np.flatnonzero(~drop[c.group])
-    return type(c)(c.remove[sel], c.keep[sel], c.group[sel], c.priority[sel], c.kind[sel])
+    return c.take(sel)
 
 
 def _measure_gradient(mesh) -> np.ndarray:
@@ -750,7 +749,7 @@ def _cap(c, n_points, min_points):
     ok = np.zeros(len(size), bool)
     ok[order[np.cumsum(size[order]) <= allow]] = True
     sel = np.flatnonzero(ok[c.group])
-    return type(c)(c.remove[sel], c.keep[sel], c.group[sel], c.priority[sel], c.kind[sel])
+    return c.take(sel)
 
 
 def level_report(fine, coarse, a, f2c, pp, *, orientation, protect, coarse_analysis) -> dict:

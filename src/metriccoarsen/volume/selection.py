@@ -61,6 +61,10 @@ class Candidates:
     def __len__(self):
         return len(self.remove)
 
+    def take(self, idx) -> "Candidates":
+        """The candidates ``idx`` (an index array or an (m,) bool mask), in order."""
+        return Candidates(self.remove[idx], self.keep[idx], self.group[idx], self.priority[idx], self.kind[idx])
+
     @staticmethod
     def empty():
         z = np.zeros(0, np.int64)
@@ -472,4 +476,4 @@ def prune_candidates(mesh, cands: Candidates, *, orientation: float = 1.0, min_q
             break
         keep_mask &= ~drop
     sel = np.flatnonzero(keep_mask)
-    return Candidates(cands.remove[sel], cands.keep[sel], cands.group[sel], cands.priority[sel], cands.kind[sel])
+    return cands.take(sel)

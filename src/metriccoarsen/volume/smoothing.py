@@ -19,9 +19,9 @@ import scipy.sparse as sp
 
 from . import _smoothing_jit
 from .orthogonality import NONORTH_LIMIT, worst_face_angle
-from ..model import cells as C
 from ..model import geometry as G
 from ..model import topology as T
+from ..model.mesh import pack_blocks
 
 
 def smooth(mesh, *, free: np.ndarray, passes: int = 1, relax: float = 0.5, metric: np.ndarray | None = None,
@@ -119,21 +119,12 @@ def _points_of_worsened_cells(mesh, old, new, moving, orientation, min_quality):
 
 
 class _Cells:
-    """All cells of a mesh in one padded table, for the face checks: conn
-    (n, 8) int64 (padded with N), type codes (n,) (``cells.TYPE_ORDER``) and
-    the point -> cell incidence."""
+    """All cells of a mesh in one padded table, for the face checks: conn and
+    type codes (``model.mesh.pack_blocks``) and the point -> cell incidence."""
 
     def __init__(self, mesh):
-        n = mesh.n_points
-        blocks = [b for b in mesh.cells if len(b)]
-        self.n = n
-        self.conn = np.full((sum(len(b) for b in blocks), 8), n, np.int64)
-        self.code = np.empty(len(self.conn), np.int64)
-        o = 0
-        for b in blocks:
-            self.conn[o:o + len(b), :b.data.shape[1]] = b.data
-            self.code[o:o + len(b)] = C.TYPE_ORDER.index(b.type)
-            o += len(b)
+        self.n = mesh.n_points
+        self.conn, self.code, _ = pack_blocks(mesh.cells, mesh.cell_zone, self.n)
         self.pc = T.point_cells(mesh)
 
     def _cells_of(self, pts_mask):

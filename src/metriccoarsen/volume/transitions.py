@@ -107,7 +107,7 @@ ILLEGAL = 2
 KIND_NAMES = {STANDARD: "standard", VANISH: "vanish", ILLEGAL: "illegal"}
 
 #: type codes: position in cells.TYPE_ORDER
-TYPE_CODE = {t: i for i, t in enumerate(C.TYPE_ORDER)}
+TYPE_CODE = C.TYPE_CODE
 
 MAX_NODES = 8
 
