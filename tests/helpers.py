@@ -151,3 +151,19 @@ def vtk_min_scaled_jacobian(mesh) -> float:
     """The smallest scaled Jacobian of ``mesh``'s cells as VTK gives it (see
     tests/model/test_geometry_vtk.py for how its definitions meet ours)."""
     return min(float(vtk_scaled_jacobian(mesh.points, b.type, b.data).min()) for b in mesh.cells if len(b))
+
+
+def coarsen_quietly(path, *, levels: int, reorient: bool = False):
+    """Read the mesh at ``path`` (mirrored cells flipped with ``reorient``) and
+    coarsen it ``levels`` times, the engine's warnings silenced (real meshes
+    have mirrored cells and stop rules to tell about). Returns (fine, result)."""
+    import warnings
+
+    import metriccoarsen as mc
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fine = mc.read(str(path))
+        if reorient:
+            fine, _ = G.reorient_mirrored(fine)
+        return fine, mc.coarsen(fine, levels=levels)

@@ -7,7 +7,6 @@ and of real shared meshes must keep checkMesh's verdict.
 """
 
 import math
-import warnings
 
 import numpy as np
 import pytest
@@ -15,8 +14,8 @@ import pytest
 import metriccoarsen as mc
 from builders import orient, quad_lattice
 from conftest import shared_mesh
+from helpers import coarsen_quietly, vtk_min_scaled_jacobian
 from metriccoarsen.compare import checkmesh
-from metriccoarsen.model.geometry import reorient_mirrored
 from metriccoarsen.volume.default_mesh import naca0012
 from metriccoarsen.multigrid.grids import _with_boundary
 
@@ -86,10 +85,8 @@ def test_check_mesh_figures_in_closed_form():
 
 
 def _levels(path, levels=2):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        fine, _ = reorient_mirrored(mc.read(str(path)))
-        return [fine] + list(mc.coarsen(fine, levels=levels).meshes)
+    fine, res = coarsen_quietly(path, levels=levels, reorient=True)
+    return [fine] + list(res.meshes)
 
 
 @needs_openfoam
@@ -166,8 +163,6 @@ LEVEL_CASES = [
 @needs_openfoam
 @pytest.mark.parametrize("rel", LEVEL_CASES)
 def test_levels_pass_the_finite_volume_acceptance(rel, tmp_path):
-    from helpers import vtk_min_scaled_jacobian
-
     pytest.importorskip("vtk")
     meshes = _levels(shared_mesh(rel))
     figs = []

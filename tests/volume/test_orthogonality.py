@@ -2,30 +2,23 @@
 collapses and smoothing moves held to it."""
 
 import math
-import warnings
 
 import numpy as np
 import pytest
 
-import metriccoarsen as mc
 from builders import hex_grid, orient, quad_lattice
 from conftest import shared_mesh
+from helpers import coarsen_quietly
 from metriccoarsen.compare import checkmesh
 from metriccoarsen.model import cells as C
+from metriccoarsen.model.mesh import pack_blocks
 from metriccoarsen.multigrid.grids import _with_boundary
 from metriccoarsen.volume.orthogonality import NONORTH_LIMIT, worst_face_angle
 
 
 def _table(mesh):
-    """(conn (n, 8), codes (n,)) of all cells."""
-    n = mesh.n_points
-    conn = np.full((mesh.n_cells, 8), n, np.int64)
-    code = np.empty(mesh.n_cells, np.int64)
-    o = 0
-    for b in mesh.cells:
-        conn[o:o + len(b), :b.data.shape[1]] = b.data
-        code[o:o + len(b)] = C.TYPE_ORDER.index(b.type)
-        o += len(b)
+    """(conn (n, W), codes (n,)) of all cells."""
+    conn, code, _ = pack_blocks(mesh.cells, mesh.cell_zone, mesh.n_points)
     return conn, code
 
 
@@ -60,10 +53,7 @@ def test_closed_form_angles():
 def test_isotropic_tet_levels_have_no_severe_face():
     # without the check the first level of brick_tets had 86 severely
     # non-orthogonal faces (checkMesh), the fine mesh none
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        fine = mc.read(shared_mesh("su2_testcases/brick_tets__mesh_brick_tets_ffd.su2"))
-        res = mc.coarsen(fine, levels=1)
+    fine, res = coarsen_quietly(shared_mesh("su2_testcases/brick_tets__mesh_brick_tets_ffd.su2"), levels=1)
     assert per_cell_worst(fine).max() < NONORTH_LIMIT
     lv = res.meshes[0]
     assert per_cell_worst(lv).max() <= NONORTH_LIMIT + 1e-9

@@ -1,14 +1,12 @@
 """volume.smoothing: a smoothing move never makes a cell worse than both the
 quality floor and its old self, the rule edge collapses obey."""
 
-import warnings
-
 import numpy as np
 import pytest
 
-import metriccoarsen as mc
 from builders import orient, quad_lattice
 from conftest import shared_mesh
+from helpers import coarsen_quietly
 from metriccoarsen.model import geometry as G
 from metriccoarsen.model import topology as T
 from metriccoarsen.model.mesh import HybridMesh
@@ -64,10 +62,7 @@ def test_brick_tets_level_keeps_the_collapse_floor():
     # smoothing took the level's worst tetrahedron from the collapses' 0.05 to
     # 0.004. (Later levels also see chord collapses of the layers the analysis
     # finds there, which are held to validity, not to the floor.)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        fine = mc.read(shared_mesh("su2_testcases/brick_tets__mesh_brick_tets_ffd.su2"))
-        res = mc.coarsen(fine, levels=1)
+    fine, res = coarsen_quietly(shared_mesh("su2_testcases/brick_tets__mesh_brick_tets_ffd.su2"), levels=1)
     assert _min_sj(fine) > 0.2
     assert _min_sj(res.meshes[0]) >= 0.05 - 1e-12
 
@@ -76,8 +71,5 @@ def test_brick_tets_level_keeps_the_collapse_floor():
 def test_mixed_hex_wedge_pyramid_levels_have_no_flat_cell():
     # sheets in anisotropic regions left hexahedra and pyramids of scaled
     # Jacobian 2e-16: flat cells that counted as valid
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        fine, _ = G.reorient_mirrored(mc.read(shared_mesh("su2_testcases/MixElemsKnowles__mesh.su2")))
-        res = mc.coarsen(fine, levels=2)
+    _, res = coarsen_quietly(shared_mesh("su2_testcases/MixElemsKnowles__mesh.su2"), levels=2, reorient=True)
     assert [_min_sj(m) > 1e-3 for m in res.meshes] == [True, True]
